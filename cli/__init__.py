@@ -1,0 +1,1 @@
+"""ssaopost's click front end (installed as ``ssaopost_cli``). Imports nothing heavy at load."""

@@ -1,0 +1,32 @@
+"""``ssaopost apply IN.exr -o OUT.exr``: one frame."""
+
+from __future__ import annotations
+
+import click
+
+from .options import describe, pass_effect_options, settings_or_usage_error
+
+
+@click.command("apply")
+@click.argument("input_path", metavar="IN.exr", type=click.Path(dir_okay=False))
+@click.option("-o", "--output", "output_path", required=True, type=click.Path(dir_okay=False),
+              metavar="OUT.exr", help="Output EXR (must differ from the input).")
+@pass_effect_options
+@click.pass_context
+def apply_cmd(ctx, input_path, output_path, effect_kw):
+    """Add AO and DOF to IN.exr and write OUT.exr (plus debug images with --debug-dir)."""
+    settings = settings_or_usage_error(effect_kw)
+    from ssaopost._kernels._jit import threads
+    from ssaopost.errors import SsaoPostError
+    from ssaopost.pipeline import process_file
+
+    obj = ctx.find_root().obj or {}
+    try:
+        with threads(obj.get("threads")):
+            result = process_file(input_path, output_path, settings)
+    except SsaoPostError as exc:
+        raise click.ClickException(str(exc)) from None
+    if not obj.get("quiet"):
+        for w in result.warnings:
+            click.echo(f"warning: {input_path}: {w}", err=True)
+        click.echo(describe(result), err=True)

@@ -1,0 +1,181 @@
+"""Options shared by ``apply`` and ``batch``, and their translation into library settings.
+
+Every effect option defaults to None on the click side, so a ``--config`` preset (which fills
+click's default map) and the library's dataclass defaults both show through; the help text
+quotes the dataclass default. Settings errors become usage errors (exit 2) naming the option.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import click
+
+
+def _csv(n_allowed):
+    def convert(ctx, param, value):
+        if value is None:
+            return None
+        if isinstance(value, (list, tuple)):
+            parts = [str(v) for v in value]
+        else:
+            parts = [p.strip() for p in str(value).split(",") if p.strip()]
+        if len(parts) not in n_allowed:
+            raise click.BadParameter(f"{value!r}: expected {' or '.join(map(str, n_allowed))} "
+                                     "comma-separated names", ctx=ctx, param=param)
+        return tuple(parts)
+    return convert
+
+
+def _pixel(ctx, param, value):
+    if value is None:
+        return None
+    try:
+        if isinstance(value, (list, tuple)):
+            x, y = (int(v) for v in value)
+        else:
+            x, y = (int(v) for v in str(value).split(","))
+    except ValueError:
+        raise click.BadParameter(f"{value!r}: expected X,Y in pixels, e.g. 320,180",
+                                 ctx=ctx, param=param) from None
+    return (x, y)
+
+
+def _defaults():
+    from ssaopost.settings import AOSettings, DOFSettings
+
+    return AOSettings(), DOFSettings()
+
+
+_AO, _DOF = None, None
+
+
+def _d(obj, name):
+    return f"default {getattr(obj, name)}"
+
+
+def effect_options(fn):
+    """All channel, camera, AO, DOF and output options (one definition for every command)."""
+    global _AO, _DOF
+    if _AO is None:
+        _AO, _DOF = _defaults()
+    ao, dof = _AO, _DOF
+    opts = [
+        # channels
+        click.option("--color-channels", callback=_csv((3, 4)), metavar="R,G,B[,A]",
+                     help="Colour channel names (default: detected)."),
+        click.option("--depth-channel", metavar="NAME", help="Depth channel (default: detected: Z, depth.Z, <layer>.Depth.Z)."),
+        click.option("--normal-channels", callback=_csv((3,)), metavar="X,Y,Z",
+                     help="Camera-space normal channels (default: detected N.X/Y/Z, <layer>.Normal.X/Y/Z); none: rebuilt from depth."),
+        click.option("--ao-channels", "ao_layer", metavar="LAYER",
+                     help="Apply AO only to this layer's LAYER.R/G/B (e.g. a diffuse or ambient pass): colour = colour - pass*(1-AO). Default: AO multiplies the whole colour."),
+        # camera
+        click.option("--fov", "fov_deg", type=float, metavar="DEG", help="Horizontal field of view in degrees (overrides focal length)."),
+        click.option("--focal-length", "focal_length_mm", type=float, metavar="MM", help="Lens focal length in mm (default: header, else 50)."),
+        click.option("--sensor-width", "sensor_width_mm", type=float, metavar="MM", help="Sensor width in mm (default: header, else 36)."),
+        click.option("--depth-kind", type=click.Choice(["planar", "radial", "ndc"]), help="What the depth channel holds (default planar)."),
+        click.option("--near", type=float, metavar="UNITS", help="Near clip distance (for --depth-kind ndc)."),
+        click.option("--far", type=float, metavar="UNITS", help="Far clip distance (for --depth-kind ndc)."),
+        # AO
+        click.option("--no-ao", is_flag=True, default=None, help="Turn ambient occlusion off."),
+        click.option("--ao-method", type=click.Choice(["gtao", "hemisphere"]), help=f"AO method ({_d(ao, 'method')}; hemisphere is the paper's)."),
+        click.option("--ao-radius", type=float, metavar="UNITS", help="AO distance in scene units (default: 10% of the median geometry depth)."),
+        click.option("--ao-strength", type=float, help=f"How much AO is composited, 0..1 ({_d(ao, 'strength')})."),
+        click.option("--ao-power", type=float, help=f"Exponent on AO before compositing ({_d(ao, 'power')})."),
+        click.option("--ao-samples", type=int, help=f"Hemisphere kernel size ({_d(ao, 'samples')})."),
+        click.option("--ao-quality", type=click.Choice(["low", "medium", "high", "ultra"]), help=f"GTAO sampling preset ({_d(ao, 'quality')})."),
+        click.option("--ao-thickness", type=float, help=f"Assumed surface thickness, as a fraction of the AO radius ({_d(ao, 'thickness')})."),
+        click.option("--ao-denoise/--no-ao-denoise", default=None, help="Edge-aware blur of the AO buffer (default on)."),
+        click.option("--ao-seed", type=int, help=f"Noise seed ({_d(ao, 'seed')})."),
+        # DOF
+        click.option("--no-dof", is_flag=True, default=None, help="Turn depth of field off."),
+        click.option("--dof-method", type=click.Choice(["lens", "gather"]), help=f"DOF method ({_d(dof, 'method')}; gather is the paper's)."),
+        click.option("--fstop", type=float, metavar="N", help="f-number; aperture diameter = focal length / N (default: header, else 2.8)."),
+        click.option("--focus-distance", type=float, metavar="UNITS", help="Planar focus distance in scene units (default: autofocus)."),
+        click.option("--focus-pixel", callback=_pixel, metavar="X,Y", help="Autofocus on the median depth around this pixel (default: image centre)."),
+        click.option("--max-coc", "max_coc_px", type=float, metavar="PX", help=f"Largest blur diameter in pixels ({_d(dof, 'max_coc_px')})."),
+        click.option("--blades", type=int, help="Aperture blades: 0 round bokeh (default), 3+ polygon."),
+        click.option("--blade-rotation", "blade_rotation_deg", type=float, metavar="DEG", help="Rotation of the polygonal aperture (default 0)."),
+        click.option("--units-per-metre", type=float, help="Scene units per metre, to convert the focal length (default 1: scene in metres)."),
+        # output
+        click.option("--overwrite", is_flag=True, default=None, help="Replace existing outputs."),
+        click.option("--debug-dir", type=click.Path(file_okay=False), help="Write <stem>.ao.exr/.coc.exr (channel Y) and PNG previews here."),
+        click.option("--debug-channels", is_flag=True, default=None, help="Add AO.Y and CoC.Y channels to the output EXR."),
+    ]
+    for opt in reversed(opts):
+        fn = opt(fn)
+    return fn
+
+
+_GROUPS = {
+    "camera": ("fov_deg", "focal_length_mm", "sensor_width_mm", "depth_kind", "near", "far"),
+    "ao": ("ao_method", "ao_radius", "ao_strength", "ao_power", "ao_samples", "ao_quality",
+           "ao_thickness", "ao_denoise", "ao_seed"),
+    "dof": ("dof_method", "fstop", "focus_distance", "focus_pixel", "max_coc_px", "blades",
+            "blade_rotation_deg", "units_per_metre"),
+    "channels": ("color_channels", "depth_channel", "normal_channels", "ao_layer"),
+    "output": ("overwrite", "debug_dir", "debug_channels"),
+}
+EFFECT_OPTION_NAMES = tuple(n for g in _GROUPS.values() for n in g) + ("no_ao", "no_dof")
+
+
+def build_settings(kw: dict):
+    """Library :class:`~ssaopost.settings.Settings` from the parsed options (None = default)."""
+    from ssaopost.settings import (AOSettings, CameraSettings, ChannelMap, DOFSettings,
+                                   OutputSettings, Settings)
+
+    def given(names, strip=""):
+        out = {}
+        for n in names:
+            v = kw.get(n)
+            if v is not None:
+                out[n[len(strip):] if strip and n.startswith(strip) else n] = v
+        return out
+
+    camera = CameraSettings(**given(_GROUPS["camera"]))
+    ao_kw = given(_GROUPS["ao"], "ao_")
+    dof_kw = given(_GROUPS["dof"], "dof_")
+    ch = given(_GROUPS["channels"])
+    channels = ChannelMap(color=ch.get("color_channels"), depth=ch.get("depth_channel"),
+                          normals=ch.get("normal_channels"), ao_layer=ch.get("ao_layer"))
+    output = OutputSettings(**{k: bool(v) if k != "debug_dir" else v
+                               for k, v in given(_GROUPS["output"]).items()})
+    ao = None if kw.get("no_ao") else AOSettings(**ao_kw)
+    dof = None if kw.get("no_dof") else DOFSettings(**dof_kw)
+    return Settings(camera=camera, ao=ao, dof=dof, channels=channels, output=output)
+
+
+def settings_or_usage_error(kw: dict):
+    """:func:`build_settings`, with a settings error turned into click's exit-2 usage error."""
+    from ssaopost.errors import SettingsError
+
+    try:
+        return build_settings(kw)
+    except SettingsError as exc:
+        raise click.UsageError(str(exc)) from None
+
+
+def pass_effect_options(fn):
+    """Collect the effect options into one dict argument ``effect_kw``."""
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        effect_kw = {n: kwargs.pop(n) for n in EFFECT_OPTION_NAMES if n in kwargs}
+        return fn(*args, effect_kw=effect_kw, **kwargs)
+    return effect_options(wrapper)
+
+
+def describe(result) -> str:
+    """One human line about a processed frame."""
+    bits = []
+    info = result.info
+    if "ao_radius" in info:
+        bits.append(f"AO r={info['ao_radius']:.4g}")
+    if "focus_distance" in info:
+        bits.append(f"DOF f/{info['fstop']:.3g} focus {info['focus_distance']:.4g}")
+    t = result.timings.get("total", 0.0)
+    return f"wrote {result.output} ({', '.join(bits) or 'no effects'}) in {t:.2f} s"
+
+
+__all__ = ["effect_options", "pass_effect_options", "build_settings", "settings_or_usage_error",
+           "describe", "dataclasses"]

@@ -1,0 +1,216 @@
+"""Camera model, depth linearisation and the thin-lens circle of confusion. Pure numpy.
+
+Conventions (documented in the README):
+- Camera space is right-handed: +X right, +Y up, the camera looks down -Z.
+- Image row 0 is the top. The centre of array pixel (i, j) is at
+  ``x = (i + 0.5 - cx) / f_px * Z``, ``y = -(j + 0.5 - cy) / f_px * Z``, ``z = -Z`` where Z is
+  the planar depth (distance along the optical axis).
+- The focal length in pixels is measured on the display window's width; with overscan the
+  principal point (cx, cy) is where the display window's centre falls in the data array.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import SettingsError, SsaoPostWarning
+from .settings import CameraSettings, DOFSettings
+
+DEFAULT_FOCAL_LENGTH_MM = 50.0
+DEFAULT_SENSOR_WIDTH_MM = 36.0
+DEFAULT_FSTOP = 2.8
+
+#: Depth values at or beyond this are sky (renderers write 1e10, FLT_MAX or inf for "no hit").
+SKY_DEPTH = 1.0e9
+
+
+@dataclass(frozen=True)
+class Camera:
+    """A resolved pinhole camera for one frame (array coordinates, pixels)."""
+
+    width: int
+    height: int
+    f_px: float
+    cx: float
+    cy: float
+    focal_length_mm: float
+    sensor_width_mm: float
+    sources: dict = field(default_factory=dict, compare=False)
+
+    @property
+    def fov_deg(self) -> float:
+        return math.degrees(2.0 * math.atan(0.5 * self.width / self.f_px))
+
+    def pixel_to_view(self, i, j, depth_planar):
+        """Camera-space position of pixel centres; inverse of :meth:`view_to_pixel`."""
+        z = np.asarray(depth_planar, dtype=np.float64)
+        x = (np.asarray(i, dtype=np.float64) + 0.5 - self.cx) / self.f_px * z
+        y = -(np.asarray(j, dtype=np.float64) + 0.5 - self.cy) / self.f_px * z
+        return x, y, -z
+
+    def view_to_pixel(self, x, y, z):
+        """Continuous pixel index (i, j) and planar depth of camera-space points (z < 0)."""
+        depth = -np.asarray(z, dtype=np.float64)
+        i = np.asarray(x, dtype=np.float64) * self.f_px / depth + self.cx - 0.5
+        j = -np.asarray(y, dtype=np.float64) * self.f_px / depth + self.cy - 0.5
+        return i, j, depth
+
+
+def resolve_camera(settings: CameraSettings, width: int, height: int, *,
+                   display_width: int | None = None, offset_x: float = 0.0,
+                   offset_y: float = 0.0, display_height: int | None = None,
+                   header: dict | None = None) -> Camera:
+    """Resolve the camera for an array of ``width`` x ``height`` pixels.
+
+    Precedence per value: flags (``settings``), then the file header (``header``: a dict of
+    already-parsed values such as ``focal_length_mm``), then the defaults (50 mm on 36 mm).
+    ``offset_x/y`` is the data window origin relative to the display window origin.
+    """
+    header = header or {}
+    sources = {}
+    dw = display_width or width
+    dh = display_height or height
+
+    def pick(name, default):
+        value = getattr(settings, name)
+        if value is not None:
+            sources[name] = "flag"
+            return value
+        if header.get(name) is not None:
+            sources[name] = header.get("_source", {}).get(name, "header")
+            return header[name]
+        sources[name] = "default"
+        return default
+
+    sensor = pick("sensor_width_mm", DEFAULT_SENSOR_WIDTH_MM)
+    if settings.fov_deg is not None:
+        f_px = 0.5 * dw / math.tan(math.radians(settings.fov_deg) * 0.5)
+        focal = f_px * sensor / dw
+        sources["focal_length_mm"] = "from --fov"
+        sources["fov_deg"] = "flag"
+    elif settings.focal_length_mm is None and header.get("fov_deg") is not None:
+        f_px = 0.5 * dw / math.tan(math.radians(header["fov_deg"]) * 0.5)
+        focal = f_px * sensor / dw
+        sources["fov_deg"] = header.get("_source", {}).get("fov_deg", "header")
+    else:
+        focal = pick("focal_length_mm", DEFAULT_FOCAL_LENGTH_MM)
+        f_px = focal / sensor * dw
+    cx = 0.5 * dw - offset_x
+    cy = 0.5 * dh - offset_y
+    return Camera(int(width), int(height), float(f_px), float(cx), float(cy), float(focal),
+                  float(sensor), sources)
+
+
+def sky_mask(depth_raw: np.ndarray) -> np.ndarray:
+    """True where a raw depth value means "no geometry": inf, NaN, <= 0 or >= SKY_DEPTH."""
+    with np.errstate(invalid="ignore"):
+        return ~(np.isfinite(depth_raw) & (depth_raw > 0) & (depth_raw < SKY_DEPTH))
+
+
+def linearize_depth(depth_raw: np.ndarray, kind: str, camera: Camera,
+                    near: float | None = None, far: float | None = None) -> np.ndarray:
+    """Planar depth (float32, +inf for sky) from a raw depth channel.
+
+    kind 'planar' is used as is; 'radial' (distance to the camera centre) is divided by the
+    length of each pixel's ray direction; 'ndc' is an OpenGL depth buffer value d in [0, 1]
+    with clip distances ``near``/``far``: Z = 2 n f / (f + n - (2 d - 1)(f - n)); d = 1 is sky.
+    Linearising once here is the fix the paper proposes in its section 4.2.1.
+    """
+    raw = np.asarray(depth_raw, dtype=np.float32)
+    if kind == "ndc":
+        if near is None or far is None:
+            raise SettingsError("--depth-kind", "ndc", "must come with --near and --far")
+        d = raw.astype(np.float64)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            valid = np.isfinite(d) & (d >= 0) & (d < 1.0)
+            z_ndc = 2.0 * d - 1.0
+            planar = 2.0 * near * far / (far + near - z_ndc * (far - near))
+        out = np.where(valid, planar, np.inf).astype(np.float32)
+        return out
+    out = raw.copy()
+    out[sky_mask(raw)] = np.inf
+    if kind == "radial":
+        h, w = raw.shape
+        i = (np.arange(w, dtype=np.float64) + 0.5 - camera.cx) / camera.f_px
+        j = (np.arange(h, dtype=np.float64) + 0.5 - camera.cy) / camera.f_px
+        ray_len = np.sqrt(1.0 + i[None, :] ** 2 + j[:, None] ** 2)
+        out = (out / ray_len).astype(np.float32)
+    return out
+
+
+@dataclass(frozen=True)
+class LensConstants:
+    """Plain numbers the CoC needs: diameter_px(Z) = aperture * f_px * (1/S - 1/Z)."""
+
+    aperture_world: float      # aperture diameter f/N in scene units
+    f_px: float
+    focus_distance: float      # planar, scene units
+    max_coc_px: float
+
+    @property
+    def coc_at_infinity_px(self) -> float:
+        return self.aperture_world * self.f_px / self.focus_distance
+
+
+def lens_constants(camera: Camera, dof: DOFSettings, focus_distance: float,
+                   fstop: float) -> LensConstants:
+    focal_world = camera.focal_length_mm * 1e-3 * dof.units_per_metre
+    return LensConstants(focal_world / fstop, camera.f_px, float(focus_distance),
+                         float(dof.max_coc_px))
+
+
+def coc_px(depth_planar: np.ndarray, lens: LensConstants) -> np.ndarray:
+    """Signed circle-of-confusion diameter in pixels, float32 (negative in front of focus).
+
+    This is the exact blur-disc diameter of a thin lens of aperture diameter A = f/N focused on
+    the plane at distance S, measured in the pinhole image: ``A * f_px * (1/S - 1/Z)``. It is
+    the model Cycles renders (within 1 %); the textbook sensor-side form adds the factor
+    S / (S - f), which Blender's Defocus node uses. Sky (Z = inf) gets the far limit A f_px / S.
+    Values are clamped to +-max_coc_px.
+    """
+    z = np.asarray(depth_planar, dtype=np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv_z = np.where(z > 0, 1.0 / z, np.inf)
+    c = lens.aperture_world * lens.f_px * (1.0 / lens.focus_distance - inv_z)
+    c = np.nan_to_num(c, nan=0.0, posinf=lens.max_coc_px, neginf=-lens.max_coc_px)
+    return np.clip(c, -lens.max_coc_px, lens.max_coc_px).astype(np.float32)
+
+
+def autofocus_distance(depth_planar: np.ndarray, pixel: tuple[int, int] | None = None,
+                       window: int = 5) -> float:
+    """Focus distance from the median depth of a small window (sky-robust).
+
+    ``pixel`` is (x, y) in array coordinates; default the image centre (the paper's behaviour).
+    Sky pixels in the window are ignored; a window entirely of sky focuses at infinity.
+    """
+    h, w = depth_planar.shape
+    if pixel is None:
+        x, y = w // 2, h // 2
+    else:
+        x, y = pixel
+        if not (0 <= x < w and 0 <= y < h):
+            raise SettingsError("--focus-pixel", f"{x},{y}", f"must lie inside the {w}x{h} image")
+    r = window // 2
+    patch = depth_planar[max(0, y - r):y + r + 1, max(0, x - r):x + r + 1]
+    finite = patch[np.isfinite(patch)]
+    if finite.size == 0:
+        return math.inf
+    return float(np.median(finite))
+
+
+def check_focus(focus_distance: float, camera: Camera, dof: DOFSettings, *, from_user: bool) -> float:
+    """A focus distance must lie beyond the focal length. User values error; autofocus clamps."""
+    focal_world = camera.focal_length_mm * 1e-3 * dof.units_per_metre
+    if focus_distance > focal_world * 1.0001:
+        return focus_distance
+    if from_user:
+        raise SettingsError("--focus-distance", focus_distance,
+                            f"must be greater than the focal length ({focal_world:g} scene units)")
+    clamped = focal_world * 1.01
+    warnings.warn(f"autofocus found depth {focus_distance:g}, not beyond the focal length "
+                  f"{focal_world:g}; focusing at {clamped:g} instead", SsaoPostWarning, stacklevel=2)
+    return clamped

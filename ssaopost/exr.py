@@ -1,0 +1,310 @@
+"""EXR input and output. The only module that imports OpenImageIO.
+
+A file is read into an :class:`ExrImage`: one :class:`ExrPart` per subimage (part), each with
+its windows, channel names, per-channel pixel types, header attributes and pixels as a float32
+array of shape (H, W, C) (``uint`` channels are kept as exact float64-free uint32 copies in
+``uint_channels``). Writing takes parts of the same form, keeps every window and attribute,
+and is atomic: a temporary file in the destination folder, then a rename.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import OpenImageIO as oiio
+
+from .errors import InputError, OutputError, OutputExistsError
+
+# Attributes that describe the file layout rather than the image; OIIO recomputes them.
+_LAYOUT_ATTRIBUTES = {"oiio:subimages", "openexr:chunkCount", "oiio:subimagename"}
+
+
+@dataclass
+class ExrPart:
+    """One part (subimage) of an EXR file. ``pixels[y, x, c]`` covers the data window."""
+
+    name: str | None
+    pixels: np.ndarray                     # (H, W, C) float32 for half/float channels
+    channel_names: tuple[str, ...]
+    channel_formats: tuple[str, ...]       # 'half', 'float' or 'uint' per channel
+    x: int = 0
+    y: int = 0
+    full_x: int = 0
+    full_y: int = 0
+    full_width: int = 0
+    full_height: int = 0
+    tile_width: int = 0
+    tile_height: int = 0
+    attributes: list = field(default_factory=list)   # [(name, type string, value)]
+    uint_channels: dict = field(default_factory=dict)  # name -> (H, W) uint32, exact
+
+    @property
+    def width(self) -> int:
+        return self.pixels.shape[1]
+
+    @property
+    def height(self) -> int:
+        return self.pixels.shape[0]
+
+    def attribute(self, name, default=None):
+        for n, _t, v in self.attributes:
+            if n == name:
+                return v
+        return default
+
+    def channel(self, name: str) -> np.ndarray:
+        return self.pixels[:, :, self.channel_names.index(name)]
+
+
+@dataclass
+class ExrImage:
+    path: str
+    parts: list[ExrPart]
+
+    def channels(self):
+        """Every (part index, channel name) in file order."""
+        return [(k, n) for k, p in enumerate(self.parts) for n in p.channel_names]
+
+
+def _oiio_error(obj=None) -> str:
+    msg = (obj.geterror() if obj is not None else "") or oiio.geterror()
+    msg = " ".join(str(msg).split())
+    return msg or "unknown OpenImageIO error"
+
+
+def _format_name(t) -> str:
+    s = str(t)
+    return {"half": "half", "float": "float", "uint": "uint", "uint32": "uint"}.get(s, s)
+
+
+def read_exr(path) -> ExrImage:
+    """Read every part of an EXR file. Raises :class:`InputError` with a one-line reason."""
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise InputError(path, "no such file; check the path")
+    if os.path.isdir(path):
+        raise InputError(path, "is a directory, not an EXR file")
+    if not os.access(path, os.R_OK):
+        raise InputError(path, "permission denied; make the file readable")
+    with open(path, "rb") as fh:
+        magic = fh.read(4)
+    if magic != b"\x76\x2f\x31\x01":
+        raise InputError(path, "not an OpenEXR file (bad magic number)")
+    inp = oiio.ImageInput.open(path)
+    if inp is None:
+        raise InputError(path, f"cannot open EXR: {_oiio_error()}")
+    try:
+        parts = []
+        sub = 0
+        while inp.seek_subimage(sub, 0):
+            parts.append(_read_part(inp, path, sub))
+            sub += 1
+    finally:
+        inp.close()
+    if not parts:
+        raise InputError(path, "the file has no image parts")
+    return ExrImage(path, parts)
+
+
+def _read_part(inp, path, sub) -> ExrPart:
+    spec = inp.spec()
+    if spec.deep:
+        raise InputError(path, f"part {sub} is a deep image; flatten it (e.g. oiiotool --flatten) first")
+    if spec.width <= 0 or spec.height <= 0 or spec.nchannels <= 0:
+        raise InputError(path, f"part {sub} is empty ({spec.width}x{spec.height}, {spec.nchannels} channels)")
+    names = tuple(spec.channelnames)
+    if spec.channelformats:
+        formats = tuple(_format_name(t) for t in spec.channelformats)
+    else:
+        formats = (_format_name(spec.format),) * spec.nchannels
+    pixels = np.empty((spec.height, spec.width, spec.nchannels), np.float32)
+    uints = {}
+    c = 0
+    while c < spec.nchannels:  # read runs of channels of one type natively
+        e = c
+        while e < spec.nchannels and (formats[e] == "uint") == (formats[c] == "uint"):
+            e += 1
+        if formats[c] == "uint":
+            data = inp.read_image(sub, 0, c, e, "uint")
+        else:
+            data = inp.read_image(sub, 0, c, e, "float")
+        if data is None or not isinstance(data, np.ndarray):
+            raise InputError(path, f"cannot read pixels of part {sub}: {_oiio_error(inp)}")
+        data = data.reshape(spec.height, spec.width, e - c)
+        if formats[c] == "uint":
+            for k in range(c, e):
+                uints[names[k]] = np.ascontiguousarray(data[:, :, k - c])
+            pixels[:, :, c:e] = data.astype(np.float32)
+        else:
+            pixels[:, :, c:e] = data
+        c = e
+    attrs = [(a.name, str(a.type), a.value) for a in spec.extra_attribs
+             if a.name not in _LAYOUT_ATTRIBUTES]
+    name = spec.getattribute("name")
+    return ExrPart(
+        name=name if isinstance(name, str) else None, pixels=pixels, channel_names=names,
+        channel_formats=formats, x=spec.x, y=spec.y, full_x=spec.full_x, full_y=spec.full_y,
+        full_width=spec.full_width, full_height=spec.full_height, tile_width=spec.tile_width,
+        tile_height=spec.tile_height, attributes=attrs, uint_channels=uints)
+
+
+def _spec_for(part: ExrPart):
+    h, w, nc = part.pixels.shape
+    uniform = len(set(part.channel_formats)) == 1
+    spec = oiio.ImageSpec(w, h, nc, part.channel_formats[0] if uniform else "float")
+    spec.x, spec.y = part.x, part.y
+    spec.full_x, spec.full_y = part.full_x, part.full_y
+    spec.full_width = part.full_width or w
+    spec.full_height = part.full_height or h
+    spec.tile_width, spec.tile_height = part.tile_width, part.tile_height
+    spec.channelnames = tuple(part.channel_names)
+    if not uniform:  # per-channel types; a uniform part is described by spec.format alone
+        spec.channelformats = tuple(oiio.TypeDesc(f) for f in part.channel_formats)
+    for name, typ, value in part.attributes:
+        if name in _LAYOUT_ATTRIBUTES or name == "name":
+            continue
+        try:
+            spec.attribute(name, oiio.TypeDesc(typ), value)
+        except Exception:  # an attribute type OIIO cannot round-trip from Python; skip it
+            continue
+    if part.name:
+        spec.attribute("name", part.name)
+    if spec.getattribute("compression") is None:
+        spec.attribute("compression", "zip")
+    return spec
+
+
+def _write_pixels(out, part: ExrPart):
+    if "uint" in part.channel_formats:
+        if not all(f == "uint" for f in part.channel_formats):
+            raise OutputError(out.geterror() or "output",
+                              "cannot write a part that mixes uint and float channels")
+        data = np.stack([part.uint_channels[n] for n in part.channel_names], axis=-1)
+        return out.write_image(np.ascontiguousarray(data, dtype=np.uint32))
+    # Note: OpenImageIO 3.2 writes garbage from a 2-D buffer; always pass (H, W, C).
+    return out.write_image(np.ascontiguousarray(part.pixels, dtype=np.float32))
+
+
+@contextlib.contextmanager
+def atomic_path(path, *, overwrite: bool, suffix: str = ".exr"):
+    """Yield a temporary path beside ``path``; on success rename it over ``path``.
+
+    On any failure the temporary file is removed, so no partial output is ever left.
+    """
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    if os.path.exists(path) and not overwrite:
+        raise OutputExistsError(path, "exists; pass --overwrite to replace it")
+    if not os.path.isdir(folder):
+        raise OutputError(path, f"output folder {folder} does not exist; create it first")
+    if not os.access(folder, os.W_OK):
+        raise OutputError(path, f"output folder {folder} is not writable")
+    fd, tmp = tempfile.mkstemp(prefix="." + Path(path).stem + ".", suffix=".tmp" + suffix, dir=folder)
+    os.close(fd)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; outputs get the usual permissions
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def write_exr(path, parts: list[ExrPart], *, overwrite: bool = False) -> None:
+    """Write ``parts`` (one or more) to ``path`` atomically. Raises :class:`OutputError`."""
+    path = os.fspath(path)
+    with atomic_path(path, overwrite=overwrite) as tmp:
+        specs = [_spec_for(p) for p in parts]
+        out = oiio.ImageOutput.create(tmp)
+        if out is None:
+            raise OutputError(path, f"cannot create EXR writer: {_oiio_error()}")
+        try:
+            ok = out.open(tmp, specs) if len(specs) > 1 else out.open(tmp, specs[0])
+            if not ok:
+                raise OutputError(path, f"cannot open for writing: {_explain_write_error(out)}")
+            for k, part in enumerate(parts):
+                if k > 0 and not out.open(tmp, specs[k], "AppendSubimage"):
+                    raise OutputError(path, f"cannot add part {k}: {_explain_write_error(out)}")
+                if not _write_pixels(out, part):
+                    raise OutputError(path, f"cannot write pixels: {_explain_write_error(out)}")
+        finally:
+            closed = out.close()
+        if not closed:
+            raise OutputError(path, f"cannot finish writing: {_explain_write_error(out)}")
+
+
+def _explain_write_error(out) -> str:
+    msg = _oiio_error(out)
+    if "No space" in msg or "ENOSPC" in msg:
+        return msg + " (the disk is full; free space or choose another folder)"
+    return msg
+
+
+def write_channels(path, channels: dict, *, attributes: dict | None = None,
+                   formats: dict | None = None, overwrite: bool = True) -> None:
+    """Write a flat single-part EXR from ``{name: (H, W) array}`` (float unless ``formats``)."""
+    names = tuple(channels)
+    pixels = np.stack([np.asarray(channels[n], np.float32) for n in names], axis=-1)
+    formats = formats or {}
+    attrs = [(k, _attr_type(v), v) for k, v in (attributes or {}).items()]
+    part = ExrPart(None, pixels, names, tuple(formats.get(n, "float") for n in names),
+                   full_width=pixels.shape[1], full_height=pixels.shape[0], attributes=attrs)
+    write_exr(path, [part], overwrite=overwrite)
+
+
+def _attr_type(v) -> str:
+    if isinstance(v, bool) or isinstance(v, int):
+        return "int"
+    if isinstance(v, float):
+        return "float"
+    if isinstance(v, str):
+        return "string"
+    arr = np.asarray(v)
+    if arr.size == 16:
+        return "matrix"
+    if arr.size == 2 and arr.dtype.kind == "f":
+        return "float2"
+    raise TypeError(f"unsupported attribute value {v!r}")
+
+
+def write_png(path, rgb: np.ndarray, *, overwrite: bool = True) -> None:
+    """Write an 8-bit PNG from a float array in [0, 1] of shape (H, W, 3) (display-referred)."""
+    path = os.fspath(path)
+    data = np.clip(np.asarray(rgb, np.float32), 0.0, 1.0)
+    if data.ndim == 2:
+        data = data[:, :, None]
+    data = np.ascontiguousarray(np.round(data * 255.0).astype(np.uint8))
+    with atomic_path(path, overwrite=overwrite, suffix=".png") as tmp:
+        spec = oiio.ImageSpec(data.shape[1], data.shape[0], data.shape[2], "uint8")
+        out = oiio.ImageOutput.create(tmp)
+        if out is None or not out.open(tmp, spec) or not out.write_image(data) or not out.close():
+            raise OutputError(path, f"cannot write PNG: {_oiio_error(out)}")
+
+
+def linear_to_srgb(rgb: np.ndarray) -> np.ndarray:
+    """Scene-linear Rec.709 to sRGB-encoded display values via OpenImageIO's colour config."""
+    data = np.ascontiguousarray(np.clip(rgb, 0.0, 1.0), dtype=np.float32)
+    if data.ndim == 2:
+        data = data[:, :, None]
+    buf = oiio.ImageBuf(data)
+    nch = data.shape[2]
+    res = oiio.ImageBufAlgo.colorconvert(buf, "linear", "sRGB") if nch >= 3 else None
+    if res is None or res.has_error:
+        # single channel: apply the sRGB curve via a 3-channel copy
+        rgb3 = np.repeat(data[:, :, :1], 3, axis=2)
+        res = oiio.ImageBufAlgo.colorconvert(oiio.ImageBuf(rgb3), "linear", "sRGB")
+        return res.get_pixels(oiio.FLOAT)[:, :, 0]
+    return res.get_pixels(oiio.FLOAT)
+
+
+def replace_part(part: ExrPart, **changes) -> ExrPart:
+    return dataclasses.replace(part, **changes)

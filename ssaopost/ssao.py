@@ -1,0 +1,116 @@
+"""Ambient occlusion: public wrappers over the AO kernels, and the method dispatch.
+
+:func:`compute_ao` is the entry point. Methods: ``gtao`` (horizon based, converges to a
+ray-traced AO pass; :mod:`ssaopost.gtao`) and ``hemisphere`` (the paper's baseline, here).
+AO is the value before artistic shaping: 1 unoccluded, 0 fully occluded, 1 on sky.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._kernels.hemisphere import depth_aware_box_blur, hemisphere_ao
+from .camera import Camera
+from .settings import AOSettings
+
+#: learnopengl/the paper scale kernel points toward the centre: length lerp(0.1, 1, (i/N)^2).
+HEMISPHERE_MIN_SCALE = 0.1
+#: Depth bias against self-occlusion, as a fraction of the radius (learnopengl uses 0.025
+#: scene units for a radius of 0.5, i.e. 5 %).
+HEMISPHERE_BIAS_FRACTION = 0.05
+#: The paper's blur: a 4x4 box (half size 2).
+HEMISPHERE_BLUR_HALF = 2
+#: Blur neighbours count only within this relative depth difference (silhouette guard).
+BLUR_REL_DEPTH_TOLERANCE = 0.05
+#: Automatic radius: this fraction of the median geometry depth.
+AUTO_RADIUS_FRACTION = 0.1
+
+
+@dataclass
+class AOResult:
+    ao: np.ndarray                       # (H, W) float32, 1 = unoccluded
+    radius_world: float
+    bent_normals: np.ndarray | None = None
+
+
+def auto_radius(depth_view: np.ndarray) -> float:
+    """Default AO distance: 10 % of the median depth of the geometry pixels (1.0 if none)."""
+    finite = depth_view[np.isfinite(depth_view)]
+    if finite.size == 0:
+        return 1.0
+    return float(AUTO_RADIUS_FRACTION * np.median(finite))
+
+
+def hemisphere_kernel(n_samples: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """The paper's sample kernel (N, 3) and 4x4 rotation noise (16, 3), tangent space."""
+    rng = np.random.default_rng(seed)
+    pts = rng.uniform(-1.0, 1.0, (n_samples, 3))
+    pts[:, 2] = rng.uniform(0.0, 1.0, n_samples)
+    pts /= np.maximum(np.linalg.norm(pts, axis=1, keepdims=True), 1e-9)
+    pts *= rng.uniform(0.0, 1.0, (n_samples, 1))
+    t = (np.arange(n_samples) / n_samples) ** 2
+    pts *= (HEMISPHERE_MIN_SCALE + t * (1.0 - HEMISPHERE_MIN_SCALE))[:, None]
+    noise = np.zeros((16, 3))
+    noise[:, :2] = rng.uniform(-1.0, 1.0, (16, 2))
+    return pts.astype(np.float64), noise.astype(np.float64)
+
+
+def compute_hemisphere_ao(depth_view: np.ndarray, normal_view: np.ndarray, camera: Camera,
+                          settings: AOSettings, radius_world: float) -> np.ndarray:
+    """The paper's hemisphere SSAO followed by its (silhouette-aware) 4x4 blur."""
+    depth_view = np.ascontiguousarray(depth_view, dtype=np.float32)
+    normal_view = np.ascontiguousarray(normal_view, dtype=np.float32)
+    kernel_pts, noise = hemisphere_kernel(settings.samples, settings.seed)
+    raw = np.empty(depth_view.shape, np.float32)
+    hemisphere_ao(depth_view, normal_view, kernel_pts, noise, float(camera.f_px),
+                  float(camera.cx), float(camera.cy), float(radius_world),
+                  float(HEMISPHERE_BIAS_FRACTION * radius_world), raw)
+    if not settings.denoise:
+        return raw
+    out = np.empty_like(raw)
+    depth_aware_box_blur(raw, depth_view, HEMISPHERE_BLUR_HALF, BLUR_REL_DEPTH_TOLERANCE, out)
+    return out
+
+
+def compute_ao(depth_view: np.ndarray, normal_view: np.ndarray, camera: Camera,
+               settings: AOSettings, *, valid_rect=None, albedo=None) -> AOResult:
+    """Ambient occlusion of one frame.
+
+    Parameters
+    ----------
+    depth_view : (H, W) float32 planar depth, +inf for sky.
+    normal_view : (H, W, 3) float32 camera-space unit normals (see :mod:`ssaopost.normals`).
+    camera : the resolved camera.
+    settings : AO settings; ``settings.radius`` None picks :func:`auto_radius`.
+    valid_rect : (x0, y0, x1, y1) of the display window inside the array (overscan outside).
+
+    Returns
+    -------
+    AOResult with ``ao`` in [0, 1], finite, 1 on sky.
+    """
+    radius = settings.radius if settings.radius is not None else auto_radius(depth_view)
+    h, w = depth_view.shape
+    # A radius under one pixel at every geometry depth cannot occlude anything we can resolve.
+    finite = depth_view[np.isfinite(depth_view)]
+    if finite.size == 0 or radius * camera.f_px / float(finite.min()) < 1.0:
+        return AOResult(np.ones((h, w), np.float32), radius)
+    if settings.method == "hemisphere":
+        ao = compute_hemisphere_ao(depth_view, normal_view, camera, settings, radius)
+        bent = None
+    else:
+        from .gtao import compute_gtao
+
+        res = compute_gtao(depth_view, normal_view, camera, settings, radius,
+                           valid_rect=valid_rect, albedo=albedo)
+        ao, bent = res.ao, res.bent_normals
+    ao = np.nan_to_num(np.clip(ao, 0.0, 1.0), nan=1.0).astype(np.float32, copy=False)
+    ao[~np.isfinite(depth_view)] = 1.0
+    return AOResult(ao, radius, bent)
+
+
+def shape_ao(ao: np.ndarray, strength: float, power: float) -> np.ndarray:
+    """What is composited: ``1 - strength * (1 - ao ** power)``."""
+    return (1.0 - strength * (1.0 - np.power(ao, power, dtype=np.float32))).astype(np.float32)

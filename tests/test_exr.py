@@ -1,0 +1,66 @@
+"""EXR I/O: round trips, per-channel types, parts, windows, atomic writes."""
+
+import os
+
+import numpy as np
+import pytest
+
+from ssaopost.errors import InputError, OutputExistsError
+from ssaopost.exr import ExrPart, read_exr, write_channels, write_exr
+
+
+def test_single_channel_round_trip_is_exact(tmp_path):
+    # OpenImageIO 3.2 writes garbage from 2-D buffers; write_channels always sends (H, W, C).
+    a = np.random.default_rng(0).uniform(-5, 5, (7, 11)).astype(np.float32)
+    write_channels(tmp_path / "y.exr", {"Y": a})
+    part = read_exr(tmp_path / "y.exr").parts[0]
+    assert part.channel_names == ("Y",)
+    np.testing.assert_array_equal(part.channel("Y"), a)
+
+
+def test_per_channel_formats_and_attributes_survive(tmp_path):
+    rng = np.random.default_rng(1)
+    ch = {"R": rng.random((4, 5)), "G": rng.random((4, 5)), "Z": rng.random((4, 5)) * 100}
+    write_channels(tmp_path / "a.exr", ch, formats={"R": "half", "G": "half"},
+                   attributes={"my:thing": "hello", "my:num": 2.5})
+    img = read_exr(tmp_path / "a.exr")
+    p = img.parts[0]
+    assert p.channel_formats == ("half", "half", "float")
+    assert p.attribute("my:thing") == "hello" and p.attribute("my:num") == 2.5
+    write_exr(tmp_path / "b.exr", img.parts)
+    q = read_exr(tmp_path / "b.exr").parts[0]
+    assert q.channel_formats == p.channel_formats
+    np.testing.assert_array_equal(q.pixels, p.pixels)
+
+
+def test_multipart_and_data_windows_round_trip(tmp_path):
+    a = ExrPart("beauty", np.ones((4, 6, 3), np.float32), ("R", "G", "B"), ("half",) * 3,
+                x=2, y=1, full_width=10, full_height=8)
+    b = ExrPart("depth", np.full((8, 10, 1), 3.0, np.float32), ("Z",), ("float",),
+                x=0, y=0, full_width=10, full_height=8)
+    write_exr(tmp_path / "m.exr", [a, b])
+    img = read_exr(tmp_path / "m.exr")
+    assert [p.name for p in img.parts] == ["beauty", "depth"]
+    assert (img.parts[0].x, img.parts[0].y, img.parts[0].width) == (2, 1, 6)
+    assert img.parts[1].channel_formats == ("float",)
+
+
+def test_refuses_existing_and_leaves_no_temporary(tmp_path):
+    write_channels(tmp_path / "y.exr", {"Y": np.zeros((2, 2))})
+    with pytest.raises(OutputExistsError):
+        write_channels(tmp_path / "y.exr", {"Y": np.zeros((2, 2))}, overwrite=False)
+    assert sorted(os.listdir(tmp_path)) == ["y.exr"]
+
+
+@pytest.mark.parametrize("content", [b"", b"hello world, not an exr", b"\x76\x2f\x31\x01garbage"])
+def test_bad_files_are_input_errors(tmp_path, content):
+    p = tmp_path / "bad.exr"
+    p.write_bytes(content)
+    with pytest.raises(InputError) as err:
+        read_exr(p)
+    assert str(p) in str(err.value) and "\n" not in str(err.value)
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(InputError, match="no such file"):
+        read_exr(tmp_path / "nope.exr")
