@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from .options import describe, pass_effect_options, settings_or_usage_error
+from .options import config_option, describe, pass_effect_options, settings_or_usage_error
 
 
 @click.command("apply")
@@ -12,6 +12,7 @@ from .options import describe, pass_effect_options, settings_or_usage_error
 @click.option("-o", "--output", "output_path", required=True, type=click.Path(dir_okay=False),
               metavar="OUT.exr", help="Output EXR (must differ from the input).")
 @pass_effect_options
+@config_option
 @click.pass_context
 def apply_cmd(ctx, input_path, output_path, effect_kw):
     """Add AO and DOF to IN.exr and write OUT.exr (plus debug images with --debug-dir)."""
@@ -21,6 +22,10 @@ def apply_cmd(ctx, input_path, output_path, effect_kw):
     from ssaopost.pipeline import process_file
 
     obj = ctx.find_root().obj or {}
+    from ssaopost._kernels import cache_is_warm
+
+    if not obj.get("quiet") and not cache_is_warm():
+        click.echo("compiling numba kernels (first run only; cached for later runs)...", err=True)
     try:
         with threads(obj.get("threads")):
             result = process_file(input_path, output_path, settings)

@@ -8,6 +8,7 @@ import sys
 import click
 
 from .apply import apply_cmd
+from .bench import bench_cmd
 
 VERSION = "0.1.0"
 
@@ -39,6 +40,7 @@ def cli(ctx, threads, verbose, quiet):
 
 
 cli.add_command(apply_cmd)
+cli.add_command(bench_cmd)
 
 
 def main():

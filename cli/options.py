@@ -74,7 +74,9 @@ def effect_options(fn):
         click.option("--fov", "fov_deg", type=float, metavar="DEG", help="Horizontal field of view in degrees (overrides focal length)."),
         click.option("--focal-length", "focal_length_mm", type=float, metavar="MM", help="Lens focal length in mm (default: header, else 50)."),
         click.option("--sensor-width", "sensor_width_mm", type=float, metavar="MM", help="Sensor width in mm (default: header, else 36)."),
-        click.option("--depth-kind", type=click.Choice(["planar", "radial", "ndc"]), help="What the depth channel holds (default planar)."),
+        click.option("--depth-kind", type=click.Choice(["planar", "radial", "ndc", "inverse"]), help="What the depth channel holds: planar, radial (distance to the camera), ndc, inverse (1/Z) (default: header, else detected)."),
+        click.option("--camera", "camera_file", type=click.Path(dir_okay=False), metavar="FILE.json", help="Camera sidecar (focal_length_mm, sensor_width_mm, fov_deg, fstop, focus_distance, depth_kind, world_to_camera, or header attribute names); overrides the header."),
+        click.option("--view", metavar="NAME", help="Multi-view files: the view to process (default: the file's default view)."),
         click.option("--near", type=float, metavar="UNITS", help="Near clip distance (for --depth-kind ndc)."),
         click.option("--far", type=float, metavar="UNITS", help="Far clip distance (for --depth-kind ndc)."),
         # AO
@@ -102,6 +104,7 @@ def effect_options(fn):
         click.option("--overwrite", is_flag=True, default=None, help="Replace existing outputs."),
         click.option("--debug-dir", type=click.Path(file_okay=False), help="Write <stem>.ao.exr/.coc.exr (channel Y) and PNG previews here."),
         click.option("--debug-channels", is_flag=True, default=None, help="Add AO.Y and CoC.Y channels to the output EXR."),
+        click.option("--flatten", is_flag=True, default=None, help="Write one flat part (composite R,G,B[,A], Z, camera-space N.X/Y/Z) instead of keeping the input's parts."),
     ]
     for opt in reversed(opts):
         fn = opt(fn)
@@ -109,13 +112,14 @@ def effect_options(fn):
 
 
 _GROUPS = {
-    "camera": ("fov_deg", "focal_length_mm", "sensor_width_mm", "depth_kind", "near", "far"),
+    "camera": ("fov_deg", "focal_length_mm", "sensor_width_mm", "depth_kind", "near", "far",
+               "camera_file"),
     "ao": ("ao_method", "ao_radius", "ao_strength", "ao_power", "ao_samples", "ao_quality",
            "ao_thickness", "ao_denoise", "ao_seed"),
     "dof": ("dof_method", "fstop", "focus_distance", "focus_pixel", "max_coc_px", "blades",
             "blade_rotation_deg", "units_per_metre"),
-    "channels": ("color_channels", "depth_channel", "normal_channels", "ao_layer"),
-    "output": ("overwrite", "debug_dir", "debug_channels"),
+    "channels": ("color_channels", "depth_channel", "normal_channels", "ao_layer", "view"),
+    "output": ("overwrite", "debug_dir", "debug_channels", "flatten"),
 }
 EFFECT_OPTION_NAMES = tuple(n for g in _GROUPS.values() for n in g) + ("no_ao", "no_dof")
 
@@ -138,7 +142,8 @@ def build_settings(kw: dict):
     dof_kw = given(_GROUPS["dof"], "dof_")
     ch = given(_GROUPS["channels"])
     channels = ChannelMap(color=ch.get("color_channels"), depth=ch.get("depth_channel"),
-                          normals=ch.get("normal_channels"), ao_layer=ch.get("ao_layer"))
+                          normals=ch.get("normal_channels"), ao_layer=ch.get("ao_layer"),
+                          view=ch.get("view"))
     output = OutputSettings(**{k: bool(v) if k != "debug_dir" else v
                                for k, v in given(_GROUPS["output"]).items()})
     ao = None if kw.get("no_ao") else AOSettings(**ao_kw)
@@ -179,3 +184,57 @@ def describe(result) -> str:
 
 __all__ = ["effect_options", "pass_effect_options", "build_settings", "settings_or_usage_error",
            "describe", "dataclasses"]
+
+
+# --------------------------------------------------------------------------- --config presets
+
+def _config_keys(command: click.Command, skip) -> dict:
+    """Preset key (an option's long name, dashes or underscores) -> parameter name."""
+    keys = {}
+    for p in command.params:
+        if not isinstance(p, click.Option) or p is skip or p.name in (None, "help"):
+            continue
+        for name in [p.name] + [o[2:] for o in p.opts if o.startswith("--")]:
+            keys[name.replace("_", "-")] = p.name
+    return keys
+
+
+def _load_config(ctx, param, value):
+    """Eager: read the TOML preset into ``ctx.default_map`` before the other options parse."""
+    if value is None or ctx.resilient_parsing:
+        return
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python 3.10
+        import tomli as tomllib
+
+    try:
+        with open(value, "rb") as fh:
+            data = tomllib.load(fh)
+    except OSError as exc:
+        raise click.BadParameter(f"{value}: cannot read: {exc.strerror}", ctx=ctx, param=param) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise click.BadParameter(f"{value}: not valid TOML: {exc}", ctx=ctx, param=param) from None
+    keys = _config_keys(ctx.command, param)
+    defaults = {}
+    for key, v in data.items():
+        name = keys.get(key.replace("_", "-"))
+        if name is None:
+            import difflib
+
+            close = difflib.get_close_matches(key.replace("_", "-"), sorted(keys), n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else \
+                f" (the preset is flat: one key per option of `{ctx.info_name}`, e.g. ao-radius = 0.3)"
+            raise click.BadParameter(f"{value}: unknown key {key!r}{hint}", ctx=ctx, param=param)
+        defaults[name] = v
+    ctx.default_map = {**(ctx.default_map or {}), **defaults}
+
+
+def config_option(fn):
+    """``--config PRESET.toml``: defaults for any of the command's options; flags override."""
+    return click.option(
+        "--config", type=click.Path(exists=True, dir_okay=False), metavar="PRESET.toml",
+        is_eager=True, expose_value=False, callback=_load_config,
+        help="TOML preset of option defaults, one flat key per option (ao-radius = 0.3, "
+             "dof-method = \"lens\", no-ao = true); command-line flags override it; an unknown "
+             "key is an error.")(fn)

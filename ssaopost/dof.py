@@ -47,12 +47,16 @@ def compute_coc(depth_view: np.ndarray, camera: Camera, settings: DOFSettings,
     return coc_px(depth_view, lens), lens
 
 
-def apply_gather_dof(color: np.ndarray, depth_view: np.ndarray, coc: np.ndarray) -> np.ndarray:
-    """The paper's gather DOF (see :mod:`ssaopost._kernels.gather`)."""
+def apply_gather_dof(color: np.ndarray, depth_view: np.ndarray, coc: np.ndarray, *,
+                     stride: int = 1) -> np.ndarray:
+    """The paper's gather DOF (see :mod:`ssaopost._kernels.gather`). ``stride`` > 1 samples
+    every stride-th offset of the square window (a cheaper, noisier quality level)."""
+    if not (isinstance(stride, int) and stride >= 1):
+        raise ValueError(f"bug: stride must be a positive integer, got {stride!r}")
     color = np.ascontiguousarray(color, dtype=np.float32)
     out = np.empty_like(color)
     gather_dof(color, np.ascontiguousarray(depth_view, np.float32),
-               np.ascontiguousarray(coc, np.float32), out)
+               np.ascontiguousarray(coc, np.float32), int(stride), out)
     return out
 
 

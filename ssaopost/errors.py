@@ -22,6 +22,9 @@ class InputError(SsaoPostError, OSError):
     def __str__(self) -> str:  # OSError's str() would print errno tuples
         return f"{self.path}: {self.message}"
 
+    def __reduce__(self):  # picklable, so batch worker processes can return it
+        return (type(self), (self.path, self.message))
+
 
 class ChannelNotFoundError(InputError):
     """A role (colour, depth, normals) has no channel in the file."""
@@ -38,6 +41,9 @@ class OutputError(SsaoPostError, OSError):
     def __str__(self) -> str:
         return f"{self.path}: {self.message}"
 
+    def __reduce__(self):
+        return (type(self), (self.path, self.message))
+
 
 class OutputExistsError(OutputError, FileExistsError):
     """The output exists and overwriting was not asked for."""
@@ -51,6 +57,21 @@ class SettingsError(SsaoPostError, ValueError):
         self.value = value
         self.allowed = allowed
         super().__init__(f"invalid {option}={value!r}: {allowed}")
+
+    def __reduce__(self):
+        return (type(self), (self.option, self.value, self.allowed))
+
+
+class WorkerCrashError(SsaoPostError):
+    """A batch worker process died (killed, out of memory, native crash) on this frame."""
+
+    def __init__(self, path, message: str):
+        self.path = str(path)
+        self.message = message
+        super().__init__(f"{self.path}: {message}")
+
+    def __reduce__(self):
+        return (type(self), (self.path, self.message))
 
 
 class SsaoPostWarning(UserWarning):

@@ -73,9 +73,23 @@ class ExrImage:
 
 
 def _oiio_error(obj=None) -> str:
-    msg = (obj.geterror() if obj is not None else "") or oiio.geterror()
+    """OpenImageIO's pending error text as one line (it can hold undecodable bytes)."""
+    msg = ""
+    for source in (obj, oiio):
+        if source is None or msg:
+            continue
+        try:
+            msg = source.geterror()
+        except (UnicodeDecodeError, RuntimeError, AttributeError):
+            msg = "the error text is not readable (corrupt header?)"
     msg = " ".join(str(msg).split())
+    if len(msg) > 300:
+        msg = msg[:300] + "..."
     return msg or "unknown OpenImageIO error"
+
+
+# What OpenImageIO's bindings raise on damaged data, instead of returning None.
+_OIIO_READ_ERRORS = (RuntimeError, ValueError, UnicodeDecodeError, OverflowError, TypeError)
 
 
 def _format_name(t) -> str:
@@ -96,7 +110,10 @@ def read_exr(path) -> ExrImage:
         magic = fh.read(4)
     if magic != b"\x76\x2f\x31\x01":
         raise InputError(path, "not an OpenEXR file (bad magic number)")
-    inp = oiio.ImageInput.open(path)
+    try:
+        inp = oiio.ImageInput.open(path)
+    except _OIIO_READ_ERRORS as exc:
+        raise InputError(path, f"cannot open EXR: {exc}") from None
     if inp is None:
         raise InputError(path, f"cannot open EXR: {_oiio_error()}")
     try:
@@ -105,6 +122,8 @@ def read_exr(path) -> ExrImage:
         while inp.seek_subimage(sub, 0):
             parts.append(_read_part(inp, path, sub))
             sub += 1
+    except _OIIO_READ_ERRORS as exc:
+        raise InputError(path, f"damaged EXR: {' '.join(str(exc).split())[:300]}") from None
     finally:
         inp.close()
     if not parts:

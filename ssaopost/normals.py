@@ -32,12 +32,15 @@ def prepare_normals(normal_view: np.ndarray | None, depth_view: np.ndarray,
         warnings.warn("no normal channels; reconstructing normals from depth",
                       SsaoPostWarning, stacklevel=2)
         return reconstruct_normals(depth_view, camera)
-    n = np.asarray(normal_view, dtype=np.float32)
+    n = np.array(normal_view, dtype=np.float32)  # a copy: the caller's array is not modified
     with np.errstate(invalid="ignore", over="ignore"):
-        length = np.sqrt(np.sum(n.astype(np.float64) ** 2, axis=-1))
+        # float32 is exact enough for a unit vector; huge components overflow to inf -> "bad"
+        length = np.sqrt(n[..., 0] * n[..., 0] + n[..., 1] * n[..., 1] + n[..., 2] * n[..., 2])
         bad = ~np.isfinite(length) | (length < 1e-6)
         geometry = np.isfinite(depth_view)
-        n = np.where(bad[..., None], 0.0, n / np.where(bad, 1.0, length)[..., None]).astype(np.float32)
+        length[bad] = 1.0
+        n /= length[..., None]
+        n[bad] = 0.0
     need = bad & geometry
     if need.any():
         rebuilt = reconstruct_normals(depth_view, camera)

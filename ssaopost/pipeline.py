@@ -112,6 +112,19 @@ def load_frame(image: ExrImage, roles: Roles, settings: Settings, camera_header:
     return Frame(color, depth_view, normals, ao_pass, (x0, y0, x1, y1)), camera
 
 
+def sanitize_color(frame: Frame) -> None:
+    """NaN/inf colour (a renderer's firefly or a damaged file) would spread through the blur:
+    such values are set to 0 with a warning. Negative and HDR values are kept as they are."""
+    for arr, what in ((frame.color, "colour"), (frame.ao_pass, "AO layer")):
+        if arr is None:
+            continue
+        bad = ~np.isfinite(arr)
+        if bad.any():
+            arr[bad] = 0.0
+            warnings.warn(f"{int(bad.any(axis=-1).sum())} pixels had NaN or infinite {what} "
+                          "values; set to 0", SsaoPostWarning, stacklevel=2)
+
+
 def _camera_header(image: ExrImage) -> dict:
     from .metadata import camera_from_header
 
@@ -140,7 +153,8 @@ def process_file(input_path, output_path, settings: Settings) -> FrameResult:
         result.info["camera"] = {"f_px": camera.f_px, "focal_length_mm": camera.focal_length_mm,
                                  "sensor_width_mm": camera.sensor_width_mm,
                                  "fov_deg": camera.fov_deg, "sources": camera.sources}
-        composite = frame.color.copy()
+        sanitize_color(frame)
+        composite = frame.color  # a fresh array (stacked from the parts): modified in place
         ao = coc = None
         max_coc = settings.dof.max_coc_px if settings.dof else 1.0
         if settings.ao is not None:

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 from .errors import SettingsError
 
-DEPTH_KINDS = ("planar", "radial", "ndc")
+DEPTH_KINDS = ("planar", "radial", "ndc", "inverse")
 AO_METHODS = ("gtao", "hemisphere")
 AO_QUALITIES = ("low", "medium", "high", "ultra")
 DOF_METHODS = ("lens", "gather")
@@ -68,8 +68,11 @@ class CameraSettings(_FromMapping):
     focal_length_mm : lens focal length in mm (default 50 when neither flag nor header gives it).
     sensor_width_mm : sensor (film back) width in mm (default 36).
     depth_kind : 'planar' (distance along the optical axis), 'radial' (distance to the camera
-        centre) or 'ndc' (OpenGL depth buffer in [0, 1], needs near and far).
+        centre), 'ndc' (OpenGL depth buffer in [0, 1], needs near and far) or 'inverse'
+        (1/Z, 0 for sky). None: from the header/sidecar, else detected from the frame.
     near, far : clip distances in scene units, for ``depth_kind='ndc'``.
+    camera_file : a JSON sidecar with camera values (see :func:`ssaopost.metadata.camera_from_sidecar`);
+        it overrides the header, flags override it.
     """
 
     fov_deg: float | None = None
@@ -78,6 +81,7 @@ class CameraSettings(_FromMapping):
     depth_kind: str | None = None
     near: float | None = None
     far: float | None = None
+    camera_file: str | None = None
 
     def __post_init__(self):
         if self.fov_deg is not None:
@@ -202,6 +206,7 @@ class ChannelMap(_FromMapping):
     depth: str | None = None
     normals: tuple[str, str, str] | None = None
     ao_layer: str | None = None
+    view: str | None = None          # multi-view files: the view to process (None: default view)
 
     def __post_init__(self):
         if self.color is not None and len(self.color) not in (3, 4):
@@ -217,6 +222,7 @@ class OutputSettings(_FromMapping):
     overwrite: bool = False
     debug_dir: str | None = None
     debug_channels: bool = False
+    flatten: bool = False            # one flat part (composite, Z, camera-space N) instead of the input's parts
 
 
 @dataclass(frozen=True, kw_only=True)

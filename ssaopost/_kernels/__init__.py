@@ -4,3 +4,22 @@ Every kernel is called from a public wrapper in :mod:`ssaopost` that validates i
 dtype policy (float32 images, float64 accumulators) and preallocates outputs. Kernels receive
 plain arrays and scalars only, never settings objects.
 """
+
+import os as _os
+
+
+def cache_is_warm() -> bool:
+    """Whether numba's on-disk cache already holds compiled kernels (cheap: no numba import).
+
+    Looks in ``NUMBA_CACHE_DIR`` when set, else in this package's ``__pycache__`` (numba's
+    default cache location for ``cache=True`` functions).
+    """
+    root = _os.environ.get("NUMBA_CACHE_DIR")
+    folder = root if root else _os.path.join(_os.path.dirname(__file__), "__pycache__")
+    try:
+        for _dirpath, _dirs, files in _os.walk(folder):
+            if any(f.endswith(".nbi") for f in files):
+                return True
+    except OSError:
+        return False
+    return False

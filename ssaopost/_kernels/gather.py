@@ -19,12 +19,14 @@ from ._jit import parallel_kernel, prange
 
 
 @parallel_kernel
-def gather_dof(color, depth_view, coc_px, out):
+def gather_dof(color, depth_view, coc_px, stride, out):
     """color (H, W, C) float32; depth_view (H, W) float32 (+inf sky); coc_px (H, W) float32
-    signed diameter in pixels; out (H, W, C) float32."""
+    signed diameter in pixels; stride: take every stride-th offset of the square (1 = all, the
+    paper; larger is the cheaper quality level used by the benchmark); out (H, W, C) float32."""
     h, w, nc = color.shape
     for yp in prange(h):
         y = np.int64(yp)  # prange indices can be unsigned; keep signed arithmetic
+        acc = np.empty(nc, np.float64)  # float64 sums, one buffer per row
         for x in range(w):
             c0 = abs(coc_px[y, x])
             half = int(math.floor(c0 * 0.5 + 0.5))
@@ -34,10 +36,13 @@ def gather_dof(color, depth_view, coc_px, out):
                 continue
             z0 = depth_view[y, x]
             for c in range(nc):
-                out[y, x, c] = 0.0
+                acc[c] = 0.0
             count = 0.0
-            for dy in range(-half, half + 1):
-                for dx in range(-half, half + 1):
+            k = half // stride
+            for ky in range(-k, k + 1):
+                dy = ky * stride
+                for kx in range(-k, k + 1):
+                    dx = kx * stride
                     dist = math.sqrt(dx * dx + dy * dy)
                     ox = dx
                     oy = dy
@@ -53,8 +58,8 @@ def gather_dof(color, depth_view, coc_px, out):
                             sx = min(max(x, 0), w - 1)
                             sy = min(max(y, 0), h - 1)
                     for c in range(nc):
-                        out[y, x, c] += color[sy, sx, c]
+                        acc[c] += color[sy, sx, c]
                     count += 1.0
             inv = 1.0 / count
             for c in range(nc):
-                out[y, x, c] *= inv
+                out[y, x, c] = acc[c] * inv

@@ -1,0 +1,566 @@
+"""Kernels of the layered thin-lens depth of field (``ssaopost.dof_lens``).
+
+The estimator (see the wrapper's docstring for the model):
+
+* every defocused pixel *scatters* its premultiplied colour over its own blur disc (or aperture
+  polygon), normalised to unit mass, into the depth layer its signed CoC belongs to. The scatter
+  is written as a gather over rows (each output row visits the source rows its sources reach),
+  so rows are independent and the ``prange`` loop writes only its own row;
+* one source row contributes to an output row with one horizontal *span* whose length is the
+  exact area of the shape inside that one-pixel band (from tables of the integrated left and
+  right edge of the unit shape); spans are added to a per-row difference buffer (fractional,
+  anti-aliased ends) and a float64 prefix sum turns them into pixel coverage. A span costs the
+  same whatever its length, so a source of diameter d costs d + 1 span adds;
+* big discs are scattered on a coarser level of a pyramid (the source averaged over 2^L x 2^L
+  blocks, diameter in level pixels kept between base/2 and 2 base), then upsampled bilinearly,
+  so the cost per frame stays nearly flat as the blur grows;
+* the layers are composited front to back (near field additive, background layers with the
+  over operator, each layer's coverage capped at 1), the background is normalised by its
+  coverage and its holes (hidden behind the near field) are filled by push-pull.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._jit import kernel, parallel_kernel, prange
+
+#: Layer index of the near field (signed CoC <= -0.5 px) and of the in-focus pixels.
+NEAR_LAYER = 0
+FOCUS_LAYER = 1
+
+
+@kernel
+def layer_of(c, far_edges):
+    """Depth layer of a signed CoC: 0 near (c <= -0.5), 1 in focus, 2.. far by ``far_edges``."""
+    if c <= -0.5:
+        return NEAR_LAYER
+    if c < 0.5:
+        return FOCUS_LAYER
+    k = 2
+    for j in range(far_edges.shape[0]):
+        if c >= far_edges[j]:
+            k += 1
+    return k
+
+
+@kernel
+def level_split(abs_coc, base, nlev):
+    """Pyramid level L0 and the weight that goes one level down (to L0 + 1).
+
+    Level L carries diameters base * 2^(L-1) .. base * 2^(L+1) with a weight linear in
+    log2(diameter), so neighbouring CoCs never jump between levels.
+    """
+    if abs_coc <= base:
+        return 0, 0.0
+    u = math.log2(abs_coc / base)
+    l0 = int(u)
+    f = u - l0
+    if l0 >= nlev - 1:
+        return nlev - 1, 0.0
+    return l0, f
+
+
+@kernel
+def level_weight(abs_coc, base, nlev, level):
+    l0, f = level_split(abs_coc, base, nlev)
+    if l0 == level:
+        return 1.0 - f
+    if l0 + 1 == level:
+        return f
+    return 0.0
+
+
+@kernel
+def quantise_radius(r, rq_per_px, nq):
+    q = int(r * rq_per_px + 0.5)
+    if q < 1:
+        q = 1
+    if q > nq - 1:
+        q = nq - 1
+    return q
+
+
+# --------------------------------------------------------------------------------------------
+# Source lists (CSR per row, sorted by reach, largest first)
+# --------------------------------------------------------------------------------------------
+
+@parallel_kernel
+def count_sources_full(coc, base, nlev, rq_per_px, lut_reach, cnt):
+    """Level-0 sources per row and reach: defocused pixels (|c| >= 0.5) with level-0 weight."""
+    h, w = coc.shape
+    for y in prange(h):
+        for x in range(w):
+            c = coc[y, x]
+            a = abs(c)
+            if a < 0.5:
+                continue
+            if level_weight(a, base, nlev, 0) <= 0.0:
+                continue
+            q = quantise_radius(0.5 * a, rq_per_px, lut_reach.shape[1])
+            cnt[y, lut_reach[1 if c <= -0.5 else 0, q]] += 1
+
+
+@parallel_kernel
+def fill_sources_full(color, coc, far_edges, base, nlev, rmax, rq_per_px, lut_reach, lut_area,
+                      row_start, reach_ge, src_x, src_k, src_q, src_v):
+    """Write the level-0 sources: position, layer, radius and colour/area (last channel: 1/area)."""
+    h, w = coc.shape
+    nchan = src_v.shape[1] - 1            # colour channels used (an alpha may be left out)
+    for y in prange(h):
+        pos = np.empty(rmax + 1, dtype=np.int64)
+        for j in range(rmax + 1):
+            pos[j] = row_start[y] + (reach_ge[y, j + 1] if j + 1 <= rmax else 0)
+        for x in range(w):
+            c = coc[y, x]
+            a = abs(c)
+            if a < 0.5:
+                continue
+            wt = level_weight(a, base, nlev, 0)
+            if wt <= 0.0:
+                continue
+            k = layer_of(c, far_edges)
+            shape = 1 if k == NEAR_LAYER else 0
+            q = quantise_radius(0.5 * a, rq_per_px, lut_reach.shape[1])
+            j = lut_reach[shape, q]
+            i = pos[j]
+            pos[j] += 1
+            src_x[i] = x
+            src_k[i] = k
+            src_q[i] = q
+            s = wt / lut_area[shape, q]
+            for ch in range(nchan):
+                src_v[i, ch] = color[y, x, ch] * s
+            src_v[i, nchan] = s
+
+
+@parallel_kernel
+def downsample_level(color, coc, far_edges, base, nlev, level, acc, coc_acc):
+    """Block sums (scaled by 1/4^L) of the level's share of every pixel, per layer.
+
+    acc (K, h, w, C + 1): premultiplied colour and coverage; coc_acc (K, h, w): weight * |c|.
+    """
+    hh, ww = coc.shape
+    nchan = acc.shape[3] - 1
+    s = 1 << level
+    inv = 1.0 / (s * s)
+    h = acc.shape[1]
+    for yl in prange(h):
+        y_end = min(hh, (yl + 1) * s)
+        for y in range(yl * s, y_end):
+            for x in range(ww):
+                c = coc[y, x]
+                a = abs(c)
+                if a <= base:
+                    continue
+                wt = level_weight(a, base, nlev, level)
+                if wt <= 0.0:
+                    continue
+                k = layer_of(c, far_edges)
+                xl = x >> level
+                wi = wt * inv
+                for ch in range(nchan):
+                    acc[k, yl, xl, ch] += color[y, x, ch] * wi
+                acc[k, yl, xl, nchan] += wi
+                coc_acc[k, yl, xl] += a * wi
+
+
+@parallel_kernel
+def count_sources_level(acc, coc_acc, scale, rq_per_px, lut_reach, cnt):
+    nk, h, w, nc = acc.shape
+    for y in prange(h):
+        for k in range(nk):
+            for x in range(w):
+                wt = acc[k, y, x, nc - 1]
+                if wt <= 0.0:
+                    continue
+                r = 0.5 * coc_acc[k, y, x] / wt / scale
+                q = quantise_radius(r, rq_per_px, lut_reach.shape[1])
+                cnt[y, lut_reach[1 if k == NEAR_LAYER else 0, q]] += 1
+
+
+@parallel_kernel
+def fill_sources_level(acc, coc_acc, scale, rmax, rq_per_px, lut_reach, lut_area, row_start,
+                       reach_ge, src_x, src_k, src_q, src_v):
+    nk, h, w, nc = acc.shape
+    for y in prange(h):
+        pos = np.empty(rmax + 1, dtype=np.int64)
+        for j in range(rmax + 1):
+            pos[j] = row_start[y] + (reach_ge[y, j + 1] if j + 1 <= rmax else 0)
+        for k in range(nk):
+            for x in range(w):
+                wt = acc[k, y, x, nc - 1]
+                if wt <= 0.0:
+                    continue
+                r = 0.5 * coc_acc[k, y, x] / wt / scale
+                shape = 1 if k == NEAR_LAYER else 0
+                q = quantise_radius(r, rq_per_px, lut_reach.shape[1])
+                j = lut_reach[shape, q]
+                i = pos[j]
+                pos[j] += 1
+                src_x[i] = x
+                src_k[i] = k
+                src_q[i] = q
+                s = 1.0 / lut_area[shape, q]
+                for ch in range(nc):
+                    src_v[i, ch] = acc[k, y, x, ch] * s
+
+
+# --------------------------------------------------------------------------------------------
+# Scatter-as-gather of one output row
+# --------------------------------------------------------------------------------------------
+
+@kernel
+def spread_row(y, nrows, row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, lut_off,
+               lut_len, diff, used):
+    """Add every source's span on output row ``y`` to ``diff`` (K, W + 2, C + 1) differences.
+
+    A source of quantised radius q covers, on the row dy below it, the pixel interval
+    [x + lut_off, x + lut_off + lut_len] (in coordinates where pixel i spans [i, i + 1]);
+    its value per unit length is src_v. ``used[k]`` is set for every layer that got a span.
+    """
+    width2 = diff.shape[1]
+    nc = diff.shape[2]
+    y_lo = max(0, y - rmax)
+    y_hi = min(nrows, y + rmax + 1)
+    for yq in range(y_lo, y_hi):
+        dy = y - yq
+        n = reach_ge[yq, abs(dy)]
+        s0 = row_start[yq]
+        col = dy + rmax
+        for i in range(s0, s0 + n):
+            k = src_k[i]
+            shape = 1 if k == NEAR_LAYER else 0
+            q = src_q[i]
+            length = lut_len[shape, q, col]
+            if length <= 0.0:
+                continue
+            a = src_x[i] + lut_off[shape, q, col]
+            b = a + length
+            fa_floor = math.floor(a)
+            fb_floor = math.floor(b)
+            fa = a - fa_floor
+            fb = b - fb_floor
+            ia = int(fa_floor)
+            ib = int(fb_floor)
+            ia0 = min(max(ia, 0), width2 - 1)
+            ia1 = min(max(ia + 1, 0), width2 - 1)
+            ib0 = min(max(ib, 0), width2 - 1)
+            ib1 = min(max(ib + 1, 0), width2 - 1)
+            wa0 = 1.0 - fa
+            wb0 = fb - 1.0
+            used[k] = 1
+            if nc == 4:
+                # unrolled: RGB + coverage, the common case
+                v0 = src_v[i, 0]
+                v1 = src_v[i, 1]
+                v2 = src_v[i, 2]
+                v3 = src_v[i, 3]
+                diff[k, ia0, 0] += v0 * wa0
+                diff[k, ia0, 1] += v1 * wa0
+                diff[k, ia0, 2] += v2 * wa0
+                diff[k, ia0, 3] += v3 * wa0
+                diff[k, ia1, 0] += v0 * fa
+                diff[k, ia1, 1] += v1 * fa
+                diff[k, ia1, 2] += v2 * fa
+                diff[k, ia1, 3] += v3 * fa
+                diff[k, ib0, 0] += v0 * wb0
+                diff[k, ib0, 1] += v1 * wb0
+                diff[k, ib0, 2] += v2 * wb0
+                diff[k, ib0, 3] += v3 * wb0
+                diff[k, ib1, 0] -= v0 * fb
+                diff[k, ib1, 1] -= v1 * fb
+                diff[k, ib1, 2] -= v2 * fb
+                diff[k, ib1, 3] -= v3 * fb
+            else:
+                for ch in range(nc):
+                    v = src_v[i, ch]
+                    diff[k, ia0, ch] += v * wa0
+                    diff[k, ia1, ch] += v * fa
+                    diff[k, ib0, ch] += v * wb0
+                    diff[k, ib1, ch] -= v * fb
+
+
+@kernel
+def prefix_row(diff, used, width):
+    """In-place running sums along x of every used layer (differences -> coverage)."""
+    nk = diff.shape[0]
+    nc = diff.shape[2]
+    for k in range(nk):
+        if used[k] == 0:
+            continue
+        for x in range(1, width):
+            for ch in range(nc):
+                diff[k, x, ch] += diff[k, x - 1, ch]
+
+
+@parallel_kernel
+def spread_level(row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, lut_off, lut_len,
+                 out, row_flag):
+    """Scatter a coarse level: out (K, h, w, C + 1) float32, row_flag (K, h) 1 where non-zero."""
+    nk, h, w, nc = out.shape
+    for y in prange(h):
+        diff = np.zeros((nk, w + 2, nc))
+        used = np.zeros(nk, dtype=np.int8)
+        spread_row(y, h, row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, lut_off, lut_len,
+                   diff, used)
+        prefix_row(diff, used, w)
+        for k in range(nk):
+            row_flag[k, y] = used[k]
+            for x in range(w):
+                for ch in range(nc):
+                    out[k, y, x, ch] = diff[k, x, ch]
+
+
+# --------------------------------------------------------------------------------------------
+# Full-resolution pass: level-0 scatter, in-focus copy, coarse levels, layer composite
+# --------------------------------------------------------------------------------------------
+
+@parallel_kernel
+def composite_full(color, coc, row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, lut_off,
+                   lut_len, nlayers, up_data, up_off, up_h, up_w, up_flag, up_flag_off, nlev, fill_tau,
+                   out_near, out_tn, out_bgp, out_bgw):
+    """Per row: layers = level-0 spans + in-focus pixels + upsampled coarse levels; composite.
+
+    Writes the near field premultiplied (out_near) and its transmittance (out_tn), and the
+    background (in-focus and far layers, over operator) normalised by its coverage, times
+    its push-pull weight min(1, coverage / fill_tau) (out_bgp, out_bgw).
+    """
+    h, w = coc.shape
+    nchan = out_near.shape[2]
+    nc = nchan + 1
+    for y in prange(h):
+        acc = np.zeros((nlayers, w + 2, nc))
+        used = np.zeros(nlayers, dtype=np.int8)
+        tmp = np.empty((w // 2 + 2) * nc)
+        fxs = np.empty(w)
+        x0s = np.empty(w, dtype=np.int64)
+        x1s = np.empty(w, dtype=np.int64)
+        spread_row(y, h, row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, lut_off, lut_len,
+                   acc, used)
+        prefix_row(acc, used, w)
+        for x in range(w):
+            if abs(coc[y, x]) < 0.5:
+                for ch in range(nchan):
+                    acc[FOCUS_LAYER, x, ch] += color[y, x, ch]
+                acc[FOCUS_LAYER, x, nchan] += 1.0
+                used[FOCUS_LAYER] = 1
+        for lev in range(1, nlev):
+            s = 1 << lev
+            hl = up_h[lev]
+            wl = up_w[lev]
+            v = (y + 0.5) / s - 0.5
+            y0f = math.floor(v)
+            fy = v - y0f
+            y0 = min(max(int(y0f), 0), hl - 1)
+            y1 = min(max(int(y0f) + 1, 0), hl - 1)
+            for x in range(w):
+                u = (x + 0.5) / s - 0.5
+                x0f = math.floor(u)
+                fxs[x] = u - x0f
+                x0s[x] = min(max(int(x0f), 0), wl - 1)
+                x1s[x] = min(max(int(x0f) + 1, 0), wl - 1)
+            for k in range(nlayers):
+                fo = up_flag_off[lev] + k * hl
+                if up_flag[fo + y0] == 0 and up_flag[fo + y1] == 0:
+                    continue
+                used[k] = 1
+                base0 = up_off[lev] + (k * hl + y0) * wl * nc
+                base1 = up_off[lev] + (k * hl + y1) * wl * nc
+                for j in range(wl * nc):
+                    tmp[j] = (1.0 - fy) * up_data[base0 + j] + fy * up_data[base1 + j]
+                for x in range(w):
+                    fx = fxs[x]
+                    o0 = x0s[x] * nc
+                    o1 = x1s[x] * nc
+                    for ch in range(nc):
+                        acc[k, x, ch] += tmp[o0 + ch] + fx * (tmp[o1 + ch] - tmp[o0 + ch])
+        for x in range(w):
+            # near field: one additive layer, coverage capped at 1
+            a = acc[NEAR_LAYER, x, nchan] if used[NEAR_LAYER] else 0.0
+            if a > 1.0:
+                sc = 1.0 / a
+                a = 1.0
+            elif a > 0.0:
+                sc = 1.0
+            else:
+                sc = 0.0
+                a = 0.0
+            for ch in range(nchan):
+                out_near[y, x, ch] = acc[NEAR_LAYER, x, ch] * sc
+            out_tn[y, x] = 1.0 - a
+            # background: in-focus then far layers, front to back
+            trans = 1.0
+            for ch in range(nchan):
+                out_bgp[y, x, ch] = 0.0
+            for k in range(FOCUS_LAYER, nlayers):
+                if used[k] == 0:
+                    continue
+                ak = acc[k, x, nchan]
+                if ak <= 1e-12:
+                    continue
+                ac = ak if ak < 1.0 else 1.0
+                sk = trans * ac / ak
+                for ch in range(nchan):
+                    out_bgp[y, x, ch] += acc[k, x, ch] * sk
+                trans *= 1.0 - ac
+                if trans <= 0.0:
+                    break
+            cov = 1.0 - trans
+            if cov > 1e-9:
+                wgt = cov / fill_tau
+                if wgt > 1.0:
+                    wgt = 1.0
+                sc = wgt / cov
+                for ch in range(nchan):
+                    out_bgp[y, x, ch] *= sc
+                out_bgw[y, x] = wgt
+            else:
+                out_bgw[y, x] = 0.0
+
+
+# --------------------------------------------------------------------------------------------
+# Push-pull hole filling of the background and the final composite
+# --------------------------------------------------------------------------------------------
+
+@kernel
+def push_pull_coarse(p0, w0):
+    """Serial push-pull of a coverage-weighted image (p0 premultiplied, w0 <= 1).
+
+    Returns the filled half-resolution level (weight 1 everywhere) that the full-resolution
+    pass blends in where w0 < 1: level l+1 = 2x2 sums of level l, renormalised to weight <= 1;
+    filled_l = p_l + (1 - w_l) * bilinear(filled_{l+1}).
+    """
+    hf, wf, nchan = p0.shape
+    ps = [p0.astype(np.float64)]
+    ws = [w0.astype(np.float64)]
+    while ps[-1].shape[0] > 1 or ps[-1].shape[1] > 1:
+        pf = ps[-1]
+        wfa = ws[-1]
+        h1, w1 = wfa.shape
+        hc, wc = (h1 + 1) // 2, (w1 + 1) // 2
+        pc = np.zeros((hc, wc, nchan))
+        wcn = np.zeros((hc, wc))
+        for y in range(h1):
+            for x in range(w1):
+                wv = wfa[y, x]
+                if wv == 0.0:
+                    continue
+                wcn[y // 2, x // 2] += wv
+                for ch in range(nchan):
+                    pc[y // 2, x // 2, ch] += pf[y, x, ch]
+        for y in range(hc):
+            for x in range(wc):
+                if wcn[y, x] > 1.0:
+                    sc = 1.0 / wcn[y, x]
+                    wcn[y, x] = 1.0
+                    for ch in range(nchan):
+                        pc[y, x, ch] *= sc
+        ps.append(pc)
+        ws.append(wcn)
+    top = ps[-1].copy()
+    if ws[-1][0, 0] > 0.0:
+        for ch in range(nchan):
+            top[0, 0, ch] /= ws[-1][0, 0]
+    filled = top
+    for lev in range(len(ps) - 2, 0, -1):
+        filled = push_level(ps[lev], ws[lev], filled)
+    return filled
+
+
+@kernel
+def bilinear_half(img, y, x, ch):
+    """Bilinear lookup of a half-resolution image at full-resolution pixel (y, x)."""
+    hc, wc, _ = img.shape
+    v = (y + 0.5) * 0.5 - 0.5
+    y0f = math.floor(v)
+    fy = v - y0f
+    y0 = min(max(int(y0f), 0), hc - 1)
+    y1 = min(max(int(y0f) + 1, 0), hc - 1)
+    u = (x + 0.5) * 0.5 - 0.5
+    x0f = math.floor(u)
+    fx = u - x0f
+    x0 = min(max(int(x0f), 0), wc - 1)
+    x1 = min(max(int(x0f) + 1, 0), wc - 1)
+    return ((1.0 - fy) * ((1.0 - fx) * img[y0, x0, ch] + fx * img[y0, x1, ch])
+            + fy * ((1.0 - fx) * img[y1, x0, ch] + fx * img[y1, x1, ch]))
+
+
+@kernel
+def push_level(p, wt, filled_coarse):
+    h, w, nchan = p.shape
+    out = np.empty((h, w, nchan))
+    for y in range(h):
+        for x in range(w):
+            rest = 1.0 - wt[y, x]
+            for ch in range(nchan):
+                out[y, x, ch] = p[y, x, ch]
+            if rest > 0.0:
+                for ch in range(nchan):
+                    out[y, x, ch] += rest * bilinear_half(filled_coarse, y, x, ch)
+    return out
+
+
+@parallel_kernel
+def final_composite(near, tn, bgp, bgw, filled_half, has_background, const_alpha, out):
+    """out = near + T_near * background, the background push-pull filled where bgw < 1.
+
+    Without any background the near field is normalised by its coverage instead. Channels of
+    ``out`` beyond those of ``near`` (a constant alpha left out of the scatter) get const_alpha.
+    """
+    h, w, nchan = near.shape
+    nout = out.shape[2]
+    for y in prange(h):
+        for x in range(w):
+            t = tn[y, x]
+            if has_background:
+                rest = 1.0 - bgw[y, x]
+                for ch in range(nchan):
+                    bg = bgp[y, x, ch]
+                    if rest > 0.0:
+                        bg += rest * bilinear_half(filled_half, y, x, ch)
+                    out[y, x, ch] = near[y, x, ch] + t * bg
+            else:
+                cov = 1.0 - t
+                sc = 1.0 / cov if cov > 1e-9 else 0.0
+                for ch in range(nchan):
+                    out[y, x, ch] = near[y, x, ch] * sc
+            for ch in range(nchan, nout):
+                out[y, x, ch] = const_alpha
+
+
+@parallel_kernel
+def scan_inputs(color, coc, stats):
+    """Per row: max |c|, max c, alpha min, alpha max (last channel), non-finite colour count.
+
+    stats (H, 5) float64.
+    """
+    h, w, nchan = color.shape
+    for y in prange(h):
+        amax = 0.0
+        cmax = -np.inf
+        lo = np.inf
+        hi = -np.inf
+        bad = 0
+        for x in range(w):
+            c = coc[y, x]
+            if abs(c) > amax:
+                amax = abs(c)
+            if c > cmax:
+                cmax = c
+            a = color[y, x, nchan - 1]
+            if a < lo:
+                lo = a
+            if a > hi:
+                hi = a
+            for ch in range(nchan):
+                v = color[y, x, ch]
+                if not (v > -np.inf and v < np.inf):
+                    bad += 1
+        stats[y, 0] = amax
+        stats[y, 1] = cmax
+        stats[y, 2] = lo
+        stats[y, 3] = hi
+        stats[y, 4] = bad

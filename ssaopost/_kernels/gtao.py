@@ -1,0 +1,624 @@
+"""Horizon-based ambient occlusion (GTAO family) with a cosine-weighted visibility bitmask.
+
+References: Jimenez et al. 2016, "Practical Real-Time Strategies for Accurate Indirect
+Occlusion" (slices through the view vector, closed-form cosine-weighted visible arc weighted by
+the projected normal); Therrien et al. 2023, "Screen Space Indirect Lighting with Visibility
+Bitmask" (each depth sample is a slab of finite thickness; sectors of the slice are marked
+occluded in a bitmask instead of keeping one horizon per side). Intel's XeGTAO was read for
+ideas; this is our own formulation.
+
+Target quantity (the Cycles AO pass): ``AO(P) = 1/pi * integral over the normal hemisphere of
+V(w) (n . w) dw`` where V(w) = 1 when the ray from P along w hits nothing within the AO distance
+R (hard cut-off).
+
+Passes (each ``prange`` over rows, each iteration writes only its own row):
+
+1. :func:`prepare_normals` - (H, W, 3) camera-space unit normals: the given normal where it is a
+   finite non-zero vector, else one rebuilt from depth using, per axis, the neighbour with the
+   smaller depth difference (so silhouettes do not bend the normal).
+2. :func:`build_min_pyramid` - for levels 1..L, the flat index of the nearest-to-camera pixel
+   of each 2^l x 2^l block. Far samples read a level so sparse steps still see thin occluders;
+   because the level stores the *index* of a real pixel, the sample's position is exact (a
+   min-depth value put at the wrong pixel would lift planes into self-occlusion).
+3. :func:`gtao_main` - per pixel, ``slices`` slice directions (rotated by per-pixel noise), on
+   each side ``steps`` samples out to the screen-space search radius. Each sample is a slab
+   from its surface point back along its view ray by ``thickness_world``; the part of the slab
+   inside the sphere of radius R around P (exact hard cut-off) subtends an arc of the slice.
+   The arc is mapped through the slice's cosine-weighted CDF (closed form) to [0, 1] and marks
+   bits whose centres it covers, so every bit carries equal cosine-weighted measure and a
+   sliver at the horizon marks nothing (no acne). Slice visibility = 1 - popcount / NBITS,
+   weighted by the slice's measure |n_proj| (cos g + g sin g) in a ratio estimator (unoccluded
+   gives exactly 1). A side whose search left the array is unknown: its half of the slice is
+   dropped from numerator and denominator (no fade at the border).
+4. :func:`denoise` - edge-aware (plane-distance and normal) cross-bilateral blur.
+
+Inputs: planar depth (H, W) float32, +inf = sky; normals (H, W, 3) float32; plain scalars.
+Output: AO (H, W) float32 in [0, 1], sky = 1; optional bent normals (H, W, 3).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._jit import kernel, parallel_kernel, prange
+from .noise import interleaved_gradient, pixel_random
+
+#: Sectors per slice. 32 keeps the mask in one machine word with plain int64 arithmetic; the
+#: per-slice quantisation (1/32 of the slice measure, unbiased with the centre rule) is far
+#: below the slice-count noise and is averaged by the jitter and the denoiser.
+NBITS = 32
+
+#: A sample's arc must reach this far (radians) above the tangent plane before it counts.
+#: Guards against float32 / half-float depth noise on grazing planes; a bias of 1e-3 rad costs
+#: at most ~1e-6 of AO (cosine weight near the horizon is ~ angle).
+HORIZON_BIAS_RAD = 1.0e-3
+
+#: Search radius: an occluder within R of P can sit nearer the camera than P and then project
+#: further out than R f / Z. We search out to R f / (Z - R) but never assume Z - R below this
+#: fraction of Z (points that close to the camera are rare and the search would explode).
+NEAR_DEPTH_FRACTION = 0.4
+
+#: Two consecutive samples of a side count as one surface when the edge between them is within
+#: asin(0.5) = 30 degrees of both their tangent planes (a sphere sampled 60 degrees apart still
+#: connects; a foreground silhouette against a far background does not).
+EDGE_TANGENT_SIN = 0.5
+
+_HALF_PI = 0.5 * math.pi
+
+
+@kernel
+def _popcount32(v):
+    v = v - ((v >> 1) & 0x55555555)
+    v = (v & 0x33333333) + ((v >> 2) & 0x33333333)
+    v = (v + (v >> 4)) & 0x0F0F0F0F
+    return ((v * 0x01010101) & 0xFFFFFFFF) >> 24
+
+
+@parallel_kernel
+def prepare_normals(depth_view, normal_in, has_normals, f_px, cx, cy, out):
+    """Unit camera-space normals facing the camera; depth-derived where the input is unusable."""
+    h, w = depth_view.shape
+    for y in prange(h):
+        for x in range(w):
+            z = depth_view[y, x]
+            if not (z < np.inf):
+                out[y, x, 0] = 0.0
+                out[y, x, 1] = 0.0
+                out[y, x, 2] = 1.0
+                continue
+            px = (x + 0.5 - cx) / f_px * z
+            py = -(y + 0.5 - cy) / f_px * z
+            pz = -z
+            plen = math.sqrt(px * px + py * py + pz * pz)
+            vx = -px / plen
+            vy = -py / plen
+            vz = -pz / plen
+            if has_normals:
+                nx = float(normal_in[y, x, 0])
+                ny = float(normal_in[y, x, 1])
+                nz = float(normal_in[y, x, 2])
+                nl = nx * nx + ny * ny + nz * nz
+                if nl > 1e-12 and nl < 1e30:   # false for NaN and inf
+                    inv = 1.0 / math.sqrt(nl)
+                    out[y, x, 0] = nx * inv
+                    out[y, x, 1] = ny * inv
+                    out[y, x, 2] = nz * inv
+                    continue
+            # tangent along x: the neighbour with the smaller depth step
+            tx0 = 0.0
+            tx1 = 0.0
+            tx2 = 0.0
+            okx = False
+            best = np.inf
+            for dx in (-1, 1):
+                xn = x + dx
+                if 0 <= xn < w:
+                    zn = depth_view[y, xn]
+                    if zn < np.inf and abs(zn - z) < best:
+                        best = abs(zn - z)
+                        qx = (xn + 0.5 - cx) / f_px * zn
+                        qy = -(y + 0.5 - cy) / f_px * zn
+                        qz = -zn
+                        tx0 = (qx - px) * dx
+                        tx1 = (qy - py) * dx
+                        tx2 = (qz - pz) * dx
+                        okx = True
+            ty0 = 0.0
+            ty1 = 0.0
+            ty2 = 0.0
+            oky = False
+            best = np.inf
+            for dy in (-1, 1):
+                yn = y + dy
+                if 0 <= yn < h:
+                    zn = depth_view[yn, x]
+                    if zn < np.inf and abs(zn - z) < best:
+                        best = abs(zn - z)
+                        qx = (x + 0.5 - cx) / f_px * zn
+                        qy = -(yn + 0.5 - cy) / f_px * zn
+                        qz = -zn
+                        # image y grows downwards: flip so the tangent points up (+Y view)
+                        ty0 = -(qx - px) * dy
+                        ty1 = -(qy - py) * dy
+                        ty2 = -(qz - pz) * dy
+                        oky = True
+            nx = vx
+            ny = vy
+            nz = vz
+            if okx and oky:
+                cx_ = tx1 * ty2 - tx2 * ty1
+                cy_ = tx2 * ty0 - tx0 * ty2
+                cz_ = tx0 * ty1 - tx1 * ty0
+                cl = math.sqrt(cx_ * cx_ + cy_ * cy_ + cz_ * cz_)
+                if cl > 0.0 and cl < np.inf:
+                    nx = cx_ / cl
+                    ny = cy_ / cl
+                    nz = cz_ / cl
+                    if nx * vx + ny * vy + nz * vz < 0.0:
+                        nx = -nx
+                        ny = -ny
+                        nz = -nz
+            out[y, x, 0] = nx
+            out[y, x, 1] = ny
+            out[y, x, 2] = nz
+
+
+@parallel_kernel
+def _pyramid_level_from_depth(depth_view, out_index):
+    """Level 1: per 2x2 block, the flat index of the pixel nearest the camera (-1: all sky)."""
+    h, w = depth_view.shape
+    hl, wl = out_index.shape
+    for by in prange(hl):
+        for bx in range(wl):
+            best = np.inf
+            best_i = -1
+            for yy in range(2 * by, min(2 * by + 2, h)):
+                for xx in range(2 * bx, min(2 * bx + 2, w)):
+                    z = depth_view[yy, xx]
+                    if z < best:
+                        best = z
+                        best_i = yy * w + xx
+            out_index[by, bx] = best_i
+
+
+@parallel_kernel
+def _pyramid_level_from_level(depth_view, prev_index, out_index):
+    h, w = depth_view.shape
+    hp, wp = prev_index.shape
+    hl, wl = out_index.shape
+    for by in prange(hl):
+        for bx in range(wl):
+            best = np.inf
+            best_i = -1
+            for yy in range(2 * by, min(2 * by + 2, hp)):
+                for xx in range(2 * bx, min(2 * bx + 2, wp)):
+                    i = prev_index[yy, xx]
+                    if i >= 0:
+                        z = depth_view[i // w, i % w]
+                        if z < best:
+                            best = z
+                            best_i = i
+            out_index[by, bx] = best_i
+
+
+def build_min_pyramid(depth_view, n_levels):
+    """(L, ceil(H/2), ceil(W/2)) int32: level l+1's nearest-pixel index per block; -1 padding."""
+    h, w = depth_view.shape
+    hl = (h + 1) // 2
+    wl = (w + 1) // 2
+    pyr = np.full((max(n_levels, 1), hl, wl), -1, np.int32)
+    if n_levels <= 0:
+        return pyr
+    level = np.empty((hl, wl), np.int32)
+    _pyramid_level_from_depth(depth_view, level)
+    pyr[0, :hl, :wl] = level
+    for lv in range(1, n_levels):
+        hp, wp = level.shape
+        nxt = np.empty(((hp + 1) // 2, (wp + 1) // 2), np.int32)
+        _pyramid_level_from_level(depth_view, level, nxt)
+        pyr[lv, :nxt.shape[0], :nxt.shape[1]] = nxt
+        level = nxt
+    return pyr
+
+
+@kernel
+def _slice_cdf(theta, gamma, cg, sg, f_mid):
+    """Cosine-weighted measure of the slice from its lower limit (gamma - pi/2) up to angle theta.
+
+    theta and gamma are signed angles from the view vector in the slice plane; the density is
+    cos(theta - gamma) |sin theta| (the |sin| is the slice parametrisation's Jacobian). With
+    a = theta - gamma the antiderivative of cos(a) sin(a + gamma) is
+    G(a) = -cos(2a + gamma) / 4 + a sin(gamma) / 2; the sign of sin flips at theta = 0.
+    """
+    a = theta - gamma
+    if a <= -_HALF_PI:
+        return 0.0
+    if a > _HALF_PI:
+        a = _HALF_PI
+    g_a = -math.cos(2.0 * a + gamma) * 0.25 + 0.5 * a * sg
+    if theta < 0.0:
+        g_lo = 0.25 * cg - 0.25 * math.pi * sg          # G(-pi/2)
+        return g_lo - g_a
+    g_mid = -0.25 * cg - 0.5 * gamma * sg               # G(-gamma)
+    return f_mid + g_a - g_mid
+
+
+@kernel
+def _inverse_cdf(u_target, gamma, cg, sg, f_mid):
+    """theta with _slice_cdf(theta) = u_target (bisection; only for the bent-normal debug)."""
+    lo = gamma - _HALF_PI
+    hi = gamma + _HALF_PI
+    for _ in range(20):
+        mid = 0.5 * (lo + hi)
+        if _slice_cdf(mid, gamma, cg, sg, f_mid) < u_target:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+@kernel
+def _slice_angle(ex, ey, ez, nx, ny, nz, vx, vy, vz, ox, oy, oz, gamma, cg, sg, inv_pn):
+    """Angle in the slice (from V, towards O) assigned to the direction of offset e from P.
+
+    Samples sit at pixel centres, up to half a pixel (a pyramid block) off the slice plane, so
+    an orthogonal projection onto the slice would lift points of the tangent plane above the
+    slice's horizon (acne on grazing planes). Instead keep the direction's true elevation over
+    the 3D tangent plane: in the slice n . w = |n_proj| cos(theta - gamma), so
+    theta = gamma +- acos((n . e / |e|) / |n_proj|), on the side given by e . W with W the slice
+    direction at gamma + pi/2. Exact for points in the slice plane.
+    """
+    el = math.sqrt(ex * ex + ey * ey + ez * ez)
+    c = (ex * nx + ey * ny + ez * nz) / el * inv_pn
+    if c > 1.0:
+        c = 1.0
+    elif c < -1.0:
+        c = -1.0
+    d = math.acos(c)
+    side_w = -sg * (ex * vx + ey * vy + ez * vz) + cg * (ex * ox + ey * oy + ez * oz)
+    if side_w < 0.0:
+        d = -d
+    return gamma + d
+
+
+@kernel
+def _mark_arc(mask, lo_t, hi_t, gamma, cg, sg, f_mid, inv_total):
+    """Set the bits whose centres the arc [lo_t, hi_t] covers (in cosine-weighted measure)."""
+    # keep HORIZON_BIAS_RAD clear of the tangent plane on both sides
+    lo_t = max(lo_t, gamma - _HALF_PI + HORIZON_BIAS_RAD)
+    hi_t = min(hi_t, gamma + _HALF_PI - HORIZON_BIAS_RAD)
+    if hi_t <= lo_t:
+        return mask
+    u0 = _slice_cdf(lo_t, gamma, cg, sg, f_mid) * inv_total
+    u1 = _slice_cdf(hi_t, gamma, cg, sg, f_mid) * inv_total
+    k0 = int(math.ceil(u0 * NBITS - 0.5))
+    k1 = int(math.floor(u1 * NBITS - 0.5))
+    if k0 < 0:
+        k0 = 0
+    if k1 > NBITS - 1:
+        k1 = NBITS - 1
+    if k1 >= k0:
+        mask |= ((1 << (k1 + 1)) - 1) ^ ((1 << k0) - 1)
+    return mask
+
+
+@kernel
+def _mark_segment(mask, ax_, ay_, az_, bx_, by_, bz_, r2, nx, ny, nz, vx, vy, vz, ox, oy, oz,
+                  gamma, cg, sg, inv_pn, f_mid, inv_total):
+    """Mark the arc subtended from P by the part of segment A..B (offsets from P) within R."""
+    # both ends below (or within the bias of) the tangent plane: the segment cannot occlude
+    ha = ax_ * nx + ay_ * ny + az_ * nz
+    hb = bx_ * nx + by_ * ny + bz_ * nz
+    if (ha <= HORIZON_BIAS_RAD * math.sqrt(ax_ * ax_ + ay_ * ay_ + az_ * az_)
+            and hb <= HORIZON_BIAS_RAD * math.sqrt(bx_ * bx_ + by_ * by_ + bz_ * bz_)):
+        return mask
+    dx = bx_ - ax_
+    dy = by_ - ay_
+    dz = bz_ - az_
+    dd = dx * dx + dy * dy + dz * dz
+    if not (dd > 0.0):
+        return mask
+    # clip s in [0, 1] to |A + s D| <= R (hard cut-off)
+    b = (ax_ * dx + ay_ * dy + az_ * dz) / dd
+    c = (ax_ * ax_ + ay_ * ay_ + az_ * az_ - r2) / dd
+    disc = b * b - c
+    if disc <= 0.0:
+        return mask
+    sq = math.sqrt(disc)
+    s0 = max(-b - sq, 0.0)
+    s1 = min(-b + sq, 1.0)
+    if s1 <= s0:
+        return mask
+    th0 = _slice_angle(ax_ + s0 * dx, ay_ + s0 * dy, az_ + s0 * dz, nx, ny, nz, vx, vy, vz,
+                       ox, oy, oz, gamma, cg, sg, inv_pn)
+    th1 = _slice_angle(ax_ + s1 * dx, ay_ + s1 * dy, az_ + s1 * dz, nx, ny, nz, vx, vy, vz,
+                       ox, oy, oz, gamma, cg, sg, inv_pn)
+    lo_t = min(th0, th1)
+    hi_t = max(th0, th1)
+    if hi_t - lo_t > math.pi:
+        # the arc wraps through -V (behind P): two pieces
+        mask = _mark_arc(mask, hi_t, gamma + math.pi, gamma, cg, sg, f_mid, inv_total)
+        mask = _mark_arc(mask, gamma - math.pi, lo_t, gamma, cg, sg, f_mid, inv_total)
+    else:
+        mask = _mark_arc(mask, lo_t, hi_t, gamma, cg, sg, f_mid, inv_total)
+    return mask
+
+
+@parallel_kernel
+def gtao_main(depth_view, normals, pyramid, n_levels, f_px, cx, cy, radius_world,
+              thickness_world, slices, steps, step_power, max_search_px, min_known_fraction,
+              seed, want_bent, edge_mode, ao_out, bent_out):
+    """Raw (noisy) AO per pixel; see the module docstring, pass 3."""
+    h, w = depth_view.shape
+    seed_shift = pixel_random(0, 0, 7, seed)
+    r2 = radius_world * radius_world
+    for y in prange(h):
+        for x in range(w):
+            z = depth_view[y, x]
+            if want_bent:
+                bent_out[y, x, 0] = normals[y, x, 0]
+                bent_out[y, x, 1] = normals[y, x, 1]
+                bent_out[y, x, 2] = normals[y, x, 2]
+            if not (z < np.inf):
+                ao_out[y, x] = 1.0
+                continue
+            if radius_world * f_px < z:        # radius under one pixel here: nothing resolvable
+                ao_out[y, x] = 1.0
+                continue
+            search_px = radius_world * f_px / max(z - radius_world, NEAR_DEPTH_FRACTION * z)
+            search_px = min(search_px, max_search_px)
+            px = (x + 0.5 - cx) / f_px * z
+            py = -(y + 0.5 - cy) / f_px * z
+            pz = -z
+            plen = math.sqrt(px * px + py * py + pz * pz)
+            vx = -px / plen
+            vy = -py / plen
+            vz = -pz / plen
+            nx = float(normals[y, x, 0])
+            ny = float(normals[y, x, 1])
+            nz = float(normals[y, x, 2])
+            noise_slice = (interleaved_gradient(x, y) + seed_shift) % 1.0
+            noise_step = pixel_random(x, y, 1, seed)
+            num_known = 0.0
+            den_known = 0.0
+            num_all = 0.0
+            den_all = 0.0
+            bx = 0.0
+            by = 0.0
+            bz = 0.0
+            for s in range(slices):
+                phi = (s + noise_slice) * math.pi / slices
+                dsx = math.cos(phi)          # screen direction, +x right, +y down (pixels)
+                dsy = math.sin(phi)
+                # the same direction in view space (+y up); samples along it lie in the slice
+                # plane spanned by V and the component of (dsx, -dsy, 0) orthogonal to V
+                d0 = dsx
+                d1 = -dsy
+                dv = d0 * vx + d1 * vy
+                ox = d0 - dv * vx
+                oy = d1 - dv * vy
+                oz = -dv * vz
+                ol = math.sqrt(ox * ox + oy * oy + oz * oz)
+                ox /= ol
+                oy /= ol
+                oz /= ol
+                # projected normal: drop the component along the slice axis (O x V)
+                ax = oy * vz - oz * vy
+                ay = oz * vx - ox * vz
+                az = ox * vy - oy * vx
+                na = nx * ax + ny * ay + nz * az
+                pnx = nx - na * ax
+                pny = ny - na * ay
+                pnz = nz - na * az
+                pn_len = math.sqrt(pnx * pnx + pny * pny + pnz * pnz)
+                gamma = math.atan2(pnx * ox + pny * oy + pnz * oz, pnx * vx + pny * vy + pnz * vz)
+                gamma = min(max(gamma, -_HALF_PI), _HALF_PI)
+                cg = math.cos(gamma)
+                sg = math.sin(gamma)
+                f_total = cg + gamma * sg
+                f_mid = 0.5 * cg + (0.5 * gamma - 0.25 * math.pi) * sg
+                if not (f_total > 1e-9) or not (pn_len > 1e-6):
+                    continue
+                inv_pn = 1.0 / pn_len
+                inv_total = 1.0 / f_total
+                u_mid = f_mid * inv_total
+                mask = 0
+                known_lo = True
+                known_hi = True
+                step_jit = (noise_step + 0.6180339887498949 * s) % 1.0
+                for side in range(2):
+                    sgn = 1.0 if side == 0 else -1.0
+                    last_i = y * w + x
+                    have_prev = False
+                    pfx = 0.0
+                    pfy = 0.0
+                    pfz = 0.0
+                    pzs = 0.0
+                    pnx_ = 0.0
+                    pny_ = 0.0
+                    pnz_ = 0.0
+                    for k in range(steps):
+                        t = (k + step_jit) / steps
+                        off = t ** step_power * search_px
+                        if off < 1.0:
+                            off = 1.0
+                        sx = x + 0.5 + sgn * dsx * off
+                        sy = y + 0.5 + sgn * dsy * off
+                        if sx < 0.0 or sy < 0.0 or sx >= w or sy >= h:
+                            if side == 0:
+                                known_hi = False
+                            else:
+                                known_lo = False
+                            break
+                        ix = int(sx)
+                        iy = int(sy)
+                        # local spacing of the steps decides the pyramid level
+                        spacing = step_power * t ** (step_power - 1.0) * search_px / steps
+                        lvl = 0
+                        while lvl < n_levels and spacing >= 2.0 ** (lvl + 1):
+                            lvl += 1
+                        if lvl == 0:
+                            si = iy * w + ix
+                        else:
+                            si = pyramid[lvl - 1, iy >> lvl, ix >> lvl]
+                            if si < 0:
+                                continue
+                        if si == last_i or si == y * w + x:
+                            continue
+                        last_i = si
+                        jy = si // w
+                        jx = si - jy * w
+                        zs = depth_view[jy, jx]
+                        if not (zs < np.inf):
+                            have_prev = False
+                            continue
+                        qx = (jx + 0.5 - cx) / f_px * zs
+                        qy = -(jy + 0.5 - cy) / f_px * zs
+                        qz = -zs
+                        # front point F = Q - P, back point = F + thickness * (Q / |Q|)
+                        fx = qx - px
+                        fy = qy - py
+                        fz = qz - pz
+                        ql = math.sqrt(qx * qx + qy * qy + qz * qz)
+                        ux = qx / ql
+                        uy = qy / ql
+                        uz = qz / ql
+                        # the slab: F .. F + thickness U
+                        mask = _mark_segment(mask, fx, fy, fz, fx + thickness_world * ux,
+                                             fy + thickness_world * uy, fz + thickness_world * uz,
+                                             r2, nx, ny, nz, vx, vy, vz, ox, oy, oz, gamma, cg,
+                                             sg, inv_pn, f_mid, inv_total)
+                        # the depth-buffer surface between this sample and the previous one, when
+                        # they look like one surface: the edge lies near both tangent planes (or
+                        # the depth step is within the slab thickness). Without it, sparse steps
+                        # leave gaps between slabs and walls seen edge-on stop occluding.
+                        snx = normals[jy, jx, 0]
+                        sny = normals[jy, jx, 1]
+                        snz = normals[jy, jx, 2]
+                        if have_prev and edge_mode > 0:
+                            ex = fx - pfx
+                            ey = fy - pfy
+                            ez = fz - pfz
+                            el = math.sqrt(ex * ex + ey * ey + ez * ez)
+                            ci = abs(ex * snx + ey * sny + ez * snz)
+                            cp = abs(ex * pnx_ + ey * pny_ + ez * pnz_)
+                            if ((edge_mode == 1 and abs(zs - pzs) <= thickness_world)
+                                    or (edge_mode == 2 and max(ci, cp) <= EDGE_TANGENT_SIN * el)):
+                                mask = _mark_segment(mask, pfx, pfy, pfz, fx, fy, fz, r2, nx, ny,
+                                                     nz, vx, vy, vz, ox, oy, oz, gamma, cg, sg,
+                                                     inv_pn, f_mid, inv_total)
+                        have_prev = True
+                        pfx = fx
+                        pfy = fy
+                        pfz = fz
+                        pzs = zs
+                        pnx_ = snx
+                        pny_ = sny
+                        pnz_ = snz
+                # split the slice at the view vector: bits below u_mid belong to the -side
+                k_mid = int(math.ceil(u_mid * NBITS - 0.5))
+                if k_mid < 0:
+                    k_mid = 0
+                if k_mid > NBITS:
+                    k_mid = NBITS
+                lo_mask = (1 << k_mid) - 1
+                occ_lo = _popcount32(mask & lo_mask) / NBITS
+                occ_hi = _popcount32(mask & ~lo_mask) / NBITS
+                weight = pn_len * f_total
+                vis_lo = weight * (u_mid - occ_lo)
+                vis_hi = weight * ((1.0 - u_mid) - occ_hi)
+                num_all += vis_lo + vis_hi
+                den_all += weight
+                if known_lo:
+                    num_known += vis_lo
+                    den_known += weight * u_mid
+                if known_hi:
+                    num_known += vis_hi
+                    den_known += weight * (1.0 - u_mid)
+                if want_bent:
+                    # mid-direction of the free arc around the view vector (debug quality)
+                    k_lo = k_mid
+                    while k_lo > 0 and (mask >> (k_lo - 1)) & 1 == 0:
+                        k_lo -= 1
+                    k_hi = k_mid
+                    while k_hi < NBITS and (mask >> k_hi) & 1 == 0:
+                        k_hi += 1
+                    if k_hi > k_lo:
+                        t_lo = _inverse_cdf(k_lo / NBITS * f_total, gamma, cg, sg, f_mid)
+                        t_hi = _inverse_cdf(k_hi / NBITS * f_total, gamma, cg, sg, f_mid)
+                        tm = 0.5 * (t_lo + t_hi)
+                        wgt = weight * (k_hi - k_lo) / NBITS
+                        bx += wgt * (math.cos(tm) * vx + math.sin(tm) * ox)
+                        by += wgt * (math.cos(tm) * vy + math.sin(tm) * oy)
+                        bz += wgt * (math.cos(tm) * vz + math.sin(tm) * oz)
+            if den_known > min_known_fraction * den_all and den_known > 0.0:
+                ao = num_known / den_known
+            elif den_all > 0.0:
+                ao = num_all / den_all
+            else:
+                ao = 1.0
+            if not (ao >= 0.0):      # also catches NaN
+                ao = 0.0
+            if ao > 1.0:
+                ao = 1.0
+            ao_out[y, x] = ao
+            if want_bent:
+                bl = math.sqrt(bx * bx + by * by + bz * bz)
+                if bl > 0.0 and bl < np.inf:
+                    bent_out[y, x, 0] = bx / bl
+                    bent_out[y, x, 1] = by / bl
+                    bent_out[y, x, 2] = bz / bl
+
+
+@parallel_kernel
+def denoise(ao_in, depth_view, normals, f_px, cx, cy, half, step, plane_tol_rel, normal_power,
+            ao_out):
+    """Cross-bilateral blur over a (2 half + 1)^2 grid with spacing ``step``.
+
+    Weight of neighbour q for centre p: exp(-(d / (plane_tol_rel Z_p))^2) with d the distance of
+    q from p's tangent plane, times max(0, n_p . n_q)^normal_power. Sky is neither read nor
+    written (AO 1).
+    """
+    h, w = depth_view.shape
+    for y in prange(h):
+        for x in range(w):
+            z = depth_view[y, x]
+            if not (z < np.inf):
+                ao_out[y, x] = 1.0
+                continue
+            px = (x + 0.5 - cx) / f_px * z
+            py = -(y + 0.5 - cy) / f_px * z
+            pz = -z
+            nx = normals[y, x, 0]
+            ny = normals[y, x, 1]
+            nz = normals[y, x, 2]
+            inv_tol = 1.0 / (plane_tol_rel * z)
+            acc = 0.0
+            wsum = 0.0
+            for j in range(-half, half + 1):
+                yy = y + j * step
+                if yy < 0 or yy >= h:
+                    continue
+                for i in range(-half, half + 1):
+                    xx = x + i * step
+                    if xx < 0 or xx >= w:
+                        continue
+                    zq = depth_view[yy, xx]
+                    if not (zq < np.inf):
+                        continue
+                    qx = (xx + 0.5 - cx) / f_px * zq
+                    qy = -(yy + 0.5 - cy) / f_px * zq
+                    qz = -zq
+                    d = ((qx - px) * nx + (qy - py) * ny + (qz - pz) * nz) * inv_tol
+                    dn = nx * normals[yy, xx, 0] + ny * normals[yy, xx, 1] + nz * normals[yy, xx, 2]
+                    if dn <= 0.0:
+                        continue
+                    wgt = math.exp(-d * d) * dn ** normal_power
+                    acc += wgt * ao_in[yy, xx]
+                    wsum += wgt
+            if wsum > 0.0:
+                ao_out[y, x] = acc / wsum
+            else:
+                ao_out[y, x] = ao_in[y, x]

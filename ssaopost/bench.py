@@ -1,0 +1,460 @@
+"""Speed against error: every AO and DOF method at several quality levels on reference scenes
+with ground truth, timed and scored. The library half of ``ssaopost bench`` (no printing).
+
+A scene directory holds ``<scene>_pinhole.exr`` (R,G,B,A, Z, N.X/Y/Z and the ground-truth AO
+channel ``AO``), ``<scene>_dof.exr`` (thin-lens colour), ``<scene>.json`` (camera, lens, AO
+distance, noise of the references) and optionally ``<scene>_blender_defocus.exr``: the layout
+of the Cycles scenes in ``shared/refscenes`` and of :mod:`ssaopost.scenes`.
+
+Metrics
+-------
+AO: RMSE, mean bias and PSNR of the AO map over scored pixels (geometry, minus a 2 px band
+around sky and a 1 px band around depth jumps > 5 %, where a single-sample depth and a
+pixel-averaged AO pass are not comparable), and xPSNR: PSNR after subtracting the reference's
+own noise variance sigma^2 from the MSE. DOF: RMSE/PSNR/xPSNR of the composite RGB over all
+pixels against the thin-lens render (AO off: the beauty already holds real occlusion), and
+HDR-FLIP when the optional ``flip-evaluator`` package is installed. Time: median wall time of
+the effect alone over repeats after a JIT warm-up, per megapixel, plus one 1920x1080 frame
+(the scene upscaled 3x with the focal length in pixels scaled alike).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import statistics
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .camera import Camera, LensConstants, coc_px, linearize_depth
+from .exr import read_exr
+from .settings import AOSettings, DOFSettings
+
+#: Cap for PSNRs when the error is at or below the reference's own noise.
+PSNR_CAP_DB = 80.0
+#: Depth jump (relative) around which AO is not scored, and the band widths (px).
+EDGE_REL_DEPTH = 0.05
+SKY_BAND_PX = 2
+EDGE_BAND_PX = 1
+
+
+@dataclass
+class BenchScene:
+    name: str
+    color: np.ndarray          # (H, W, 4) float32 pinhole beauty
+    depth_view: np.ndarray     # (H, W) planar, +inf sky
+    normal_view: np.ndarray    # (H, W, 3)
+    camera: Camera
+    ao_truth: np.ndarray | None
+    ao_sigma: float
+    ao_radius: float
+    dof_truth: np.ndarray | None
+    dof_sigma: float
+    fstop: float
+    focus_distance: float
+    blender_defocus: np.ndarray | None = None
+    blender_seconds: float | None = None
+    max_coc_px: float = 0.0
+
+    @property
+    def megapixels(self) -> float:
+        return self.depth_view.size / 1e6
+
+
+def find_scenes(folder) -> list[str]:
+    folder = Path(folder)
+    return sorted(p.name[:-len("_pinhole.exr")] for p in folder.glob("*_pinhole.exr")
+                  if (folder / (p.name[:-len("_pinhole.exr")] + ".json")).exists())
+
+
+def _get(d, *path, default=None):
+    for k in path:
+        if not isinstance(d, dict) or k not in d:
+            return default
+        d = d[k]
+    return d
+
+
+def load_scene(folder, name) -> BenchScene:
+    """Read one reference scene (see the module docstring for the layout)."""
+    folder = Path(folder)
+    meta = json.loads((folder / f"{name}.json").read_text())
+    part = read_exr(folder / f"{name}_pinhole.exr").parts[0]
+    h, w = part.height, part.width
+    cam_meta = meta["camera"]
+    f_px = float(cam_meta.get("focal_length_px") or
+                 cam_meta["focal_length_mm"] / cam_meta["sensor_width_mm"] * w)
+    pp = cam_meta.get("principal_point_px") or [w / 2, h / 2]
+    camera = Camera(w, h, f_px, float(pp[0]), float(pp[1]), float(cam_meta["focal_length_mm"]),
+                    float(cam_meta["sensor_width_mm"]))
+    color = np.stack([part.channel(c) for c in "RGBA"], axis=-1)
+    depth = linearize_depth(part.channel("Z"), "planar", camera)
+    normals = np.stack([part.channel(c) for c in ("N.X", "N.Y", "N.Z")], axis=-1)
+    ao_truth = part.channel("AO").copy() if "AO" in part.channel_names else None
+    dof_path = folder / f"{name}_dof.exr"
+    dof_truth = None
+    if dof_path.exists():
+        dp = read_exr(dof_path).parts[0]
+        dof_truth = np.stack([dp.channel(c) for c in "RGB"], axis=-1)
+    bd_path = folder / f"{name}_blender_defocus.exr"
+    blender = None
+    if bd_path.exists():
+        bp = read_exr(bd_path).parts[0]
+        blender = np.stack([bp.channel(c) for c in "RGB"], axis=-1)
+    noise = meta.get("noise_floor", {})
+    dof = meta.get("dof", {})
+    return BenchScene(
+        name=name, color=color, depth_view=depth, normal_view=normals, camera=camera,
+        ao_truth=ao_truth, ao_sigma=float(_get(noise, "ao_pass", "per_render_sigma_estimate", default=0.0)),
+        ao_radius=float(meta["ao_distance_m"]), dof_truth=dof_truth,
+        dof_sigma=float(_get(noise, "dof_beauty_rgb", "per_render_sigma_estimate", default=0.0)),
+        fstop=float(dof["fstop"]), focus_distance=float(dof["focus_distance_m"]),
+        blender_defocus=blender,
+        blender_seconds=_get(meta, "blender_defocus", "defocus_node_s_estimate"),
+        max_coc_px=float(_get(dof, "predicted_coc_diameter_px", "max_over_geometry", default=0.0) or 0.0))
+
+
+# ----------------------------------------------------------------------------- metrics
+
+def _dilate(mask: np.ndarray, r: int) -> np.ndarray:
+    """Binary dilation by a (2r+1)^2 square."""
+    h, w = mask.shape
+    padded = np.pad(mask, r)
+    out = np.zeros_like(mask)
+    for dy in range(2 * r + 1):
+        for dx in range(2 * r + 1):
+            out |= padded[dy:dy + h, dx:dx + w]
+    return out
+
+
+def ao_score_mask(depth_view: np.ndarray) -> np.ndarray:
+    """Pixels where AO is comparable with a pixel-averaged AO pass (see module docstring)."""
+    geometry = np.isfinite(depth_view)
+    z = np.where(geometry, depth_view, 0.0)
+    jump = np.zeros_like(geometry)
+    for axis in (0, 1):
+        a = np.take(z, range(0, z.shape[axis] - 1), axis=axis)
+        b = np.take(z, range(1, z.shape[axis]), axis=axis)
+        rel = np.abs(a - b) > EDGE_REL_DEPTH * np.maximum(np.minimum(a, b), 1e-12)
+        pad = [(0, 0), (0, 0)]
+        pad[axis] = (0, 1)
+        j = np.pad(rel, pad)
+        pad[axis] = (1, 0)
+        j |= np.pad(rel, pad)
+        jump |= j
+    near_sky = _dilate(~geometry, SKY_BAND_PX)
+    near_edge = _dilate(jump, EDGE_BAND_PX) if jump.any() else jump
+    return geometry & ~near_sky & ~near_edge
+
+
+def psnr_from_mse(mse: float, peak: float = 1.0) -> float:
+    if mse <= 0:
+        return PSNR_CAP_DB
+    return min(PSNR_CAP_DB, 10.0 * math.log10(peak * peak / mse))
+
+
+def error_stats(estimate: np.ndarray, truth: np.ndarray, sigma: float, mask=None) -> dict:
+    e = (np.asarray(estimate, np.float64) - np.asarray(truth, np.float64))
+    if mask is not None:
+        e = e[mask]
+    mse = float(np.mean(e * e)) if e.size else 0.0
+    return {"rmse": math.sqrt(mse), "bias": float(np.mean(e)) if e.size else 0.0,
+            "psnr": psnr_from_mse(mse), "xpsnr": psnr_from_mse(max(mse - sigma * sigma, 0.0))}
+
+
+def flip_error(estimate: np.ndarray, truth: np.ndarray) -> float | None:
+    """Mean HDR-FLIP, or None when the optional ``flip-evaluator`` package is missing."""
+    try:
+        import flip_evaluator as flip
+    except ImportError:
+        return None
+    _map, mean, _params = flip.evaluate(np.ascontiguousarray(truth, np.float32),
+                                        np.ascontiguousarray(estimate, np.float32), "HDR")
+    return float(mean)
+
+
+def band_rmse_ratio(estimate, truth, mask, band_fraction=0.05) -> float:
+    """RMSE in the outer ``band_fraction`` of the frame over the RMSE inside it."""
+    h, w = mask.shape
+    by, bx = max(1, int(round(h * band_fraction))), max(1, int(round(w * band_fraction)))
+    band = np.zeros_like(mask)
+    band[:by] = band[-by:] = True
+    band[:, :bx] = band[:, -bx:] = True
+    e = (estimate - truth) ** 2
+    inner = e[mask & ~band]
+    outer = e[mask & band]
+    if inner.size == 0 or outer.size == 0:
+        return float("nan")
+    return math.sqrt(float(outer.mean())) / max(math.sqrt(float(inner.mean())), 1e-12)
+
+
+# ----------------------------------------------------------------------------- methods
+
+@dataclass(frozen=True)
+class Point:
+    effect: str      # 'ao' or 'dof'
+    method: str
+    quality: str
+    settings: object
+
+
+def _has_module(name: str) -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec(f"ssaopost.{name}") is not None
+
+
+def method_points() -> list[Point]:
+    """Every method at (at least) four quality levels."""
+    pts = [Point("ao", "hemisphere", f"{n}spp", AOSettings(method="hemisphere", samples=n))
+           for n in (8, 16, 32, 64)]
+    if _has_module("gtao"):
+        pts += [Point("ao", "gtao", q, AOSettings(method="gtao", quality=q))
+                for q in ("low", "medium", "high", "ultra")]
+    pts += [Point("dof", "gather", f"stride{s}", ("gather", s)) for s in (4, 3, 2, 1)]
+    if _has_module("dof_lens"):
+        qualities = _dof_qualities()
+        if qualities:
+            pts += [Point("dof", "lens", q, DOFSettings(method="lens", quality=q)) for q in qualities]
+        else:
+            pts += [Point("dof", "lens", "default", DOFSettings(method="lens"))]
+    return pts
+
+
+def _dof_qualities():
+    names = {f.name for f in dataclasses.fields(DOFSettings)}
+    if "quality" not in names:
+        return None
+    from . import settings as st
+
+    return list(getattr(st, "DOF_QUALITIES", ("low", "medium", "high", "ultra")))
+
+
+def upscale(scene: BenchScene, factor: int) -> BenchScene:
+    """The scene at ``factor`` times the resolution (pixel repeat; f_px scaled alike)."""
+    def rep(a):
+        return np.ascontiguousarray(np.repeat(np.repeat(a, factor, axis=0), factor, axis=1))
+
+    c = scene.camera
+    cam = Camera(c.width * factor, c.height * factor, c.f_px * factor, c.cx * factor,
+                 c.cy * factor, c.focal_length_mm, c.sensor_width_mm)
+    return dataclasses.replace(scene, color=rep(scene.color), depth_view=rep(scene.depth_view),
+                               normal_view=rep(scene.normal_view), camera=cam, ao_truth=None,
+                               dof_truth=None, blender_defocus=None)
+
+
+def run_point(point: Point, scene: BenchScene) -> np.ndarray:
+    """Run one method point on a scene; returns the AO map or the DOF colour (RGB)."""
+    if point.effect == "ao":
+        from .ssao import compute_ao
+
+        s = dataclasses.replace(point.settings, radius=scene.ao_radius)
+        return compute_ao(scene.depth_view, scene.normal_view, scene.camera, s).ao
+    lens = _lens(scene)
+    coc = coc_px(scene.depth_view, lens)
+    if isinstance(point.settings, tuple):
+        from .dof import apply_gather_dof
+
+        return apply_gather_dof(scene.color, scene.depth_view, coc, stride=point.settings[1])[..., :3]
+    from .dof_lens import apply_lens_dof
+
+    s = dataclasses.replace(point.settings, fstop=scene.fstop, focus_distance=scene.focus_distance,
+                            max_coc_px=_bench_max_coc(scene))
+    return apply_lens_dof(scene.color, scene.depth_view, coc, s)[..., :3]
+
+
+def _bench_max_coc(scene: BenchScene) -> float:
+    # never clamp the true blur of the scene: the bench measures accuracy against a real lens
+    return max(64.0, math.ceil(scene.max_coc_px * 1.1))
+
+
+def _lens(scene: BenchScene) -> LensConstants:
+    aperture = scene.camera.focal_length_mm * 1e-3 / scene.fstop
+    return LensConstants(aperture, scene.camera.f_px, scene.focus_distance, _bench_max_coc(scene))
+
+
+def time_point(point: Point, scene: BenchScene, repeats: int) -> float:
+    run_point(point, scene)  # JIT warm-up and caches
+    times = []
+    for _ in range(max(1, repeats)):
+        t = time.perf_counter()
+        run_point(point, scene)
+        times.append(time.perf_counter() - t)
+    return statistics.median(times)
+
+
+def score_point(point: Point, scene: BenchScene, output: np.ndarray) -> dict:
+    if point.effect == "ao":
+        mask = ao_score_mask(scene.depth_view)
+        stats = error_stats(output, scene.ao_truth, scene.ao_sigma, mask)
+        stats["edge_band_ratio"] = band_rmse_ratio(output, scene.ao_truth, mask)
+        return stats
+    stats = error_stats(output, scene.dof_truth, scene.dof_sigma)
+    stats["flip"] = flip_error(output, scene.dof_truth)
+    return stats
+
+
+def pareto(rows: list[dict]) -> None:
+    """Mark rows on the Pareto front of (time, rmse) per effect and scene."""
+    for r in rows:
+        r["pareto"] = not any(
+            o is not r and o["effect"] == r["effect"] and o["scene"] == r["scene"]
+            and o["seconds_per_megapixel"] is not None and r["seconds_per_megapixel"] is not None
+            and o["seconds_per_megapixel"] <= r["seconds_per_megapixel"] and o["rmse"] <= r["rmse"]
+            and (o["seconds_per_megapixel"] < r["seconds_per_megapixel"] or o["rmse"] < r["rmse"])
+            for o in rows)
+
+
+def run_bench(scene_dirs, *, repeats: int = 5, hd_repeats: int = 1, hd: bool = True,
+              progress=None, points=None) -> list[dict]:
+    """All method points on all scenes of ``scene_dirs``; one dict per (point, scene).
+
+    ``progress`` is called with a short text after each step (the CLI drives a bar with it).
+    """
+    points = points or method_points()
+    scenes = [(d, n) for d in scene_dirs for n in find_scenes(d)]
+    rows = []
+    for folder, name in scenes:
+        scene = load_scene(folder, name)
+        big = upscale(scene, 3) if hd else None
+        for point in points:
+            if point.effect == "ao" and scene.ao_truth is None:
+                continue
+            if point.effect == "dof" and scene.dof_truth is None:
+                continue
+            seconds = time_point(point, scene, repeats)
+            out = run_point(point, scene)
+            row = {"effect": point.effect, "method": point.method, "quality": point.quality,
+                   "scene": name, "source": str(folder), "width": scene.camera.width,
+                   "height": scene.camera.height, "seconds": seconds,
+                   "seconds_per_megapixel": seconds / scene.megapixels,
+                   "seconds_1080p": time_point(point, big, hd_repeats) if big is not None else None}
+            row.update(score_point(point, scene, out))
+            rows.append(row)
+            if progress:
+                progress(f"{name} {point.effect} {point.method} {point.quality}")
+        if scene.blender_defocus is not None and scene.dof_truth is not None:
+            row = {"effect": "dof", "method": "blender-defocus", "quality": "-", "scene": name,
+                   "source": str(folder), "width": scene.camera.width, "height": scene.camera.height,
+                   "seconds": scene.blender_seconds,
+                   "seconds_per_megapixel": (scene.blender_seconds / scene.megapixels
+                                             if scene.blender_seconds else None),
+                   "seconds_1080p": None}
+            row.update(error_stats(scene.blender_defocus, scene.dof_truth, scene.dof_sigma))
+            row["flip"] = flip_error(scene.blender_defocus, scene.dof_truth)
+            rows.append(row)
+        # the do-nothing baselines: AO = 1 everywhere, pinhole image for DOF
+        if scene.ao_truth is not None:
+            mask = ao_score_mask(scene.depth_view)
+            row = {"effect": "ao", "method": "none", "quality": "-", "scene": name,
+                   "source": str(folder), "width": scene.camera.width, "height": scene.camera.height,
+                   "seconds": 0.0, "seconds_per_megapixel": 0.0, "seconds_1080p": 0.0}
+            row.update(error_stats(np.ones_like(scene.ao_truth), scene.ao_truth, scene.ao_sigma, mask))
+            rows.append(row)
+        if scene.dof_truth is not None:
+            row = {"effect": "dof", "method": "none", "quality": "-", "scene": name,
+                   "source": str(folder), "width": scene.camera.width, "height": scene.camera.height,
+                   "seconds": 0.0, "seconds_per_megapixel": 0.0, "seconds_1080p": 0.0}
+            row.update(error_stats(scene.color[..., :3], scene.dof_truth, scene.dof_sigma))
+            rows.append(row)
+    pareto(rows)
+    return rows
+
+
+CSV_COLUMNS = ["effect", "method", "quality", "scene", "seconds_per_megapixel", "seconds_1080p",
+               "seconds", "rmse", "bias", "psnr", "xpsnr", "flip", "edge_band_ratio", "pareto",
+               "width", "height", "source"]
+
+
+def write_csv(rows, path) -> None:
+    import csv
+
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, CSV_COLUMNS, extrasaction="ignore")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in CSV_COLUMNS})
+
+
+def _fmt(v, nd=3):
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "-"
+    if isinstance(v, bool):
+        return "yes" if v else ""
+    if isinstance(v, float):
+        return f"{v:.{nd}f}" if abs(v) < 1000 else f"{v:.0f}"
+    return str(v)
+
+
+def markdown_table(rows) -> str:
+    """The bench table: one line per (effect, method, quality, scene)."""
+    head = ("| effect | method | quality | scene | s/MP | s/1080p frame | RMSE | bias | PSNR dB | "
+            "xPSNR dB | FLIP | edge/inner | Pareto |")
+    lines = [head, "|" + "---|" * 13]
+    for r in rows:
+        lines.append("| " + " | ".join([
+            r["effect"], r["method"], r["quality"], r["scene"], _fmt(r.get("seconds_per_megapixel")),
+            _fmt(r.get("seconds_1080p")), _fmt(r.get("rmse"), 4), _fmt(r.get("bias"), 4),
+            _fmt(r.get("psnr"), 2), _fmt(r.get("xpsnr"), 2), _fmt(r.get("flip"), 4),
+            _fmt(r.get("edge_band_ratio"), 2), _fmt(r.get("pareto"))]) + " |")
+    return "\n".join(lines)
+
+
+def summary_table(rows) -> str:
+    """Mean over scenes per (effect, method, quality): the headline numbers."""
+    groups = {}
+    for r in rows:
+        groups.setdefault((r["effect"], r["method"], r["quality"]), []).append(r)
+    lines = ["| effect | method | quality | scenes | mean s/MP | mean s/1080p | mean RMSE | "
+             "mean PSNR dB | mean xPSNR dB | min xPSNR dB |", "|" + "---|" * 10]
+    for (effect, method, quality), rs in groups.items():
+        def mean(k):
+            vals = [r[k] for r in rs if r.get(k) is not None]
+            return sum(vals) / len(vals) if vals else None
+        mins = [r["xpsnr"] for r in rs if r.get("xpsnr") is not None]
+        lines.append("| " + " | ".join([effect, method, quality, str(len(rs)), _fmt(mean("seconds_per_megapixel")),
+                                        _fmt(mean("seconds_1080p")), _fmt(mean("rmse"), 4),
+                                        _fmt(mean("psnr"), 2), _fmt(mean("xpsnr"), 2),
+                                        _fmt(min(mins) if mins else None, 2)]) + " |")
+    return "\n".join(lines)
+
+
+def plot(rows, path) -> bool:
+    """Error against time per effect (PNG), if matplotlib is installed."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return False
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.8))
+    for ax, effect in zip(axes, ("ao", "dof")):
+        sub = [r for r in rows if r["effect"] == effect and r["method"] != "none"
+               and r.get("seconds_per_megapixel")]
+        for method in sorted({r["method"] for r in sub}):
+            pts = {}
+            for r in sub:
+                if r["method"] == method:
+                    pts.setdefault(r["quality"], []).append(r)
+            xs = [sum(x["seconds_per_megapixel"] for x in v) / len(v) for v in pts.values()]
+            ys = [sum(x["psnr"] for x in v) / len(v) for v in pts.values()]
+            order = np.argsort(xs)
+            ax.plot(np.array(xs)[order], np.array(ys)[order], "o-", label=method)
+            for q, x, y in zip(pts, xs, ys):
+                ax.annotate(q, (x, y), fontsize=7, xytext=(3, 3), textcoords="offset points")
+        ax.set_xscale("log")
+        ax.set_xlabel("seconds per megapixel (2 cores, log)")
+        ax.set_ylabel("PSNR vs ground truth, dB (mean over scenes)")
+        ax.set_title("AO" if effect == "ao" else "DOF")
+        ax.grid(True, alpha=0.3)
+        ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True

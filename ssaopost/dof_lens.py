@@ -1,0 +1,258 @@
+"""Depth of field method 'lens': a layered scatter that matches a thin-lens render.
+
+Model. A thin lens images a surface point at signed blur-disc diameter c (``coc_px``; negative in
+front of the focus) as the aperture shape of that diameter, centred on the point's pinhole
+position (point reflected in front of the focus). Summing every pixel's normalised disc gives
+the blur of one depth layer; nearer layers occlude farther ones. This module approximates the
+render from a single pinhole layer:
+
+* **Layers** by signed CoC: one near-field layer (c <= -0.5 px), the in-focus pixels
+  (|c| < 0.5 px, copied, not spread) and ``lens_far_layers`` far layers with CoC limits
+  spaced geometrically between 0.5 px and the frame's largest far CoC.
+* **Scatter as gather.** Every defocused pixel spreads its premultiplied colour (alpha channel
+  included) with unit total weight over its own shape, into its layer; the coverage channel
+  (the layer's alpha) is the fraction of the aperture that sees the layer. A blurred
+  foreground thus grows over the sharp pixels behind it, and a sharp foreground (alpha 1 on its
+  own pixels only) hides what is behind it: no colour bleeding (paper 4.2.4).
+* **Composite.** The near field is one additive layer (coverage capped at 1) over the
+  background; background layers are composited front to back with the over operator
+  (each coverage capped at 1) and normalised by their total coverage, which extrapolates a
+  blurred background into the parts of its disc that a nearer object hides.
+* **Hidden background.** Where the near field is partly transparent over pixels that the
+  pinhole image shows as near field, nothing behind is known. The estimate is a push-pull
+  fill of the background (coverage-weighted, holes filled from the surrounding background at
+  ever coarser scales), i.e. a smooth continuation of the neighbouring background.
+* **Cost.** Spans per row make a disc of diameter d cost d + 1 adds; CoCs above
+  ``lens_base_coc_px`` are scattered on a pyramid level (2^L coarser) where their diameter is
+  base/2 .. 2 base level pixels, so the frame cost stays nearly flat as blur grows. In-focus
+  pixels cost a copy; an entirely sharp frame is returned as a copy.
+
+Known limits: a single pinhole layer cannot show what is hidden (filled as above); within one
+layer there is no occlusion (near objects overlapping each other blend); a layer boundary
+crossing a continuous far surface weights the two sides slightly unevenly (over operator);
+the parallax of the lens is ignored (the disc is centred on the pinhole position).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numpy as np
+
+from ._kernels import dof_lens as _k
+from .errors import SsaoPostError
+from .settings import DOFSettings
+
+#: Background coverage at which the background counts as fully known; below it the push-pull
+#: fill takes over gradually. Low enough that a blurred background extrapolates into most of
+#: what a near object hides; high enough that a few stray far samples don't pass for it.
+FILL_FULL_COVERAGE = 0.1
+
+#: Entries of the unit aperture's edge tables (t in [-1, 1]); 1025 keeps the circle's area and
+#: band areas within 1e-4 of exact, far below the CoC model's own 1 % error.
+SHAPE_TABLE_SIZE = 1025
+
+#: Radius quantisation of the span tables (steps per pixel). 1/32 px moves a disc edge by at
+#: most 1/64 px; each quantised radius is normalised by its own tabulated area, so energy is
+#: exact regardless.
+RADIUS_STEPS_PER_PX = 32
+
+
+@functools.lru_cache(maxsize=16)
+def aperture_tables(blades: int, rotation_deg: float) -> tuple[np.ndarray, float]:
+    """Integrated left/right edges of the unit aperture (circumradius 1) and its area.
+
+    Returns (tabs, area) with tabs (2, 2, T) float64: [far/near][left/right] integral from -1 to
+    t of the edge x(t), t = image-down y / radius. Far field: the aperture as seen on screen
+    (vertices at angle rotation + 2 pi k / blades, counter-clockwise from +x with y up); near
+    field: its point reflection.
+    """
+    t = np.linspace(-1.0, 1.0, SHAPE_TABLE_SIZE)
+    if blades == 0:
+        half = np.sqrt(np.clip(1.0 - t * t, 0.0, None))
+        left, right = -half, half
+    else:
+        ang = math.radians(rotation_deg) + 2.0 * math.pi * np.arange(blades) / blades
+        vx = np.cos(ang)
+        vy = -np.sin(ang)                     # image-down coordinates
+        left = np.zeros_like(t)
+        right = np.zeros_like(t)
+        x1, y1 = vx, vy
+        x2, y2 = np.roll(vx, -1), np.roll(vy, -1)
+        for n, tv in enumerate(t):
+            lo, hi = np.minimum(y1, y2), np.maximum(y1, y2)
+            hit = (tv >= lo) & (tv <= hi) & (hi > lo)
+            if not hit.any():
+                continue
+            xs = x1[hit] + (tv - y1[hit]) * (x2[hit] - x1[hit]) / (y2[hit] - y1[hit])
+            left[n], right[n] = xs.min(), xs.max()
+    # near field: point reflection x -> -x, t -> -t
+    near_left, near_right = -right[::-1], -left[::-1]
+    dt = t[1] - t[0]
+
+    def cum(e):
+        return np.concatenate([[0.0], np.cumsum(0.5 * (e[1:] + e[:-1]) * dt)])
+
+    tabs = np.stack([np.stack([cum(left), cum(right)]),
+                     np.stack([cum(near_left), cum(near_right)])])
+    area = float((tabs[0, 1, -1] - tabs[0, 0, -1]))
+    return np.ascontiguousarray(tabs), area
+
+
+@functools.lru_cache(maxsize=16)
+def span_tables(blades: int, rotation_deg: float, base: float):
+    """Per quantised radius q (r = q / RADIUS_STEPS_PER_PX) and row offset dy: the span of the
+    aperture in the one-pixel band [dy - 1/2, dy + 1/2] as (start offset, length), with the
+    band's exact area as length, plus each radius's reach (max |dy|) and total area.
+
+    Returns (rmax, lut_off, lut_len, lut_reach, lut_area) with arrays indexed [shape, q, dy +
+    rmax], shape 0 = far field, 1 = near field (point-reflected aperture).
+    """
+    tabs, _area = aperture_tables(blades, rotation_deg)
+    rmax = int(math.ceil(base)) + 1
+    nq = int(math.ceil(base * RADIUS_STEPS_PER_PX)) + 2
+    t = np.linspace(-1.0, 1.0, SHAPE_TABLE_SIZE)
+    r = np.maximum(np.arange(nq, dtype=np.float64), 0.5) / RADIUS_STEPS_PER_PX
+    dy = np.arange(-rmax, rmax + 1, dtype=np.float64)
+    t0 = np.clip((dy[None, :] - 0.5) / r[:, None], -1.0, 1.0)
+    t1 = np.clip((dy[None, :] + 0.5) / r[:, None], -1.0, 1.0)
+    lut_off = np.zeros((2, nq, dy.size))
+    lut_len = np.zeros((2, nq, dy.size))
+    for shape in range(2):
+        cl = np.interp(t1, t, tabs[shape, 0]) - np.interp(t0, t, tabs[shape, 0])
+        cr = np.interp(t1, t, tabs[shape, 1]) - np.interp(t0, t, tabs[shape, 1])
+        length = np.where(t1 > t0, r[:, None] ** 2 * (cr - cl), 0.0)
+        length = np.where(length > 1e-12, length, 0.0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mid = np.where(t1 > t0, r[:, None] * (cl + cr) / (2.0 * (t1 - t0)), 0.0)
+        lut_len[shape] = length
+        lut_off[shape] = mid - 0.5 * length + 0.5
+    lut_area = lut_len.sum(axis=2)
+    reach = np.abs(dy).astype(np.int64)
+    lut_reach = np.where(lut_len > 0.0, reach[None, None, :], 0).max(axis=2)
+    return rmax, lut_off, lut_len, lut_reach, lut_area
+
+
+def _far_edges(c_far: float, n_far: int) -> np.ndarray:
+    if n_far <= 1 or c_far <= 0.5:
+        return np.zeros(0, dtype=np.float64)
+    ratio = c_far / 0.5
+    return 0.5 * ratio ** (np.arange(1, n_far, dtype=np.float64) / n_far)
+
+
+def _build_sources(cnt: np.ndarray, rmax: int):
+    """CSR offsets from per-row, per-reach counts (sorted largest reach first)."""
+    reach_ge = np.zeros((cnt.shape[0], rmax + 2), dtype=np.int64)
+    reach_ge[:, :rmax + 1] = np.cumsum(cnt[:, ::-1], axis=1)[:, ::-1]
+    row_start = np.zeros(cnt.shape[0] + 1, dtype=np.int64)
+    np.cumsum(reach_ge[:, 0], out=row_start[1:])
+    return row_start, reach_ge
+
+
+def _source_arrays(n: int, nc: int):
+    return (np.empty(n, dtype=np.int32), np.empty(n, dtype=np.int32),
+            np.empty(n, dtype=np.int32), np.empty((n, nc), dtype=np.float64))
+
+
+def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray,
+                   settings: DOFSettings) -> np.ndarray:
+    """Thin-lens depth of field of a pinhole frame.
+
+    color (H, W, C) float32 linear, C = 3 or 4 (alpha is blurred like colour); depth_view
+    (H, W) planar depth (+inf sky), used only for validation: the signed CoC orders the layers;
+    coc_px (H, W) signed blur-disc diameter in pixels, already clamped. Returns a new
+    (H, W, C) float32 array; the inputs are not modified.
+    """
+    color = np.asarray(color)
+    if color.ndim != 3 or color.shape[2] not in (3, 4):
+        raise SsaoPostError(f"lens DOF needs an (H, W, 3|4) colour array, got {color.shape}")
+    h, w, nchan = color.shape
+    if np.shape(coc_px) != (h, w) or np.shape(depth_view) != (h, w):
+        raise SsaoPostError(f"lens DOF: depth {np.shape(depth_view)} and CoC {np.shape(coc_px)} "
+                            f"must match the colour's {(h, w)}")
+    col = np.ascontiguousarray(color, dtype=np.float32)
+    coc = np.ascontiguousarray(coc_px, dtype=np.float32)
+    if not np.isfinite(coc).all():
+        coc = np.nan_to_num(coc, nan=0.0, posinf=settings.max_coc_px,
+                            neginf=-settings.max_coc_px)
+    stats = np.empty((h, 5), dtype=np.float64)
+    _k.scan_inputs(col, coc, stats)
+    if stats[:, 4].any():
+        big = float(np.finfo(np.float32).max) * 1e-6
+        col = np.nan_to_num(col, nan=0.0, posinf=big, neginf=-big)
+        _k.scan_inputs(col, coc, stats)
+    cmax = float(stats[:, 0].max()) if h else 0.0
+    if cmax < 0.5:
+        return col.copy() if col is color else col
+
+    # a constant alpha channel stays constant (every pixel's coverage is normalised to 1), so
+    # it is left out of the scatter: RGB + coverage is the kernels' unrolled fast path.
+    const_alpha = 0.0
+    nout = nchan
+    if nchan == 4 and stats[:, 2].min() == stats[:, 3].max():
+        const_alpha = float(stats[0, 2])
+        nchan = 3
+    nc = nchan + 1
+    base = float(settings.lens_base_coc_px)
+    nlev = 1 if cmax <= base else int(math.floor(math.log2(cmax / base))) + 2
+    far_edges = _far_edges(float(stats[:, 1].max()), settings.lens_far_layers)
+    nlayers = 2 + far_edges.shape[0] + 1
+    rmax, lut_off, lut_len, lut_reach, lut_area = span_tables(
+        int(settings.blades), float(settings.blade_rotation_deg), base)
+    rq = float(RADIUS_STEPS_PER_PX)
+
+    # coarse levels: block sums per layer, scatter at level resolution
+    up_h = np.zeros(nlev, dtype=np.int64)
+    up_w = np.zeros(nlev, dtype=np.int64)
+    up_off = np.zeros(nlev, dtype=np.int64)
+    flag_off = np.zeros(nlev, dtype=np.int64)
+    sizes, fsizes = 0, 0
+    for lev in range(1, nlev):
+        s = 1 << lev
+        up_h[lev], up_w[lev] = -(-h // s), -(-w // s)
+        up_off[lev] = sizes
+        flag_off[lev] = fsizes
+        sizes += nlayers * up_h[lev] * up_w[lev] * nc
+        fsizes += nlayers * up_h[lev]
+    up_data = np.zeros(max(sizes, 1), dtype=np.float32)
+    up_flag = np.zeros(max(fsizes, 1), dtype=np.int8)
+    for lev in range(1, nlev):
+        hl, wl = int(up_h[lev]), int(up_w[lev])
+        acc = np.zeros((nlayers, hl, wl, nc), dtype=np.float64)
+        coc_acc = np.zeros((nlayers, hl, wl), dtype=np.float64)
+        _k.downsample_level(col, coc, far_edges, base, nlev, lev, acc, coc_acc)
+        cnt = np.zeros((hl, rmax + 1), dtype=np.int64)
+        scale = float(1 << lev)
+        _k.count_sources_level(acc, coc_acc, scale, rq, lut_reach, cnt)
+        row_start, reach_ge = _build_sources(cnt, rmax)
+        sx, sk, sq, sv = _source_arrays(int(row_start[-1]), nc)
+        _k.fill_sources_level(acc, coc_acc, scale, rmax, rq, lut_reach, lut_area, row_start,
+                              reach_ge, sx, sk, sq, sv)
+        out = up_data[up_off[lev]:up_off[lev] + nlayers * hl * wl * nc].reshape(nlayers, hl, wl, nc)
+        flag = up_flag[flag_off[lev]:flag_off[lev] + nlayers * hl].reshape(nlayers, hl)
+        _k.spread_level(row_start, reach_ge, rmax, sx, sk, sq, sv, lut_off, lut_len, out, flag)
+
+    # full resolution: level-0 scatter, copy of in-focus pixels, composite
+    cnt = np.zeros((h, rmax + 1), dtype=np.int64)
+    _k.count_sources_full(coc, base, nlev, rq, lut_reach, cnt)
+    row_start, reach_ge = _build_sources(cnt, rmax)
+    sx, sk, sq, sv = _source_arrays(int(row_start[-1]), nc)
+    _k.fill_sources_full(col, coc, far_edges, base, nlev, rmax, rq, lut_reach, lut_area,
+                         row_start, reach_ge, sx, sk, sq, sv)
+    near = np.empty((h, w, nchan), dtype=np.float32)
+    tn = np.empty((h, w), dtype=np.float32)
+    bgp = np.empty((h, w, nchan), dtype=np.float32)
+    bgw = np.empty((h, w), dtype=np.float32)
+    _k.composite_full(col, coc, row_start, reach_ge, rmax, sx, sk, sq, sv, lut_off, lut_len, nlayers,
+                      up_data, up_off, up_h, up_w, up_flag, flag_off, nlev,
+                      FILL_FULL_COVERAGE, near, tn, bgp, bgw)
+
+    has_background = bool(bgw.max() > 0.0)
+    if has_background and h * w > 1 and bgw.min() < 1.0:
+        filled_half = _k.push_pull_coarse(bgp, bgw).astype(np.float32)
+    else:
+        filled_half = np.zeros((1, 1, nchan), dtype=np.float32)
+    out = np.empty((h, w, nout), dtype=np.float32)
+    _k.final_composite(near, tn, bgp, bgw, filled_half, has_background, const_alpha, out)
+    return out

@@ -1,0 +1,305 @@
+"""What the frame's geometry channels mean, inferred from the frame itself. Pure numpy.
+
+- :func:`detect_normal_space`: are the given normals camera space, or world space (rotated)?
+  The given normals are compared with normals derived from depth at confident pixels (flat
+  neighbourhoods in both); if they disagree, a header world-to-camera matrix is tried, else the
+  rotation is solved by a robust least-squares fit (weighted Kabsch/SVD with iteratively
+  reweighted, annealed Cauchy weights).
+- :func:`detect_depth_kind`: planar depth, radial distance or 1/Z. With a camera-space
+  position pass the answer is exact; otherwise locally planar regions decide: on a plane the
+  reciprocal of planar depth is an affine function of the pixel position, so its second
+  differences vanish for the right interpretation only.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from .camera import SKY_DEPTH, Camera
+
+#: A pixel is "confident" when its depth normal and its given normal are both within this
+#: many degrees of their 4 neighbours' (a flat neighbourhood: no silhouette, no crease).
+CONFIDENT_SMOOTH_DEG = 4.0
+#: Given normals whose median angle to the depth normals is below this are camera space
+#: (camera-space renders measure 0.1-1 degrees here; any real rotation is far larger).
+CAMERA_SPACE_MEDIAN_DEG = 8.0
+#: A header or fitted rotation is accepted when its median error is below this.
+FIT_ACCEPT_MEDIAN_DEG = 8.0
+#: Residuals below this count as inliers in the reported fit quality.
+INLIER_DEG = 10.0
+#: At most this many confident pixels enter the fit (a deterministic stride over the mask).
+FIT_MAX_PIXELS = 40000
+#: IRLS: Cauchy scale annealed from START to END degrees over ITERATIONS steps.
+FIT_SCALE_START_DEG = 45.0
+FIT_SCALE_END_DEG = 3.0
+FIT_ITERATIONS = 14
+#: Fewer confident pixels than this: the space is not checked (kept as given).
+MIN_CONFIDENT_PIXELS = 200
+#: Depth kind: the best interpretation must beat the runner-up by this factor to be "detected".
+DEPTH_KIND_MARGIN = 2.0
+#: Depth kind: the score is this quantile of the relative second differences (the flattest
+#: quarter of the frame: renderer precision at far, grazing depths swamps the median).
+DEPTH_KIND_QUANTILE = 0.25
+#: Depth kind with a camera-space position pass: relative agreement needed.
+POSITION_MATCH_REL = 1e-3
+
+
+@dataclass
+class NormalSpace:
+    """How the given normals relate to camera space. ``rotation`` maps them: n_cam = R n."""
+
+    space: str                       # 'camera', 'world', 'unknown'
+    method: str                      # how it was decided
+    rotation: list | None = None     # 3x3 as nested lists (None: identity)
+    median_error_deg: float | None = None
+    inlier_fraction: float | None = None
+    pixels: int = 0
+    mirrored: bool = False
+    well_determined: bool = True
+    usable: bool = True              # False: the normals fit no rotation; rebuild from depth
+
+    def to_dict(self):
+        return asdict(self)
+
+    def describe(self) -> str:
+        q = ""
+        if self.median_error_deg is not None:
+            q = (f" (median error {self.median_error_deg:.2f} deg, {self.inlier_fraction:.0%} of "
+                 f"{self.pixels} flat pixels within {INLIER_DEG:g} deg)")
+        return f"{self.space} space: {self.method}{q}"
+
+
+@dataclass
+class DepthKind:
+    kind: str                        # 'planar', 'radial', 'inverse'
+    detected: bool                   # False: a guess
+    method: str
+    scores: dict = field(default_factory=dict)
+
+    def to_dict(self):
+        return asdict(self)
+
+    def describe(self) -> str:
+        how = "detected" if self.detected else "guessed"
+        return f"{self.kind} ({how}: {self.method})"
+
+
+# ----------------------------------------------------------------------------- helpers
+
+def _unit(n: np.ndarray):
+    n = np.asarray(n, dtype=np.float64)
+    with np.errstate(invalid="ignore", over="ignore"):
+        length = np.sqrt(np.sum(n * n, axis=-1))
+        ok = np.isfinite(length) & (length > 0.5)
+        u = np.where(ok[..., None], n / np.where(ok, length, 1.0)[..., None], 0.0)
+    return u, ok
+
+
+def angles_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Angle in degrees between unit vectors along the last axis."""
+    dot = np.clip(np.sum(a * b, axis=-1), -1.0, 1.0)
+    return np.degrees(np.arccos(dot))
+
+
+def _smooth(u: np.ndarray, ok: np.ndarray, cos_limit: float) -> np.ndarray:
+    """True where a unit-vector field agrees with all 4 neighbours within the limit."""
+    h, w = ok.shape
+    good = ok.copy()
+    good[0, :] = good[-1, :] = False
+    good[:, 0] = good[:, -1] = False
+    inner = good[1:-1, 1:-1]
+    c = u[1:-1, 1:-1]
+    for dy, dx in ((-1, 0), (1, 0), (0, -1), (0, 1)):
+        nb = u[1 + dy:h - 1 + dy, 1 + dx:w - 1 + dx]
+        nb_ok = ok[1 + dy:h - 1 + dy, 1 + dx:w - 1 + dx]
+        inner &= nb_ok & (np.sum(c * nb, axis=-1) > cos_limit)
+    return good
+
+
+def confident_pixels(given_unit, given_ok, depth_normals, depth_ok) -> np.ndarray:
+    """Pixels whose neighbourhood is flat in the depth normals and in the given normals."""
+    cos_limit = math.cos(math.radians(CONFIDENT_SMOOTH_DEG))
+    return _smooth(depth_normals, depth_ok, cos_limit) & _smooth(given_unit, given_ok, cos_limit)
+
+
+def _subsample(mask: np.ndarray, limit: int) -> np.ndarray:
+    idx = np.flatnonzero(mask)
+    if idx.size > limit:
+        idx = idx[np.linspace(0, idx.size - 1, limit).astype(np.int64)]
+    return idx
+
+
+def _kabsch(src, dst, w, proper: bool):
+    """Rotation (det +1) or reflection (det -1) R minimising sum w |R src - dst|^2."""
+    h = (src * w[:, None]).T @ dst
+    u, _s, vt = np.linalg.svd(h)
+    d = np.eye(3)
+    det = np.linalg.det(vt.T @ u.T)
+    if (proper and det < 0) or (not proper and det > 0):
+        d[2, 2] = -1.0
+    return vt.T @ d @ u.T
+
+
+def fit_rotation(src: np.ndarray, dst: np.ndarray, *, proper: bool = True,
+                 iterations: int = FIT_ITERATIONS):
+    """Robust rotation fit of unit vectors: R src ~ dst. Returns (R, residual angles in deg).
+
+    Weighted Kabsch solved by SVD, reweighted with Cauchy weights whose scale is annealed
+    from FIT_SCALE_START_DEG to FIT_SCALE_END_DEG, so a minority of wrong pairs (silhouettes,
+    bump-mapped shading normals) does not pull the fit.
+    """
+    src = np.asarray(src, np.float64)
+    dst = np.asarray(dst, np.float64)
+    w = np.ones(len(src))
+    r = np.eye(3)
+    for k in range(max(1, iterations)):
+        r = _kabsch(src, dst, w, proper)
+        res = angles_deg(src @ r.T, dst)
+        t = k / max(1, iterations - 1)
+        scale = FIT_SCALE_START_DEG * (FIT_SCALE_END_DEG / FIT_SCALE_START_DEG) ** t
+        w = 1.0 / (1.0 + (res / scale) ** 2)
+    res = angles_deg(src @ r.T, dst)
+    return r, res
+
+
+def _quality(res):
+    return float(np.median(res)), float(np.mean(res < INLIER_DEG))
+
+
+def _well_determined(src) -> bool:
+    """Normals spread enough (not one plane) to pin all three rotation axes."""
+    ev = np.linalg.eigvalsh(src.T @ src / max(1, len(src)))
+    return bool(ev[1] > 0.01)
+
+
+# ----------------------------------------------------------------------------- normals
+
+def detect_normal_space(normals: np.ndarray, depth_view: np.ndarray, camera: Camera, *,
+                        world_to_camera=None, matrix_source: str | None = None,
+                        depth_normals: np.ndarray | None = None) -> NormalSpace:
+    """Decide the space of ``normals`` (H, W, 3) against planar ``depth_view``.
+
+    ``world_to_camera`` (4x4, ours: column vectors, -Z forward) from the header is tried
+    before a fit. ``depth_normals`` may be passed to save the reconstruction.
+    """
+    if depth_normals is None:
+        from .normals import reconstruct_normals
+
+        depth_normals = reconstruct_normals(depth_view, camera)
+    d_unit, d_ok = _unit(depth_normals)
+    g_unit, g_ok = _unit(normals)
+    mask = confident_pixels(g_unit, g_ok, d_unit, d_ok)
+    idx = _subsample(mask, FIT_MAX_PIXELS)
+    n = int(idx.size)
+    if n < MIN_CONFIDENT_PIXELS:
+        return NormalSpace("unknown", f"only {n} flat pixels to compare with depth; used as "
+                           "given (camera space assumed)", pixels=n, well_determined=False)
+    src = g_unit.reshape(-1, 3)[idx]
+    dst = d_unit.reshape(-1, 3)[idx]
+    well = _well_determined(src)
+    med, inl = _quality(angles_deg(src, dst))
+    if med < CAMERA_SPACE_MEDIAN_DEG:
+        return NormalSpace("camera", "agrees with normals derived from depth", None, med, inl, n,
+                           well_determined=well)
+    if world_to_camera is not None:
+        rot = np.asarray(world_to_camera, np.float64)[:3, :3]
+        rot = rot / np.linalg.norm(rot, axis=1, keepdims=True)
+        best = None
+        for cand, note in ((rot, ""), (rot.T, " (transposed)")):
+            m, i = _quality(angles_deg(src @ cand.T, dst))
+            if best is None or m < best[0]:
+                best = (m, i, cand, note)
+        if best[0] < FIT_ACCEPT_MEDIAN_DEG:
+            return NormalSpace("world", f"rotated with {matrix_source or 'the header matrix'}"
+                               f"{best[3]}", best[2].tolist(), best[0], best[1], n,
+                               mirrored=bool(np.linalg.det(best[2]) < 0), well_determined=well)
+    fits = []
+    for proper in (True, False):
+        r, res = fit_rotation(src, dst, proper=proper)
+        fits.append((*_quality(res), r, not proper))
+    fits.sort(key=lambda f: f[0])
+    med, inl, r, mirrored = fits[0]
+    if med < FIT_ACCEPT_MEDIAN_DEG and inl > 0.5:
+        what = "fitted a reflection (left-handed normals)" if mirrored else "fitted a rotation"
+        return NormalSpace("world", f"{what} from the normals to normals derived from depth",
+                           r.tolist(), med, inl, n, mirrored=mirrored, well_determined=well)
+    return NormalSpace("unknown", "no rotation maps them onto normals derived from depth; "
+                       "rebuilt from depth instead", r.tolist(), med, inl, n, mirrored=mirrored,
+                       well_determined=well, usable=False)
+
+
+def apply_normal_space(normals: np.ndarray, space: NormalSpace) -> np.ndarray:
+    """``normals`` mapped into camera space (float32); unchanged if no rotation is needed."""
+    if space.rotation is None or not space.usable:
+        return normals
+    r = np.asarray(space.rotation, np.float64)
+    out = np.asarray(normals, np.float64) @ r.T
+    return out.astype(np.float32)
+
+
+# ----------------------------------------------------------------------------- depth kind
+
+def _ray_length(shape, camera: Camera) -> np.ndarray:
+    h, w = shape
+    i = (np.arange(w, dtype=np.float64) + 0.5 - camera.cx) / camera.f_px
+    j = (np.arange(h, dtype=np.float64) + 0.5 - camera.cy) / camera.f_px
+    return np.sqrt(1.0 + i[None, :] ** 2 + j[:, None] ** 2)
+
+
+def _second_difference_score(q: np.ndarray, valid: np.ndarray) -> tuple[float, int]:
+    """A low quantile of the relative second differences of q along x and y (valid triples)."""
+    vals = []
+    for axis in (0, 1):
+        a = np.moveaxis(q, axis, 0)
+        v = np.moveaxis(valid, axis, 0)
+        ok = v[:-2] & v[1:-1] & v[2:]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            rel = np.abs(a[:-2] - 2.0 * a[1:-1] + a[2:]) / np.abs(a[1:-1])
+        vals.append(rel[ok])
+    allv = np.concatenate(vals)
+    allv = allv[np.isfinite(allv)]
+    if allv.size == 0:
+        return math.inf, 0
+    return float(np.quantile(allv, DEPTH_KIND_QUANTILE)), int(allv.size)
+
+
+def detect_depth_kind(depth_raw: np.ndarray, camera: Camera, *,
+                      position: np.ndarray | None = None) -> DepthKind:
+    """Planar, radial or inverse (1/Z) depth, from a camera-space position pass when there is
+    one, else from locally planar regions. ``detected`` is False when it is a guess."""
+    d = np.asarray(depth_raw, np.float64)
+    with np.errstate(invalid="ignore"):
+        valid = np.isfinite(d) & (d > 0) & (d < SKY_DEPTH)
+    if position is not None:
+        p = np.asarray(position, np.float64)
+        ok = valid & np.all(np.isfinite(p), axis=-1) & (np.sum(p * p, axis=-1) > 0)
+        if ok.sum() >= MIN_CONFIDENT_PIXELS:
+            dv, pv = d[ok], p[ok]
+            with np.errstate(invalid="ignore", divide="ignore"):
+                errs = {"planar": np.median(np.abs(-pv[:, 2] - dv) / dv),
+                        "radial": np.median(np.abs(np.linalg.norm(pv, axis=1) - dv) / dv),
+                        "inverse": np.median(np.abs(1.0 + pv[:, 2] * dv))}
+            kind = min(errs, key=errs.get)
+            if errs[kind] < POSITION_MATCH_REL:
+                return DepthKind(kind, True, "matches the camera-space position pass",
+                                 {k: float(v) for k, v in errs.items()})
+    ray = _ray_length(d.shape, camera)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        qs = {"planar": 1.0 / d, "radial": ray / d, "inverse": d}
+    scores = {}
+    count = 0
+    for kind, q in qs.items():
+        scores[kind], count = _second_difference_score(q, valid)
+    order = sorted(scores, key=scores.get)
+    best, second = order[0], order[1]
+    if count < MIN_CONFIDENT_PIXELS or not math.isfinite(scores[best]):
+        return DepthKind("planar", False, "too little geometry to tell; assumed planar", scores)
+    if scores[second] > DEPTH_KIND_MARGIN * scores[best]:
+        return DepthKind(best, True, "1/Z is affine on the frame's flat surfaces for this reading "
+                         f"(second-difference score {scores[best]:.2e} vs {scores[second]:.2e} "
+                         f"for {second})", scores)
+    return DepthKind("planar", False, f"flat surfaces do not separate the readings (best {best} "
+                     f"{scores[best]:.2e}, {second} {scores[second]:.2e}); assumed planar", scores)
