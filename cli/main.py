@@ -8,6 +8,7 @@ import sys
 import click
 
 from .apply import apply_cmd
+from .batch import batch_cmd
 from .bench import bench_cmd
 
 VERSION = "0.1.0"
@@ -40,6 +41,9 @@ def cli(ctx, threads, verbose, quiet):
 
 
 cli.add_command(apply_cmd)
+from .info import info_cmd  # noqa: E402
+cli.add_command(info_cmd)
+cli.add_command(batch_cmd)
 cli.add_command(bench_cmd)
 
 

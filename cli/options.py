@@ -216,6 +216,7 @@ def _load_config(ctx, param, value):
     except tomllib.TOMLDecodeError as exc:
         raise click.BadParameter(f"{value}: not valid TOML: {exc}", ctx=ctx, param=param) from None
     keys = _config_keys(ctx.command, param)
+    params = {p.name: p for p in ctx.command.params}
     defaults = {}
     for key, v in data.items():
         name = keys.get(key.replace("_", "-"))
@@ -226,6 +227,9 @@ def _load_config(ctx, param, value):
             hint = f"; did you mean {close[0]!r}?" if close else \
                 f" (the preset is flat: one key per option of `{ctx.info_name}`, e.g. ao-radius = 0.3)"
             raise click.BadParameter(f"{value}: unknown key {key!r}{hint}", ctx=ctx, param=param)
+        opt = params[name]
+        if isinstance(v, list) and not opt.multiple and opt.nargs == 1:
+            v = ",".join(str(x) for x in v)  # focus-pixel = [320, 180] -> "320,180"
         defaults[name] = v
     ctx.default_map = {**(ctx.default_map or {}), **defaults}
 

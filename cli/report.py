@@ -83,7 +83,8 @@ class Report:
     def __str__(self) -> str:
         bits = [f"{self.written} written", f"{self.skipped} skipped", f"{self.failed} failed"]
         if self.not_run:
-            bits.append(f"{self.not_run} not run")
+            # after Ctrl-C the frames then running still finish (and are kept) but go uncounted
+            bits.append(f"{self.not_run} {'not run or unreported' if self.interrupted else 'not run'}")
         rate = self.written / self.elapsed_s if self.elapsed_s > 0 else 0.0
         s = (f"{self.total} frame{'s' if self.total != 1 else ''}: {', '.join(bits)} "
              f"in {self.elapsed_s:.1f} s ({rate:.2f} frames/s written)")

@@ -324,6 +324,9 @@ def _init_worker(threads_per_job: int) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     # Before numba is imported, so its thread pool is created at this size.
     os.environ["NUMBA_NUM_THREADS"] = str(max(1, int(threads_per_job)))
+    from .exr import set_io_threads
+
+    set_io_threads(threads_per_job)
 
 
 def _portable(exc: SsaoPostError) -> SsaoPostError:
@@ -405,6 +408,7 @@ def _pool_map(pool: WorkerPool, task: Callable, items: Sequence, on_crash: Calla
     suspects: deque[int] = deque()
     in_flight: dict[cf.Future, int] = {}
     stopping = False
+
     def submit(queue: deque) -> bool:
         i = queue.popleft()
         try:
@@ -664,21 +668,16 @@ class FocusSample:
 
 def frame_focus(input_path, settings: Settings) -> FocusSample:
     """The focus ``apply`` would use for this frame (focus pixel, header, centre autofocus)."""
-    # The same reading steps as process_file (kept in step through pipeline's own helpers).
-    from .channels import find_roles
+    # The same reading steps as process_file.
     from .dof import resolve_focus
-    from .exr import read_exr
-    from .pipeline import _camera_header, load_frame
+    from .pipeline import display_centre, read_frame
 
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", SsaoPostWarning)  # the main pass reports them
-            image = read_exr(input_path)
-            roles = find_roles(image, settings.channels)
-            header = _camera_header(image)
-            frame, camera = load_frame(image, roles, settings, header)
+            _image, _roles, header, frame, camera = read_frame(input_path, settings)
             distance, source = resolve_focus(frame.depth_view, camera, settings.dof,
-                                             header.get("focus_distance"))
+                                             header.get("focus_distance"), display_centre(frame))
         return FocusSample(float(distance), source)
     except SsaoPostError as exc:
         return FocusSample(None, "error", str(exc))

@@ -27,8 +27,11 @@ class DOFResult:
 
 
 def resolve_focus(depth_view: np.ndarray, camera: Camera, settings: DOFSettings,
-                  header_focus: float | None = None) -> tuple[float, str]:
-    """Focus distance and where it came from: flag, pixel autofocus, header, centre autofocus."""
+                  header_focus: float | None = None, centre=None) -> tuple[float, str]:
+    """Focus distance and where it came from: flag, pixel autofocus, header, centre autofocus.
+
+    ``centre`` is the (x, y) array pixel of the display window's centre (with overscan it is not
+    the array's centre); default the array centre."""
     if settings.focus_distance is not None:
         return check_focus(settings.focus_distance, camera, settings, from_user=True), "flag"
     if settings.focus_pixel is not None:
@@ -36,7 +39,7 @@ def resolve_focus(depth_view: np.ndarray, camera: Camera, settings: DOFSettings,
         return check_focus(d, camera, settings, from_user=False), "focus pixel"
     if header_focus is not None and math.isfinite(header_focus) and header_focus > 0:
         return check_focus(header_focus, camera, settings, from_user=False), "header"
-    d = autofocus_distance(depth_view, None)
+    d = autofocus_distance(depth_view, centre)
     return check_focus(d, camera, settings, from_user=False), "centre autofocus"
 
 
@@ -61,9 +64,12 @@ def apply_gather_dof(color: np.ndarray, depth_view: np.ndarray, coc: np.ndarray,
 
 
 def apply_dof(color: np.ndarray, depth_view: np.ndarray, camera: Camera, settings: DOFSettings,
-              *, header_focus: float | None = None, header_fstop: float | None = None) -> DOFResult:
-    """Depth of field of one frame. ``color`` (H, W, C) float32 scene-linear; input unchanged."""
-    focus, _source = resolve_focus(depth_view, camera, settings, header_focus)
+              *, header_focus: float | None = None, header_fstop: float | None = None,
+              centre=None) -> DOFResult:
+    """Depth of field of one frame. ``color`` (H, W, C) float32 scene-linear; input unchanged.
+
+    ``centre``: array pixel of the display window's centre, for the centre autofocus."""
+    focus, _source = resolve_focus(depth_view, camera, settings, header_focus, centre)
     fstop = settings.fstop or header_fstop or DEFAULT_FSTOP
     coc, lens = compute_coc(depth_view, camera, settings, focus, fstop)
     if settings.method == "gather":

@@ -37,11 +37,12 @@ from __future__ import annotations
 
 import functools
 import math
+import warnings
 
 import numpy as np
 
 from ._kernels import dof_lens as _k
-from .errors import SsaoPostError
+from .errors import SsaoPostError, SsaoPostWarning
 from .settings import DOFSettings
 
 #: Background coverage at which the background counts as fully known; below it the push-pull
@@ -57,6 +58,7 @@ SHAPE_TABLE_SIZE = 1025
 #: most 1/64 px; each quantised radius is normalised by its own tabulated area, so energy is
 #: exact regardless.
 RADIUS_STEPS_PER_PX = 32
+
 
 
 @functools.lru_cache(maxsize=16)
@@ -106,8 +108,8 @@ def span_tables(blades: int, rotation_deg: float, base: float):
     aperture in the one-pixel band [dy - 1/2, dy + 1/2] as (start offset, length), with the
     band's exact area as length, plus each radius's reach (max |dy|) and total area.
 
-    Returns (rmax, lut_off, lut_len, lut_reach, lut_area) with arrays indexed [shape, q, dy +
-    rmax], shape 0 = far field, 1 = near field (point-reflected aperture).
+    Returns (rmax, nq, lut_off, lut_len, lut_reach, lut_area) with arrays indexed [shape, q,
+    dy + rmax], shape 0 = far field, 1 = near field (point-reflected aperture).
     """
     tabs, _area = aperture_tables(blades, rotation_deg)
     rmax = int(math.ceil(base)) + 1
@@ -131,7 +133,7 @@ def span_tables(blades: int, rotation_deg: float, base: float):
     lut_area = lut_len.sum(axis=2)
     reach = np.abs(dy).astype(np.int64)
     lut_reach = np.where(lut_len > 0.0, reach[None, None, :], 0).max(axis=2)
-    return rmax, lut_off, lut_len, lut_reach, lut_area
+    return rmax, nq, lut_off, lut_len, lut_reach, lut_area
 
 
 def _far_edges(c_far: float, n_far: int) -> np.ndarray:
@@ -151,7 +153,7 @@ def _build_sources(cnt: np.ndarray, rmax: int):
 
 
 def _source_arrays(n: int, nc: int):
-    return (np.empty(n, dtype=np.int32), np.empty(n, dtype=np.int32),
+    return (np.empty(n, dtype=np.float64), np.empty(n, dtype=np.int32),
             np.empty(n, dtype=np.int32), np.empty((n, nc), dtype=np.float64))
 
 
@@ -179,8 +181,9 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
     stats = np.empty((h, 5), dtype=np.float64)
     _k.scan_inputs(col, coc, stats)
     if stats[:, 4].any():
-        big = float(np.finfo(np.float32).max) * 1e-6
-        col = np.nan_to_num(col, nan=0.0, posinf=big, neginf=-big)
+        warnings.warn(f"lens DOF: {int(stats[:, 4].sum())} non-finite colour values treated as 0",
+                      SsaoPostWarning, stacklevel=2)
+        col = np.nan_to_num(col, nan=0.0, posinf=0.0, neginf=0.0)
         _k.scan_inputs(col, coc, stats)
     cmax = float(stats[:, 0].max()) if h else 0.0
     if cmax < 0.5:
@@ -198,7 +201,7 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
     nlev = 1 if cmax <= base else int(math.floor(math.log2(cmax / base))) + 2
     far_edges = _far_edges(float(stats[:, 1].max()), settings.lens_far_layers)
     nlayers = 2 + far_edges.shape[0] + 1
-    rmax, lut_off, lut_len, lut_reach, lut_area = span_tables(
+    rmax, nq, lut_off, lut_len, lut_reach, lut_area = span_tables(
         int(settings.blades), float(settings.blade_rotation_deg), base)
     rq = float(RADIUS_STEPS_PER_PX)
 
@@ -217,28 +220,33 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
         fsizes += nlayers * up_h[lev]
     up_data = np.zeros(max(sizes, 1), dtype=np.float32)
     up_flag = np.zeros(max(fsizes, 1), dtype=np.int8)
+    if nlev > 1:
+        lev0 = np.empty((h, w), dtype=np.int8)
+        levf = np.empty((h, w), dtype=np.float32)
+        row_mask = np.empty((h, nlev), dtype=np.int8)
+        _k.level_prep(coc, base, nlev, lev0, levf, row_mask)
     for lev in range(1, nlev):
         hl, wl = int(up_h[lev]), int(up_w[lev])
-        acc = np.zeros((nlayers, hl, wl, nc), dtype=np.float64)
-        coc_acc = np.zeros((nlayers, hl, wl), dtype=np.float64)
-        _k.downsample_level(col, coc, far_edges, base, nlev, lev, acc, coc_acc)
+        acc = np.zeros((nlayers, hl, wl, nc), dtype=np.float32)
+        coc_acc = np.zeros((nlayers, hl, wl), dtype=np.float32)
+        _k.downsample_level(col, coc, lev0, levf, row_mask, far_edges, lev, acc, coc_acc)
         cnt = np.zeros((hl, rmax + 1), dtype=np.int64)
         scale = float(1 << lev)
-        _k.count_sources_level(acc, coc_acc, scale, rq, lut_reach, cnt)
+        _k.count_sources_level(acc, coc_acc, scale, rq, nq, lut_reach, cnt)
         row_start, reach_ge = _build_sources(cnt, rmax)
         sx, sk, sq, sv = _source_arrays(int(row_start[-1]), nc)
-        _k.fill_sources_level(acc, coc_acc, scale, rmax, rq, lut_reach, lut_area, row_start,
-                              reach_ge, sx, sk, sq, sv)
+        _k.fill_sources_level(acc, coc_acc, scale, rmax, rq, nq, lut_reach, lut_area,
+                              row_start, reach_ge, sx, sk, sq, sv)
         out = up_data[up_off[lev]:up_off[lev] + nlayers * hl * wl * nc].reshape(nlayers, hl, wl, nc)
         flag = up_flag[flag_off[lev]:flag_off[lev] + nlayers * hl].reshape(nlayers, hl)
         _k.spread_level(row_start, reach_ge, rmax, sx, sk, sq, sv, lut_off, lut_len, out, flag)
 
     # full resolution: level-0 scatter, copy of in-focus pixels, composite
     cnt = np.zeros((h, rmax + 1), dtype=np.int64)
-    _k.count_sources_full(coc, base, nlev, rq, lut_reach, cnt)
+    _k.count_sources_full(coc, base, nlev, rq, nq, 0, lut_reach, cnt)
     row_start, reach_ge = _build_sources(cnt, rmax)
     sx, sk, sq, sv = _source_arrays(int(row_start[-1]), nc)
-    _k.fill_sources_full(col, coc, far_edges, base, nlev, rmax, rq, lut_reach, lut_area,
+    _k.fill_sources_full(col, coc, far_edges, base, nlev, rmax, rq, nq, 0, lut_reach, lut_area,
                          row_start, reach_ge, sx, sk, sq, sv)
     near = np.empty((h, w, nchan), dtype=np.float32)
     tn = np.empty((h, w), dtype=np.float32)
@@ -250,7 +258,10 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
 
     has_background = bool(bgw.max() > 0.0)
     if has_background and h * w > 1 and bgw.min() < 1.0:
-        filled_half = _k.push_pull_coarse(bgp, bgw).astype(np.float32)
+        p1 = np.empty(((h + 1) // 2, (w + 1) // 2, nchan), dtype=np.float64)
+        w1 = np.empty(((h + 1) // 2, (w + 1) // 2), dtype=np.float64)
+        _k.pull_first(bgp, bgw, p1, w1)
+        filled_half = _k.push_pull_coarse(p1, w1)
     else:
         filled_half = np.zeros((1, 1, nchan), dtype=np.float32)
     out = np.empty((h, w, nout), dtype=np.float32)

@@ -327,3 +327,11 @@ def linear_to_srgb(rgb: np.ndarray) -> np.ndarray:
 
 def replace_part(part: ExrPart, **changes) -> ExrPart:
     return dataclasses.replace(part, **changes)
+
+
+def set_io_threads(n: int) -> None:
+    """Threads OpenImageIO (and OpenEXR inside it) may use in this process (batch workers
+    share the cores, so each caps its I/O threads like its kernel threads)."""
+    n = max(1, int(n))
+    oiio.attribute("threads", n)
+    oiio.attribute("exr_threads", n)

@@ -6,17 +6,20 @@ pass). The method is the GTAO family (slices through the view vector, closed-for
 arcs weighted by the projected normal) with a visibility bitmask of finite-thickness slabs;
 see :mod:`ssaopost._kernels.gtao` for the passes and the departures from the papers.
 
-Quality presets (slices per pixel, steps per side of a slice), measured on the three reference
-scenes in ``scratch/gtao/measure.py`` (xPSNR and time per 640x360 frame on 2 cores):
+Quality presets (slices per pixel, steps per side of a slice). Measured with
+``scratch/gtao/compare.py`` on the three 640x360 reference scenes (xPSNR in dB against the Cycles
+AO pass; time per frame on the shared 2-core machine, warm JIT, median of 3, noisy):
 
-=========  ======  =====
-quality    slices  steps
-=========  ======  =====
-low        2       4
-medium     3       6
-high       4       8
-ultra      8       12
-=========  ======  =====
+=========  ======  =====  =======  ============  ======  =========
+quality    slices  steps  cornell  sphere_plane  stairs  time (s)
+=========  ======  =====  =======  ============  ======  =========
+low        2       4      19.9     17.7          17.3    0.14-0.36
+medium     3       6      22.1     18.8          18.7    0.30-0.65
+high       4       8      23.7     18.3          19.4    0.41-1.17
+ultra      8       12     25.1     19.2          19.9    1.0-3.9
+=========  ======  =====  =======  ============  ======  =========
+
+(The paper's hemisphere kernel, 64 samples: 14.3 / 12.9 / 12.6 dB, 0.06-0.11 s.)
 """
 
 from __future__ import annotations
@@ -38,16 +41,21 @@ QUALITY_PRESETS = {
     "ultra": (8, 12),
 }
 
-#: Steps cluster near the centre (offset = t^power * radius): near occluders dominate the
-#: cosine-weighted integral; 2 is XeGTAO's choice and measured best here too.
-STEP_POWER = 2.0
-
 #: The screen-space search never goes beyond this many pixels (bounded cost for huge radii;
 #: far steps read the min-depth pyramid instead of skipping thin occluders).
 MAX_SEARCH_PX = 512.0
 
-#: 0: slabs only; 1: also connect consecutive samples whose depths differ by < thickness.
+#: 0: slabs only; 1: also connect consecutive samples whose depths differ by < thickness
+#: (measured best); 2: connect when the edge lies near both tangent planes (hurts
+#: sphere_plane: floor-to-silhouette phantoms); 3: 1 and 2; 4: 1 or 2.
 EDGE_MODE = 1
+
+#: Off-array sides continue the last seen surface's tangent plane (else they are dropped).
+EXTRAPOLATE = True
+
+#: Scale each slab by how squarely its sample faces the camera (off: grazing floors then stop
+#: occluding; sphere_plane fell from 18.7 to 15.6 dB).
+THICK_SCALE = False
 
 #: Pyramid levels at most (2^5 = 32 px blocks).
 MAX_PYRAMID_LEVELS = 5
@@ -157,8 +165,9 @@ def compute_gtao(depth_view: np.ndarray, normal_view: np.ndarray | None, camera:
     max_search = float(min(MAX_SEARCH_PX, max(h, w)))
     _k.gtao_main(depth, normals, pyramid, n_levels, float(camera.f_px), float(camera.cx),
                  float(camera.cy), radius_world, float(settings.thickness) * radius_world,
-                 int(slices), int(steps), STEP_POWER, max_search, MIN_KNOWN_FRACTION,
-                 int(settings.seed), want_bent, EDGE_MODE, raw, bent)
+                 int(slices), int(steps), max_search, MIN_KNOWN_FRACTION,
+                 int(settings.seed), want_bent, EDGE_MODE, EXTRAPOLATE, THICK_SCALE, raw,
+                 bent)
     ao = raw
     if settings.denoise:
         ao = np.empty_like(raw)

@@ -223,9 +223,10 @@ def _openexr(c: _Collector, attrs: dict, where: str):
     dims = _vec(attrs.get("sensorOverallDimensions"))
     if dims is not None and dims.size >= 1:
         c.put("sensor_width_mm", float(dims[0]), f"EXR sensorOverallDimensions{where}")
-    for name in ("fNumber", "aperture"):
+    for name, shown in (("fNumber", "fNumber"), ("aperture", "aperture"),
+                        ("FNumber", "aperture (read by OpenImageIO as FNumber)")):
         if name in attrs:
-            c.put("fstop", _num(attrs[name]), f"EXR {name}{where}")
+            c.put("fstop", _num(attrs[name]), f"EXR {shown}{where}")
     if "focus" in attrs:
         f = _num(attrs["focus"])
         if f is not None and f < FOCUS_UNSET:

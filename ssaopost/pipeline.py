@@ -86,8 +86,66 @@ def check_paths(input_path, output_path, overwrite: bool) -> None:
         raise OutputExistsError(output_path, "exists; pass --overwrite to replace it")
 
 
+def _complete_header(camera_header: dict, settings: Settings) -> dict:
+    """Merge the ``--camera`` sidecar over the header values and convert units, in place.
+
+    In place because :func:`process_file` reads the focus and f-stop from the same dict after
+    :func:`load_frame`. Focus distances given in metres (OpenEXR ``focus``) become scene units.
+    """
+    if camera_header.get("_complete"):
+        return camera_header
+    merged = dict(camera_header)
+    if settings.camera.camera_file:
+        from .metadata import camera_from_sidecar, merge_camera
+
+        merged = merge_camera(camera_from_sidecar(settings.camera.camera_file), camera_header)
+    units = merged.get("_units", {})
+    if units.get("focus_distance") == "m" and merged.get("focus_distance") is not None:
+        upm = settings.dof.units_per_metre if settings.dof is not None else 1.0
+        if upm != 1.0:
+            merged["focus_distance"] = merged["focus_distance"] * upm
+            merged["_source"] = dict(merged.get("_source", {}))
+            merged["_source"]["focus_distance"] += f" (m x {upm:g})"
+    merged["_complete"] = True
+    camera_header.clear()
+    camera_header.update(merged)
+    return camera_header
+
+
+def _display_rect(target: ExrPart) -> tuple[int, int, int, int]:
+    """(x0, y0, x1, y1) of the display window inside the part's data array (clipped)."""
+    full_w = target.full_width or target.width
+    full_h = target.full_height or target.height
+    x0 = max(0, target.full_x - target.x)
+    y0 = max(0, target.full_y - target.y)
+    x1 = min(target.width, target.full_x + full_w - target.x)
+    y1 = min(target.height, target.full_y + full_h - target.y)
+    return x0, y0, max(x0, x1), max(y0, y1)
+
+
+def resolve_depth_kind(depth_raw, camera, settings: Settings, camera_header: dict, position=None):
+    """(kind, where it came from, DepthKind report or None): flag, header/sidecar, detection."""
+    from .spaces import detect_depth_kind
+
+    if settings.camera.depth_kind is not None:
+        return settings.camera.depth_kind, "flag", None
+    if camera_header.get("depth_kind") is not None:
+        return camera_header["depth_kind"], camera_header.get("_source", {}).get("depth_kind", "header"), None
+    report = detect_depth_kind(depth_raw, camera, position=position)
+    return report.kind, ("detected: " if report.detected else "guessed: ") + report.method, report
+
+
 def load_frame(image: ExrImage, roles: Roles, settings: Settings, camera_header: dict):
-    """Arrays and camera for the effects (in the colour part's data window)."""
+    """Arrays and camera for the effects (in the colour part's data window).
+
+    Role channels of other parts are placed by absolute data-window coordinates (parts share
+    the display window's pixel grid). The depth kind is taken from the flags, the header, or
+    detected; normals not in camera space are rotated into it (header matrix, else a fit) and
+    the inferences are recorded in ``camera.sources`` (and as warnings where they are guesses).
+    """
+    from .spaces import FIT_GOOD_MEDIAN_DEG, apply_normal_space, detect_normal_space
+
+    _complete_header(camera_header, settings)
     target = image.parts[roles.color_part]
     color = np.stack([_aligned(image, r, target, 0.0) for r in roles.color], axis=-1)
     color = np.ascontiguousarray(color, dtype=np.float32)
@@ -95,6 +153,9 @@ def load_frame(image: ExrImage, roles: Roles, settings: Settings, camera_header:
     normals = None
     if roles.normals is not None:
         normals = np.stack([_aligned(image, r, target, 0.0) for r in roles.normals], axis=-1)
+    position = None
+    if roles.position is not None:
+        position = np.stack([_aligned(image, r, target, np.nan) for r in roles.position], axis=-1)
     ao_pass = None
     if roles.ao_layer is not None:
         ao_pass = np.stack([_aligned(image, r, target, 0.0) for r in roles.ao_layer], axis=-1)
@@ -103,32 +164,121 @@ def load_frame(image: ExrImage, roles: Roles, settings: Settings, camera_header:
     camera = resolve_camera(settings.camera, target.width, target.height, display_width=full_w,
                             display_height=full_h, offset_x=target.x - target.full_x,
                             offset_y=target.y - target.full_y, header=camera_header)
-    kind = settings.camera.depth_kind or camera_header.get("depth_kind") or "planar"
-    depth_view = linearize_depth(depth_raw, kind, camera, settings.camera.near, settings.camera.far)
-    x0 = max(0, target.full_x - target.x)
-    y0 = max(0, target.full_y - target.y)
-    x1 = min(target.width, target.full_x + full_w - target.x)
-    y1 = min(target.height, target.full_y + full_h - target.y)
-    return Frame(color, depth_view, normals, ao_pass, (x0, y0, x1, y1)), camera
+    kind, kind_source, kind_report = resolve_depth_kind(depth_raw, camera, settings, camera_header,
+                                                        position)
+    camera.sources["depth_kind"] = f"{kind} ({kind_source})"
+    if kind_report is not None and not kind_report.detected:
+        warnings.warn(f"depth kind is a guess: {kind_report.describe()}; pass --depth-kind to be "
+                      "sure", SsaoPostWarning, stacklevel=2)
+    elif kind_report is not None and kind != "planar":
+        warnings.warn(f"depth channel read as {kind_report.describe()}; pass --depth-kind to "
+                      "override", SsaoPostWarning, stacklevel=2)
+    lin_kind = kind
+    if kind == "inverse":
+        with np.errstate(divide="ignore", invalid="ignore"):
+            depth_raw = np.where(depth_raw > 0, 1.0 / depth_raw, np.inf).astype(np.float32)
+        lin_kind = "planar"
+    depth_view = linearize_depth(depth_raw, lin_kind, camera, settings.camera.near, settings.camera.far)
+    if position is not None and camera.sources.get("focal_length_mm") == "default" \
+            and "fov_deg" not in camera.sources:
+        camera, depth_view = _focal_from_position_pass(camera, position, depth_raw, depth_view,
+                                                       lin_kind, settings)
+    if normals is not None:
+        space = detect_normal_space(normals, depth_view, camera,
+                                    world_to_camera=camera_header.get("world_to_camera"),
+                                    matrix_source=camera_header.get("_source", {}).get("world_to_camera"))
+        camera.sources["normal_space"] = space.describe()
+        if not space.usable:
+            warnings.warn(f"normals {roles.normals[0].name}...: {space.describe()}",
+                          SsaoPostWarning, stacklevel=2)
+            normals = None
+        elif space.space == "world":
+            normals = apply_normal_space(normals, space)
+            if "fitted" in space.method:
+                poor = ("; the fit is poor: check the focal length / field of view"
+                        if space.median_error_deg > FIT_GOOD_MEDIAN_DEG else "")
+                warnings.warn(f"normals are not camera space: {space.describe()}{poor}; pass a "
+                              "camera matrix (--camera) to skip the fit", SsaoPostWarning,
+                              stacklevel=2)
+            if not space.well_determined:
+                warnings.warn("normal rotation is poorly determined (the flat pixels face one way)",
+                              SsaoPostWarning, stacklevel=2)
+        elif space.space == "unknown":
+            warnings.warn(f"normals: {space.describe()}", SsaoPostWarning, stacklevel=2)
+    return Frame(color, depth_view, normals, ao_pass, _display_rect(target)), camera
 
 
 def sanitize_color(frame: Frame) -> None:
-    """NaN/inf colour (a renderer's firefly or a damaged file) would spread through the blur:
-    such values are set to 0 with a warning. Negative and HDR values are kept as they are."""
-    for arr, what in ((frame.color, "colour"), (frame.ao_pass, "AO layer")):
+    """NaN or infinite colour (and AO pass) values become 0, in place, with a warning.
+
+    Such values (a renderer's firefly, a damaged file) would spread through every blur.
+    Negative and HDR values are kept as they are.
+    """
+    for arr in (frame.color, frame.ao_pass):
         if arr is None:
             continue
         bad = ~np.isfinite(arr)
         if bad.any():
+            n = int(bad.reshape(-1, arr.shape[-1]).any(axis=1).sum())
             arr[bad] = 0.0
-            warnings.warn(f"{int(bad.any(axis=-1).sum())} pixels had NaN or infinite {what} "
-                          "values; set to 0", SsaoPostWarning, stacklevel=2)
+            warnings.warn(f"{n} pixels had NaN or infinite colour; set to 0", SsaoPostWarning,
+                          stacklevel=2)
 
 
-def _camera_header(image: ExrImage) -> dict:
+def _focal_from_position_pass(camera, position, depth_raw, depth_view, lin_kind, settings):
+    """No focal length anywhere: measure it from the position pass (see spaces)."""
+    from dataclasses import replace as dc_replace
+
+    from .spaces import focal_from_positions
+
+    for _round in range(3):   # radial depth depends on f: re-linearise and measure again
+        est = focal_from_positions(position, depth_view, camera)
+        if est is None:
+            return camera, depth_view
+        f_px, spread = est
+        sensor = camera.sensor_width_mm
+        display_w = camera.f_px * sensor / camera.focal_length_mm  # the width f_px is relative to
+        sources = dict(camera.sources)
+        sources["focal_length_mm"] = (f"measured from the position pass ({f_px:.2f} px, spread "
+                                      f"{spread:.1e}, with the {sources.get('sensor_width_mm')} "
+                                      f"sensor width)")
+        camera = dc_replace(camera, f_px=float(f_px), focal_length_mm=float(f_px * sensor / display_w),
+                            sources=sources)
+        depth_view = linearize_depth(depth_raw, lin_kind, camera, settings.camera.near,
+                                     settings.camera.far)
+        if lin_kind != "radial":
+            break
+    return camera, depth_view
+
+
+def _camera_header(image: ExrImage, roles: Roles | None = None) -> dict:
+    """Camera values from the header, searching the colour part first when ``roles`` is given."""
     from .metadata import camera_from_header
 
-    return camera_from_header(image)
+    order = None
+    if roles is not None:
+        first = roles.color_part
+        order = [first] + [k for k in range(len(image.parts)) if k != first]
+    return camera_from_header(image, order)
+
+
+def read_frame(input_path, settings: Settings):
+    """Read a file and resolve everything the effects need.
+
+    Returns (image, roles, camera header dict, :class:`Frame`, camera). Shared by
+    :func:`process_file` and the batch focus pass, so both read a frame the same way.
+    """
+    image = read_exr(input_path)
+    roles = find_roles(image, settings.channels)
+    header = _camera_header(image)
+    frame, camera = load_frame(image, roles, settings, header)
+    return image, roles, header, frame, camera
+
+
+def display_centre(frame: Frame) -> tuple[int, int]:
+    """Array pixel (x, y) at the centre of the display window (the centre autofocus point)."""
+    x0, y0, x1, y1 = frame.valid_rect
+    return (x0 + x1) // 2, (y0 + y1) // 2
 
 
 def process_file(input_path, output_path, settings: Settings) -> FrameResult:
@@ -145,10 +295,7 @@ def process_file(input_path, output_path, settings: Settings) -> FrameResult:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", SsaoPostWarning)
         t = time.perf_counter()
-        image = read_exr(input_path)
-        roles = find_roles(image, settings.channels)
-        header = _camera_header(image)
-        frame, camera = load_frame(image, roles, settings, header)
+        image, roles, header, frame, camera = read_frame(input_path, settings)
         result.timings["read"] = time.perf_counter() - t
         result.info["camera"] = {"f_px": camera.f_px, "focal_length_mm": camera.focal_length_mm,
                                  "sensor_width_mm": camera.sensor_width_mm,
@@ -175,7 +322,7 @@ def process_file(input_path, output_path, settings: Settings) -> FrameResult:
             t = time.perf_counter()
             dof_res = apply_dof(composite, frame.depth_view, camera, settings.dof,
                                 header_focus=header.get("focus_distance"),
-                                header_fstop=header.get("fstop"))
+                                header_fstop=header.get("fstop"), centre=display_centre(frame))
             composite = dof_res.color
             coc = dof_res.coc_px
             result.timings["dof"] = time.perf_counter() - t
@@ -199,12 +346,23 @@ def settings_record(settings: Settings) -> str:
 
 
 def build_output_parts(image: ExrImage, roles: Roles, composite, ao, coc, settings: Settings):
-    """Every input part and channel, with the colour channels replaced by the composite."""
-    parts = [replace(p, pixels=p.pixels.copy(), attributes=list(p.attributes)) for p in image.parts]
-    for c, ref in enumerate(roles.color):
-        part = parts[ref.part]
-        part.pixels[:, :, part.channel_names.index(ref.name)] = composite[:, :, c]
-    target = parts[roles.color_part]
+    """Every input part and channel, with the colour channels replaced by the composite.
+
+    With ``settings.output.flatten``: one part in the colour part's windows holding the
+    composite as R,G,B[,A] and every other channel of the processed view (aligned into that
+    data window, named without the view component; uint channels are left out).
+    """
+    if getattr(settings.output, "flatten", False):
+        parts = [_flat_part(image, roles, composite)]
+        target = parts[0]
+    else:
+        # The image was read for this call and is not used afterwards: the colour channels are
+        # overwritten in place and untouched parts share their pixels (no frame-sized copies).
+        parts = [replace(p, attributes=list(p.attributes)) for p in image.parts]
+        for c, ref in enumerate(roles.color):
+            part = parts[ref.part]
+            part.pixels[:, :, part.channel_names.index(ref.name)] = composite[:, :, c]
+        target = parts[roles.color_part]
     if settings.output.debug_channels:
         extra = []
         if ao is not None:
@@ -215,10 +373,47 @@ def build_output_parts(image: ExrImage, roles: Roles, composite, ao, coc, settin
             target.pixels = np.concatenate([target.pixels] + [a[:, :, None] for _n, a in extra], axis=2)
             target.channel_names = tuple(target.channel_names) + tuple(n for n, _a in extra)
             target.channel_formats = tuple(target.channel_formats) + ("float",) * len(extra)
+            if target.uint_channels:
+                target.uint_channels = dict(target.uint_channels)
     record = [("ssaopost:version", "string", __version__),
               ("ssaopost:settings", "string", settings_record(settings))]
     target.attributes = [a for a in target.attributes if not a[0].startswith("ssaopost:")] + record
     return parts
+
+
+def _flat_part(image: ExrImage, roles: Roles, composite) -> ExrPart:
+    from .channels import catalog
+
+    src = image.parts[roles.color_part]
+    color_names = ("R", "G", "B", "A")[:composite.shape[2]]
+    names = list(color_names)
+    formats = [src.channel_formats[src.channel_names.index(r.name)] for r in roles.color]
+    planes = [composite[:, :, c] for c in range(composite.shape[2])]
+    skip = {(r.part, r.name) for r in roles.color}
+    dropped = []
+    for k, stored, logical in catalog(image, roles.view):
+        if (k, stored) in skip:
+            continue
+        part = image.parts[k]
+        fmt = part.channel_formats[part.channel_names.index(stored)]
+        if fmt == "uint":
+            dropped.append(stored)
+            continue
+        name = logical if logical not in names else f"{part.name or k}.{logical}"
+        if name in names:
+            continue
+        from .channels import ChannelRef
+
+        planes.append(_aligned(image, ChannelRef(k, stored), src, 0.0))
+        names.append(name)
+        formats.append(fmt)
+    if dropped:
+        warnings.warn(f"--flatten leaves out uint channels {', '.join(dropped[:5])}"
+                      f"{'...' if len(dropped) > 5 else ''}", SsaoPostWarning, stacklevel=3)
+    attrs = [a for a in src.attributes if a[0] not in ("name", "view", "multiView")]
+    pixels = np.ascontiguousarray(np.stack(planes, axis=-1), dtype=np.float32)
+    return replace(src, name=None, pixels=pixels, channel_names=tuple(names),
+                   channel_formats=tuple(formats), attributes=attrs, uint_channels={})
 
 
 def write_debug(debug_dir, stem: str, ao, coc, max_coc: float, overwrite: bool) -> list[str]:

@@ -40,9 +40,10 @@ from .errors import OutputError, SettingsError
 #: Depth written for "no geometry", as in the Cycles reference files.
 SKY_DEPTH_VALUE = 1.0e10
 
-# Default sample counts (each a perfect square: k x k strata). Measured at 640x360 on 2 cores
-# (scratch/scenes/README.md): 576 AO rays give an AO noise sigma of ~0.003, below the Cycles
-# references' 0.005-0.007; 256 aperture samples keep the DOF colour sigma near theirs.
+# Default sample counts (each a perfect square: k x k strata). Measured at 640x360 (two seeds,
+# sigma = RMS difference / sqrt 2): 576 AO rays give AO sigma 0.0007-0.0031 over the catalogue,
+# below the Cycles references' 0.005-0.007; 256 aperture samples give DOF colour sigma
+# 0.0007-0.0042 (Cycles: 0.008-0.012). One scene renders in 15-60 s on 2 shared cores.
 DEFAULT_AO_RAYS = 576
 DEFAULT_DOF_RAYS = 256
 DEFAULT_AA_RAYS = 64

@@ -32,17 +32,39 @@ FIT_ACCEPT_MEDIAN_DEG = 8.0
 INLIER_DEG = 10.0
 #: At most this many confident pixels enter the fit (a deterministic stride over the mask).
 FIT_MAX_PIXELS = 40000
+#: The detections work on a decimated grid of at most this many pixels: both tests (flat
+#: surfaces in depth; agreement of normals on flat surfaces) are unchanged by decimation, and
+#: full resolution cost 1-3 s per 1080p frame for no better decision.
+DETECT_MAX_PIXELS = 250_000
 #: IRLS: Cauchy scale annealed from START to END degrees over ITERATIONS steps.
 FIT_SCALE_START_DEG = 45.0
 FIT_SCALE_END_DEG = 3.0
 FIT_ITERATIONS = 14
 #: Fewer confident pixels than this: the space is not checked (kept as given).
 MIN_CONFIDENT_PIXELS = 200
-#: Depth kind: the best interpretation must beat the runner-up by this factor to be "detected".
+#: A reflection is preferred over a rotation only when its median error is this much smaller.
+REFLECTION_ADVANTAGE = 0.5
+#: Fits with a median error above this are used but reported as poor (check the focal length).
+FIT_GOOD_MEDIAN_DEG = 2.0
+#: Focal length from a position pass: pairs of pixels this many pairs at most, and the relative
+#: spread (interquartile range / median) of the per-pair estimates must stay below the limit.
+FOCAL_PAIRS = 20000
+FOCAL_SPREAD_LIMIT = 0.01
+#: Depth kind: margin of a decisive triple, and of the winner's share over the runner-up's.
 DEPTH_KIND_MARGIN = 2.0
-#: Depth kind: the score is this quantile of the relative second differences (the flattest
-#: quarter of the frame: renderer precision at far, grazing depths swamps the median).
-DEPTH_KIND_QUANTILE = 0.25
+#: Depth kind: relative second differences below this are float rounding, not curvature
+#: (float32 depth has ~6e-8 relative precision, a second difference ~2e-7).
+DEPTH_KIND_NOISE_FLOOR = 1e-6
+#: Depth kind: the two raw-depth steps of a triple must agree within this factor (smooth
+#: surface, no silhouette inside the triple).
+DEPTH_KIND_SMOOTH_RATIO = 3.0
+#: Depth kind: the winning reading needs at least this share of the decisive triples (a triple
+#: is decisive when one reading's second difference is DEPTH_KIND_MARGIN times below the others).
+DEPTH_KIND_MIN_SHARE = 0.6
+#: Depth kind: second differences over these pixel steps (the wrong readings' curvature grows
+#: with the step squared, the rounding noise does not, but long steps cross more edges); the
+#: step that separates the readings best decides.
+DEPTH_KIND_STEPS = (1, 4)
 #: Depth kind with a camera-space position pass: relative agreement needed.
 POSITION_MATCH_REL = 1e-3
 
@@ -88,6 +110,21 @@ class DepthKind:
 
 
 # ----------------------------------------------------------------------------- helpers
+
+def decimate(arr: np.ndarray, camera: Camera, max_pixels: int = DETECT_MAX_PIXELS):
+    """``arr[::k, ::k]`` and the camera of that grid, with k the smallest stride that brings
+    the image under ``max_pixels`` (k = 1: unchanged). Pixel i of the grid is pixel k*i."""
+    h, w = arr.shape[:2]
+    k = max(1, math.ceil(math.sqrt(h * w / max_pixels)))
+    if k == 1:
+        return arr, camera, 1
+    from dataclasses import replace
+
+    small = np.ascontiguousarray(arr[::k, ::k])
+    cam = replace(camera, width=small.shape[1], height=small.shape[0], f_px=camera.f_px / k,
+                  cx=(camera.cx - 0.5 + 0.5 * k) / k, cy=(camera.cy - 0.5 + 0.5 * k) / k)
+    return small, cam, k
+
 
 def _unit(n: np.ndarray):
     n = np.asarray(n, dtype=np.float64)
@@ -185,6 +222,10 @@ def detect_normal_space(normals: np.ndarray, depth_view: np.ndarray, camera: Cam
     ``world_to_camera`` (4x4, ours: column vectors, -Z forward) from the header is tried
     before a fit. ``depth_normals`` may be passed to save the reconstruction.
     """
+    depth_small, cam_small, k = decimate(depth_view, camera)
+    if k > 1:
+        normals = normals[::k, ::k]
+        depth_view, camera, depth_normals = depth_small, cam_small, None
     if depth_normals is None:
         from .normals import reconstruct_normals
 
@@ -220,8 +261,9 @@ def detect_normal_space(normals: np.ndarray, depth_view: np.ndarray, camera: Cam
     for proper in (True, False):
         r, res = fit_rotation(src, dst, proper=proper)
         fits.append((*_quality(res), r, not proper))
-    fits.sort(key=lambda f: f[0])
-    med, inl, r, mirrored = fits[0]
+    proper_fit, mirror_fit = fits
+    chosen = mirror_fit if mirror_fit[0] < REFLECTION_ADVANTAGE * proper_fit[0] else proper_fit
+    med, inl, r, mirrored = chosen
     if med < FIT_ACCEPT_MEDIAN_DEG and inl > 0.5:
         what = "fitted a reflection (left-handed normals)" if mirrored else "fitted a rotation"
         return NormalSpace("world", f"{what} from the normals to normals derived from depth",
@@ -240,6 +282,48 @@ def apply_normal_space(normals: np.ndarray, space: NormalSpace) -> np.ndarray:
     return out.astype(np.float32)
 
 
+def focal_from_positions(position: np.ndarray, depth_view: np.ndarray, camera: Camera):
+    """Focal length in pixels from a position pass (any rigid frame: world or camera space).
+
+    Rigid motions keep distances, so for two pixels with planar depths Z1, Z2 and centred pixel
+    offsets (a, b): |P1 - P2|^2 = (d(aZ)^2 + d(bZ)^2) / f^2 + dZ^2. Each pair of pixels far
+    apart gives 1/f^2; the median is returned with the relative spread, or None when the pass
+    does not behave like positions of this depth (spread above FOCAL_SPREAD_LIMIT).
+    """
+    p = np.asarray(position, np.float64)
+    z = np.asarray(depth_view, np.float64)
+    h, w = z.shape
+    ok = np.isfinite(z) & np.all(np.isfinite(p), axis=-1)
+    idx = np.flatnonzero(ok)
+    if idx.size < MIN_CONFIDENT_PIXELS:
+        return None
+    if idx.size > FOCAL_PAIRS:
+        idx = idx[np.linspace(0, idx.size - 1, FOCAL_PAIRS).astype(np.int64)]
+    # partner: a pixel about a third of the frame away (deterministic shift in the list)
+    other = np.roll(idx, idx.size // 3)
+    yi, xi = np.divmod(idx, w)
+    yo, xo = np.divmod(other, w)
+    zi, zo = z.ravel()[idx], z.ravel()[other]
+    ai, bi = (xi + 0.5 - camera.cx) * zi, (yi + 0.5 - camera.cy) * zi
+    ao, bo = (xo + 0.5 - camera.cx) * zo, (yo + 0.5 - camera.cy) * zo
+    dp = p.reshape(-1, 3)[idx] - p.reshape(-1, 3)[other]
+    lateral = (ai - ao) ** 2 + (bi - bo) ** 2
+    num = np.sum(dp * dp, axis=1) - (zi - zo) ** 2
+    good = lateral > 1e-12 * np.maximum(1.0, zi * zi) * (w * w)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        inv_f2 = num[good] / lateral[good]
+    inv_f2 = inv_f2[np.isfinite(inv_f2) & (inv_f2 > 0)]
+    if inv_f2.size < MIN_CONFIDENT_PIXELS:
+        return None
+    f = 1.0 / np.sqrt(inv_f2)
+    med = float(np.median(f))
+    q1, q3 = np.quantile(f, [0.25, 0.75])
+    spread = float((q3 - q1) / med)
+    if spread > FOCAL_SPREAD_LIMIT:
+        return None
+    return med, spread
+
+
 # ----------------------------------------------------------------------------- depth kind
 
 def _ray_length(shape, camera: Camera) -> np.ndarray:
@@ -249,27 +333,45 @@ def _ray_length(shape, camera: Camera) -> np.ndarray:
     return np.sqrt(1.0 + i[None, :] ** 2 + j[:, None] ** 2)
 
 
-def _second_difference_score(q: np.ndarray, valid: np.ndarray) -> tuple[float, int]:
-    """A low quantile of the relative second differences of q along x and y (valid triples)."""
+def _second_differences(q: np.ndarray, valid: np.ndarray, s: int, d: np.ndarray) -> np.ndarray:
+    """Relative second differences of q over step s along x and y, flat, over triples that lie
+    on one smooth surface: both raw-depth steps within a factor DEPTH_KIND_SMOOTH_RATIO of each
+    other (a triple across a silhouette votes at random otherwise)."""
     vals = []
     for axis in (0, 1):
         a = np.moveaxis(q, axis, 0)
         v = np.moveaxis(valid, axis, 0)
-        ok = v[:-2] & v[1:-1] & v[2:]
+        r = np.moveaxis(d, axis, 0)
+        if a.shape[0] <= 2 * s:
+            continue
+        ok = v[:-2 * s] & v[s:-s] & v[2 * s:]
+        with np.errstate(invalid="ignore"):
+            s1 = np.abs(r[s:-s] - r[:-2 * s])
+            s2 = np.abs(r[2 * s:] - r[s:-s])
+            ok &= (s1 <= DEPTH_KIND_SMOOTH_RATIO * s2) & (s2 <= DEPTH_KIND_SMOOTH_RATIO * s1)
         with np.errstate(invalid="ignore", divide="ignore"):
-            rel = np.abs(a[:-2] - 2.0 * a[1:-1] + a[2:]) / np.abs(a[1:-1])
+            rel = np.abs(a[:-2 * s] - 2.0 * a[s:-s] + a[2 * s:]) / np.abs(a[s:-s])
         vals.append(rel[ok])
-    allv = np.concatenate(vals)
-    allv = allv[np.isfinite(allv)]
-    if allv.size == 0:
-        return math.inf, 0
-    return float(np.quantile(allv, DEPTH_KIND_QUANTILE)), int(allv.size)
+    return np.concatenate(vals) if vals else np.zeros(0)
+
+
+def _votes(residuals: np.ndarray):
+    """Per triple, the reading with the clearly smallest residual (DEPTH_KIND_MARGIN below the
+    runner-up); returns (votes per reading, number of decisive triples)."""
+    order = np.sort(residuals, axis=0)
+    decisive = (np.isfinite(order[1]) & (order[1] > DEPTH_KIND_MARGIN * order[0])
+                & (order[1] > DEPTH_KIND_NOISE_FLOOR))
+    winner = np.argmin(residuals, axis=0)[decisive]
+    return np.bincount(winner, minlength=residuals.shape[0]), int(decisive.sum())
 
 
 def detect_depth_kind(depth_raw: np.ndarray, camera: Camera, *,
                       position: np.ndarray | None = None) -> DepthKind:
     """Planar, radial or inverse (1/Z) depth, from a camera-space position pass when there is
     one, else from locally planar regions. ``detected`` is False when it is a guess."""
+    depth_raw, camera, k = decimate(np.asarray(depth_raw), camera)
+    if position is not None and k > 1:
+        position = position[::k, ::k]
     d = np.asarray(depth_raw, np.float64)
     with np.errstate(invalid="ignore"):
         valid = np.isfinite(d) & (d > 0) & (d < SKY_DEPTH)
@@ -289,17 +391,29 @@ def detect_depth_kind(depth_raw: np.ndarray, camera: Camera, *,
     ray = _ray_length(d.shape, camera)
     with np.errstate(invalid="ignore", divide="ignore"):
         qs = {"planar": 1.0 / d, "radial": ray / d, "inverse": d}
-    scores = {}
-    count = 0
-    for kind, q in qs.items():
-        scores[kind], count = _second_difference_score(q, valid)
-    order = sorted(scores, key=scores.get)
-    best, second = order[0], order[1]
-    if count < MIN_CONFIDENT_PIXELS or not math.isfinite(scores[best]):
-        return DepthKind("planar", False, "too little geometry to tell; assumed planar", scores)
-    if scores[second] > DEPTH_KIND_MARGIN * scores[best]:
-        return DepthKind(best, True, "1/Z is affine on the frame's flat surfaces for this reading "
-                         f"(second-difference score {scores[best]:.2e} vs {scores[second]:.2e} "
-                         f"for {second})", scores)
-    return DepthKind("planar", False, f"flat surfaces do not separate the readings (best {best} "
-                     f"{scores[best]:.2e}, {second} {scores[second]:.2e}); assumed planar", scores)
+    kinds = list(qs)
+    best_step = None
+    for step in DEPTH_KIND_STEPS:
+        res = np.stack([_second_differences(qs[k], valid, step, d) for k in kinds])
+        if res.shape[1] == 0:
+            continue
+        votes, n = _votes(res)
+        if n == 0:
+            continue
+        share = votes / n
+        order = np.argsort(-share)
+        sep = share[order[0]] / max(share[order[1]], 1e-9)
+        if best_step is None or (n >= MIN_CONFIDENT_PIXELS and sep > best_step[0]):
+            best_step = (sep, share, order, n, step)
+    if best_step is None:
+        return DepthKind("planar", False, "too little tilted geometry to tell; assumed planar", {})
+    sep, share, order, n, step = best_step
+    scores = {k: float(share[i]) for i, k in enumerate(kinds)}
+    best, second = kinds[order[0]], kinds[order[1]]
+    if n >= MIN_CONFIDENT_PIXELS and share[order[0]] >= DEPTH_KIND_MIN_SHARE and sep >= DEPTH_KIND_MARGIN:
+        return DepthKind(best, True, f"1/Z is affine on flat surfaces for this reading ({share[order[0]]:.0%} "
+                         f"of {n} decisive pixel triples, {second} {share[order[1]]:.0%}; step {step} px)",
+                         scores)
+    return DepthKind("planar", False, f"flat surfaces do not separate the readings ({best} "
+                     f"{share[order[0]]:.0%}, {second} {share[order[1]]:.0%} of {n} decisive "
+                     "triples); assumed planar", scores)

@@ -135,24 +135,24 @@ def test_rotated_box_hits_lie_on_its_surface():
         d = target - o
         d /= np.linalg.norm(d)
         t, face = rk.intersect(prims, 0, *o, *d, 0.0, math.inf)
-        local = lambda p: rot.T @ (p - np.array(box.centre))  # noqa: E731
-        inside = lambda p: np.all(np.abs(local(p)) <= half)  # noqa: E731
+        local = lambda p: (np.atleast_2d(p) - np.array(box.centre)) @ rot  # noqa: E731
+        inside = lambda p: np.all(np.abs(local(p)) <= half, axis=-1)  # noqa: E731
         if face < 0:
             # a miss: no point along the ray is inside (dense check)
-            assert not any(inside(o + s * d) for s in np.linspace(0, 10, 2001))
+            assert not inside(o + np.linspace(0, 10, 4001)[:, None] * d).any()
             continue
         hits += 1
         p = o + t * d
-        lp = local(p)
+        lp = local(p)[0]
         assert abs(np.max(np.abs(lp) / half) - 1.0) < 1e-9
         n = np.array(rk.surface_normal(prims, 0, face, *p))
         assert abs(np.linalg.norm(n) - 1.0) < 1e-12
-        if inside(o):   # leaving through the exit face, outward normal along the ray
+        if inside(o)[0]:   # leaving through the exit face, outward normal along the ray
             exits += 1
-            assert inside(o + (t - 1e-6) * d) and not inside(o + (t + 1e-6) * d)
+            assert inside(o + (t - 1e-6) * d)[0] and not inside(o + (t + 1e-6) * d)[0]
             assert np.dot(n, d) > 0
         else:
-            assert not inside(o + (t - 1e-6) * d) and inside(o + (t + 1e-6) * d)
+            assert not inside(o + (t - 1e-6) * d)[0] and inside(o + (t + 1e-6) * d)[0]
             assert np.dot(n, d) < 0
     assert hits > 100 and exits > 0
 

@@ -4,16 +4,18 @@ The estimator (see the wrapper's docstring for the model):
 
 * every defocused pixel *scatters* its premultiplied colour over its own blur disc (or aperture
   polygon), normalised to unit mass, into the depth layer its signed CoC belongs to. The scatter
-  is written as a gather over rows (each output row visits the source rows its sources reach),
-  so rows are independent and the ``prange`` loop writes only its own row;
+  is written as a gather over rows (each output row visits the source rows its sources reach,
+  sources sorted by reach so only those that reach are visited), so rows are independent and the
+  ``prange`` loop writes only its own row;
 * one source row contributes to an output row with one horizontal *span* whose length is the
-  exact area of the shape inside that one-pixel band (from tables of the integrated left and
-  right edge of the unit shape); spans are added to a per-row difference buffer (fractional,
-  anti-aliased ends) and a float64 prefix sum turns them into pixel coverage. A span costs the
-  same whatever its length, so a source of diameter d costs d + 1 span adds;
-* big discs are scattered on a coarser level of a pyramid (the source averaged over 2^L x 2^L
-  blocks, diameter in level pixels kept between base/2 and 2 base), then upsampled bilinearly,
-  so the cost per frame stays nearly flat as the blur grows;
+  exact area of the shape inside that one-pixel band (tables per quantised radius and row
+  offset, built by the wrapper); spans go into a per-row difference buffer (fractional,
+  anti-aliased ends) and a float64 prefix sum turns them into coverage. A span costs the same
+  whatever its length, so a source of diameter d costs about d + 1 span adds;
+* big discs are scattered on a coarser pyramid level: the level's share of every pixel is
+  tent-splatted onto the 2^L coarser grid (mass and centroid kept), scattered with a disc shrunk
+  to keep the total variance, and upsampled bilinearly. Each level holds diameters of base/2 to
+  2 base of its own pixels, so the frame cost stays nearly flat as the blur grows;
 * the layers are composited front to back (near field additive, background layers with the
   over operator, each layer's coverage capped at 1), the background is normalised by its
   coverage and its holes (hidden behind the near field) are filled by push-pull.
@@ -30,6 +32,12 @@ from ._jit import kernel, parallel_kernel, prange
 #: Layer index of the near field (signed CoC <= -0.5 px) and of the in-focus pixels.
 NEAR_LAYER = 0
 FOCUS_LAYER = 1
+
+#: Variance per axis (level px^2) that the tent splat (1/6) plus the bilinear upsampling (1/6)
+#: add to a coarse level's scatter; the disc is shrunk to keep the total variance.
+COARSE_VARIANCE_PX2 = 1.0 / 3.0
+#: Smallest disc radius on a coarse level (level px) after that shrinking.
+MIN_COARSE_RADIUS = 0.3
 
 
 @kernel
@@ -88,7 +96,7 @@ def quantise_radius(r, rq_per_px, nq):
 # --------------------------------------------------------------------------------------------
 
 @parallel_kernel
-def count_sources_full(coc, base, nlev, rq_per_px, lut_reach, cnt):
+def count_sources_full(coc, base, nlev, rq_per_px, nq, q_offset, lut_reach, cnt):
     """Level-0 sources per row and reach: defocused pixels (|c| >= 0.5) with level-0 weight."""
     h, w = coc.shape
     for y in prange(h):
@@ -99,13 +107,13 @@ def count_sources_full(coc, base, nlev, rq_per_px, lut_reach, cnt):
                 continue
             if level_weight(a, base, nlev, 0) <= 0.0:
                 continue
-            q = quantise_radius(0.5 * a, rq_per_px, lut_reach.shape[1])
+            q = quantise_radius(0.5 * a, rq_per_px, nq) + q_offset
             cnt[y, lut_reach[1 if c <= -0.5 else 0, q]] += 1
 
 
 @parallel_kernel
-def fill_sources_full(color, coc, far_edges, base, nlev, rmax, rq_per_px, lut_reach, lut_area,
-                      row_start, reach_ge, src_x, src_k, src_q, src_v):
+def fill_sources_full(color, coc, far_edges, base, nlev, rmax, rq_per_px, nq, q_offset, lut_reach,
+                      lut_area, row_start, reach_ge, src_x, src_k, src_q, src_v):
     """Write the level-0 sources: position, layer, radius and colour/area (last channel: 1/area)."""
     h, w = coc.shape
     nchan = src_v.shape[1] - 1            # colour channels used (an alpha may be left out)
@@ -123,7 +131,7 @@ def fill_sources_full(color, coc, far_edges, base, nlev, rmax, rq_per_px, lut_re
                 continue
             k = layer_of(c, far_edges)
             shape = 1 if k == NEAR_LAYER else 0
-            q = quantise_radius(0.5 * a, rq_per_px, lut_reach.shape[1])
+            q = quantise_radius(0.5 * a, rq_per_px, nq) + q_offset
             j = lut_reach[shape, q]
             i = pos[j]
             pos[j] += 1
@@ -137,38 +145,119 @@ def fill_sources_full(color, coc, far_edges, base, nlev, rmax, rq_per_px, lut_re
 
 
 @parallel_kernel
-def downsample_level(color, coc, far_edges, base, nlev, level, acc, coc_acc):
-    """Block sums (scaled by 1/4^L) of the level's share of every pixel, per layer.
+def level_prep(coc, base, nlev, lev0, levf, row_mask):
+    """Per pixel: pyramid level L0 and the share f going to L0 + 1 (-1 for in-focus pixels);
+    per row: row_mask[y, L] = 1 where some pixel of the row has weight on level L."""
+    h, w = coc.shape
+    for y in prange(h):
+        for lev in range(nlev):
+            row_mask[y, lev] = 0
+        for x in range(w):
+            a = abs(coc[y, x])
+            if a < 0.5:
+                lev0[y, x] = -1
+                levf[y, x] = 0.0
+                continue
+            l0, f = level_split(a, base, nlev)
+            lev0[y, x] = l0
+            levf[y, x] = f
+            if f < 1.0:
+                row_mask[y, l0] = 1
+            if f > 0.0:
+                row_mask[y, l0 + 1] = 1
 
-    acc (K, h, w, C + 1): premultiplied colour and coverage; coc_acc (K, h, w): weight * |c|.
+
+@kernel
+def tent_weight(u, target, n):
+    """Weight that a sample at level coordinate u splats (bilinearly) onto cell ``target``.
+
+    The splat is the adjoint of bilinear upsampling, so it keeps the mass and, away from the
+    borders, the centroid of what it moves; mass beyond the border folds onto the edge cell.
+    """
+    i0f = math.floor(u)
+    f = u - i0f
+    i0 = int(i0f)
+    a = min(max(i0, 0), n - 1)
+    b = min(max(i0 + 1, 0), n - 1)
+    wt = 0.0
+    if a == target:
+        wt += 1.0 - f
+    if b == target:
+        wt += f
+    return wt
+
+
+@parallel_kernel
+def downsample_level(color, coc, lev0, levf, row_mask, far_edges, level, acc, coc_acc):
+    """Tent-splatted sums (scaled by 1/4^L) of the level's share of every pixel, per layer.
+
+    acc (K, h, w, C + 1): premultiplied colour and coverage; coc_acc (K, h, w): weight times |c|
+    (for the mean CoC). The splat, the scatter and the bilinear upsampling are all linear, so the
+    mass and its centroid (a highlight's position) are kept exactly away from the borders.
     """
     hh, ww = coc.shape
     nchan = acc.shape[3] - 1
     s = 1 << level
-    inv = 1.0 / (s * s)
+    inv_s = 1.0 / s
+    inv = inv_s * inv_s
     h = acc.shape[1]
+    wl = acc.shape[2]
     for yl in prange(h):
-        y_end = min(hh, (yl + 1) * s)
-        for y in range(yl * s, y_end):
+        y_lo = max(0, int(math.floor((yl - 1.0) * s + 0.5 * s - 0.5)))
+        y_hi = min(hh, int(math.ceil((yl + 1.0) * s + 0.5 * s - 0.5)) + 1)
+        if yl == 0:
+            y_lo = 0
+        if yl == h - 1:
+            y_hi = hh
+        for y in range(y_lo, y_hi):
+            if row_mask[y, level] == 0:
+                continue
+            wy = tent_weight((y + 0.5) * inv_s - 0.5, yl, h)
+            if wy <= 0.0:
+                continue
             for x in range(ww):
-                c = coc[y, x]
-                a = abs(c)
-                if a <= base:
+                l0 = lev0[y, x]
+                if l0 == level:
+                    wt = 1.0 - levf[y, x]
+                elif l0 + 1 == level and l0 >= 0:
+                    wt = levf[y, x]
+                else:
                     continue
-                wt = level_weight(a, base, nlev, level)
                 if wt <= 0.0:
                     continue
+                c = coc[y, x]
+                a = abs(c)
                 k = layer_of(c, far_edges)
-                xl = x >> level
-                wi = wt * inv
-                for ch in range(nchan):
-                    acc[k, yl, xl, ch] += color[y, x, ch] * wi
-                acc[k, yl, xl, nchan] += wi
-                coc_acc[k, yl, xl] += a * wi
+                u = (x + 0.5) * inv_s - 0.5
+                x0f = math.floor(u)
+                fx = u - x0f
+                xa = min(max(int(x0f), 0), wl - 1)
+                xb = min(max(int(x0f) + 1, 0), wl - 1)
+                wbase = wt * inv * wy
+                for side in range(2):
+                    xl = xa if side == 0 else xb
+                    wi = wbase * ((1.0 - fx) if side == 0 else fx)
+                    if wi <= 0.0:
+                        continue
+                    for ch in range(nchan):
+                        acc[k, yl, xl, ch] += color[y, x, ch] * wi
+                    acc[k, yl, xl, nchan] += wi
+                    coc_acc[k, yl, xl] += a * wi
+
+
+@kernel
+def level_source(coc_acc, k, y, x, wt, scale, rq_per_px, nq):
+    """Quantised radius of a coarse source from its mean CoC, shrunk for the coarse path."""
+    r = 0.5 * coc_acc[k, y, x] / wt / scale
+    # the tent splat and the bilinear upsampling each add a variance of 1/6 level px^2 per
+    # axis; a disc of radius r has r^2 / 4: shrink the disc so the total blur keeps its variance
+    r2 = r * r - COARSE_VARIANCE_PX2 * 4.0
+    r = math.sqrt(r2) if r2 > MIN_COARSE_RADIUS * MIN_COARSE_RADIUS else MIN_COARSE_RADIUS
+    return quantise_radius(r, rq_per_px, nq)
 
 
 @parallel_kernel
-def count_sources_level(acc, coc_acc, scale, rq_per_px, lut_reach, cnt):
+def count_sources_level(acc, coc_acc, scale, rq_per_px, nq, lut_reach, cnt):
     nk, h, w, nc = acc.shape
     for y in prange(h):
         for k in range(nk):
@@ -176,14 +265,13 @@ def count_sources_level(acc, coc_acc, scale, rq_per_px, lut_reach, cnt):
                 wt = acc[k, y, x, nc - 1]
                 if wt <= 0.0:
                     continue
-                r = 0.5 * coc_acc[k, y, x] / wt / scale
-                q = quantise_radius(r, rq_per_px, lut_reach.shape[1])
+                q = level_source(coc_acc, k, y, x, wt, scale, rq_per_px, nq)
                 cnt[y, lut_reach[1 if k == NEAR_LAYER else 0, q]] += 1
 
 
 @parallel_kernel
-def fill_sources_level(acc, coc_acc, scale, rmax, rq_per_px, lut_reach, lut_area, row_start,
-                       reach_ge, src_x, src_k, src_q, src_v):
+def fill_sources_level(acc, coc_acc, scale, rmax, rq_per_px, nq, lut_reach, lut_area,
+                       row_start, reach_ge, src_x, src_k, src_q, src_v):
     nk, h, w, nc = acc.shape
     for y in prange(h):
         pos = np.empty(rmax + 1, dtype=np.int64)
@@ -194,9 +282,8 @@ def fill_sources_level(acc, coc_acc, scale, rmax, rq_per_px, lut_reach, lut_area
                 wt = acc[k, y, x, nc - 1]
                 if wt <= 0.0:
                     continue
-                r = 0.5 * coc_acc[k, y, x] / wt / scale
                 shape = 1 if k == NEAR_LAYER else 0
-                q = quantise_radius(r, rq_per_px, lut_reach.shape[1])
+                q = level_source(coc_acc, k, y, x, wt, scale, rq_per_px, nq)
                 j = lut_reach[shape, q]
                 i = pos[j]
                 pos[j] += 1
@@ -211,6 +298,13 @@ def fill_sources_level(acc, coc_acc, scale, rmax, rq_per_px, lut_reach, lut_area
 # --------------------------------------------------------------------------------------------
 # Scatter-as-gather of one output row
 # --------------------------------------------------------------------------------------------
+
+@kernel
+def clear_layer(diff, k):
+    for x in range(diff.shape[1]):
+        for ch in range(diff.shape[2]):
+            diff[k, x, ch] = 0.0
+
 
 @kernel
 def spread_row(y, nrows, row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, lut_off,
@@ -251,7 +345,9 @@ def spread_row(y, nrows, row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, 
             ib1 = min(max(ib + 1, 0), width2 - 1)
             wa0 = 1.0 - fa
             wb0 = fb - 1.0
-            used[k] = 1
+            if used[k] == 0:
+                clear_layer(diff, k)
+                used[k] = 1
             if nc == 4:
                 # unrolled: RGB + coverage, the common case
                 v0 = src_v[i, 0]
@@ -302,7 +398,7 @@ def spread_level(row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, lut_off,
     """Scatter a coarse level: out (K, h, w, C + 1) float32, row_flag (K, h) 1 where non-zero."""
     nk, h, w, nc = out.shape
     for y in prange(h):
-        diff = np.zeros((nk, w + 2, nc))
+        diff = np.empty((nk, w + 2, nc))
         used = np.zeros(nk, dtype=np.int8)
         spread_row(y, h, row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, lut_off, lut_len,
                    diff, used)
@@ -311,7 +407,7 @@ def spread_level(row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, lut_off,
             row_flag[k, y] = used[k]
             for x in range(w):
                 for ch in range(nc):
-                    out[k, y, x, ch] = diff[k, x, ch]
+                    out[k, y, x, ch] = diff[k, x, ch] if used[k] else 0.0
 
 
 # --------------------------------------------------------------------------------------------
@@ -332,7 +428,7 @@ def composite_full(color, coc, row_start, reach_ge, rmax, src_x, src_k, src_q, s
     nchan = out_near.shape[2]
     nc = nchan + 1
     for y in prange(h):
-        acc = np.zeros((nlayers, w + 2, nc))
+        acc = np.empty((nlayers, w + 2, nc))
         used = np.zeros(nlayers, dtype=np.int8)
         tmp = np.empty((w // 2 + 2) * nc)
         fxs = np.empty(w)
@@ -343,10 +439,12 @@ def composite_full(color, coc, row_start, reach_ge, rmax, src_x, src_k, src_q, s
         prefix_row(acc, used, w)
         for x in range(w):
             if abs(coc[y, x]) < 0.5:
+                if used[FOCUS_LAYER] == 0:
+                    clear_layer(acc, FOCUS_LAYER)
+                    used[FOCUS_LAYER] = 1
                 for ch in range(nchan):
                     acc[FOCUS_LAYER, x, ch] += color[y, x, ch]
                 acc[FOCUS_LAYER, x, nchan] += 1.0
-                used[FOCUS_LAYER] = 1
         for lev in range(1, nlev):
             s = 1 << lev
             hl = up_h[lev]
@@ -366,7 +464,9 @@ def composite_full(color, coc, row_start, reach_ge, rmax, src_x, src_k, src_q, s
                 fo = up_flag_off[lev] + k * hl
                 if up_flag[fo + y0] == 0 and up_flag[fo + y1] == 0:
                     continue
-                used[k] = 1
+                if used[k] == 0:
+                    clear_layer(acc, k)
+                    used[k] = 1
                 base0 = up_off[lev] + (k * hl + y0) * wl * nc
                 base1 = up_off[lev] + (k * hl + y1) * wl * nc
                 for j in range(wl * nc):
@@ -389,7 +489,7 @@ def composite_full(color, coc, row_start, reach_ge, rmax, src_x, src_k, src_q, s
                 sc = 0.0
                 a = 0.0
             for ch in range(nchan):
-                out_near[y, x, ch] = acc[NEAR_LAYER, x, ch] * sc
+                out_near[y, x, ch] = acc[NEAR_LAYER, x, ch] * sc if sc != 0.0 else 0.0
             out_tn[y, x] = 1.0 - a
             # background: in-focus then far layers, front to back
             trans = 1.0
@@ -425,26 +525,51 @@ def composite_full(color, coc, row_start, reach_ge, rmax, src_x, src_k, src_q, s
 # Push-pull hole filling of the background and the final composite
 # --------------------------------------------------------------------------------------------
 
+@parallel_kernel
+def pull_first(p0, w0, p1, w1):
+    """First push-pull level: 2x2 sums of (premultiplied, weight), renormalised to weight <= 1."""
+    hf, wf, nchan = p0.shape
+    hc, wc = w1.shape
+    for yc in prange(hc):
+        for xc in range(wc):
+            ws = 0.0
+            for ch in range(nchan):
+                p1[yc, xc, ch] = 0.0
+            for y in range(2 * yc, min(2 * yc + 2, hf)):
+                for x in range(2 * xc, min(2 * xc + 2, wf)):
+                    wv = w0[y, x]
+                    if wv == 0.0:
+                        continue
+                    ws += wv
+                    for ch in range(nchan):
+                        p1[yc, xc, ch] += p0[y, x, ch]
+            if ws > 1.0:
+                for ch in range(nchan):
+                    p1[yc, xc, ch] /= ws
+                ws = 1.0
+            w1[yc, xc] = ws
+
+
 @kernel
-def push_pull_coarse(p0, w0):
-    """Serial push-pull of a coverage-weighted image (p0 premultiplied, w0 <= 1).
+def push_pull_coarse(p1, w1):
+    """Serial push-pull from the half-resolution level down to 1 x 1 and back.
 
     Returns the filled half-resolution level (weight 1 everywhere) that the full-resolution
-    pass blends in where w0 < 1: level l+1 = 2x2 sums of level l, renormalised to weight <= 1;
-    filled_l = p_l + (1 - w_l) * bilinear(filled_{l+1}).
+    pass blends in where its weight is < 1: level l+1 = 2x2 sums of level l, renormalised to
+    weight <= 1; filled_l = p_l + (1 - w_l) * bilinear(filled_{l+1}).
     """
-    hf, wf, nchan = p0.shape
-    ps = [p0.astype(np.float64)]
-    ws = [w0.astype(np.float64)]
+    nchan = p1.shape[2]
+    ps = [p1]
+    ws = [w1]
     while ps[-1].shape[0] > 1 or ps[-1].shape[1] > 1:
         pf = ps[-1]
         wfa = ws[-1]
-        h1, w1 = wfa.shape
-        hc, wc = (h1 + 1) // 2, (w1 + 1) // 2
+        h1, w1_ = wfa.shape
+        hc, wc = (h1 + 1) // 2, (w1_ + 1) // 2
         pc = np.zeros((hc, wc, nchan))
         wcn = np.zeros((hc, wc))
         for y in range(h1):
-            for x in range(w1):
+            for x in range(w1_):
                 wv = wfa[y, x]
                 if wv == 0.0:
                     continue
@@ -465,7 +590,7 @@ def push_pull_coarse(p0, w0):
         for ch in range(nchan):
             top[0, 0, ch] /= ws[-1][0, 0]
     filled = top
-    for lev in range(len(ps) - 2, 0, -1):
+    for lev in range(len(ps) - 2, -1, -1):
         filled = push_level(ps[lev], ws[lev], filled)
     return filled
 

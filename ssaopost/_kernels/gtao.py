@@ -26,10 +26,14 @@ Passes (each ``prange`` over rows, each iteration writes only its own row):
    inside the sphere of radius R around P (exact hard cut-off) subtends an arc of the slice.
    The arc is mapped through the slice's cosine-weighted CDF (closed form) to [0, 1] and marks
    bits whose centres it covers, so every bit carries equal cosine-weighted measure and a
-   sliver at the horizon marks nothing (no acne). Slice visibility = 1 - popcount / NBITS,
-   weighted by the slice's measure |n_proj| (cos g + g sin g) in a ratio estimator (unoccluded
-   gives exactly 1). A side whose search left the array is unknown: its half of the slice is
-   dropped from numerator and denominator (no fade at the border).
+   sliver at the horizon marks nothing (no acne). Consecutive samples of a side whose depths
+   differ by less than the thickness are joined by the segment between them (the depth-buffer
+   surface), which closes the gaps sparse steps leave between slabs. Angles keep each point's
+   true elevation over the 3D tangent plane (see :func:`_slice_angle`). Slice visibility =
+   1 - popcount / NBITS, weighted by the slice's measure |n_proj| (cos g + g sin g) in a ratio
+   estimator (unoccluded gives exactly 1). A side whose search leaves the array is never
+   clamped: the last surface seen is continued along its tangent plane to the end of the
+   search; a side that saw no surface is dropped from numerator and denominator.
 4. :func:`denoise` - edge-aware (plane-distance and normal) cross-bilateral blur.
 
 Inputs: planar depth (H, W) float32, +inf = sky; normals (H, W, 3) float32; plain scalars.
@@ -50,10 +54,11 @@ from .noise import interleaved_gradient, pixel_random
 #: below the slice-count noise and is averaged by the jitter and the denoiser.
 NBITS = 32
 
-#: A sample's arc must reach this far (radians) above the tangent plane before it counts.
-#: Guards against float32 / half-float depth noise on grazing planes; a bias of 1e-3 rad costs
-#: at most ~1e-6 of AO (cosine weight near the horizon is ~ angle).
-HORIZON_BIAS_RAD = 1.0e-3
+#: Arcs and segments closer than this (radians) to the tangent plane are ignored. Depth noise
+#: (float32, half float) and depth-derived normals tilt planes by up to ~0.02 rad; ignoring
+#: everything below 0.05 rad elevation costs at most sin^2(0.05) = 0.25 % of AO, because the
+#: cosine weight vanishes at the horizon.
+HORIZON_BIAS_RAD = 0.05
 
 #: Search radius: an occluder within R of P can sit nearer the camera than P and then project
 #: further out than R f / Z. We search out to R f / (Z - R) but never assume Z - R below this
@@ -64,6 +69,18 @@ NEAR_DEPTH_FRACTION = 0.4
 #: asin(0.5) = 30 degrees of both their tangent planes (a sphere sampled 60 degrees apart still
 #: connects; a foreground silhouette against a far background does not).
 EDGE_TANGENT_SIN = 0.5
+
+#: A step reads pyramid level l when the spacing between steps is at least MIP_SPACING_PX 2^l:
+#: a level's representative pixel can sit up to 2^l px off the slice line, so only sparse
+#: steps (where the full-res read would skip whole occluders) use it.
+MIP_SPACING_PX = 4.0
+
+#: Lower bound of the slab's facing factor |n_s . u_s| (a grazing sample keeps some thickness).
+THICKNESS_MIN_SCALE = 0.1
+
+#: Heights above the tangent plane below this fraction of the depth are noise, not occluders:
+#: twice the half-float rounding step (2^-11 relative) so half-float depth buffers stay clean.
+DEPTH_NOISE_REL = 1.0e-3
 
 _HALF_PI = 0.5 * math.pi
 
@@ -305,14 +322,15 @@ def _mark_arc(mask, lo_t, hi_t, gamma, cg, sg, f_mid, inv_total):
 
 
 @kernel
-def _mark_segment(mask, ax_, ay_, az_, bx_, by_, bz_, r2, nx, ny, nz, vx, vy, vz, ox, oy, oz,
-                  gamma, cg, sg, inv_pn, f_mid, inv_total):
+def _mark_segment(mask, ax_, ay_, az_, bx_, by_, bz_, r2, min_height, nx, ny, nz, vx, vy, vz,
+                  ox, oy, oz, gamma, cg, sg, inv_pn, f_mid, inv_total):
     """Mark the arc subtended from P by the part of segment A..B (offsets from P) within R."""
     # both ends below (or within the bias of) the tangent plane: the segment cannot occlude
     ha = ax_ * nx + ay_ * ny + az_ * nz
     hb = bx_ * nx + by_ * ny + bz_ * nz
-    if (ha <= HORIZON_BIAS_RAD * math.sqrt(ax_ * ax_ + ay_ * ay_ + az_ * az_)
-            and hb <= HORIZON_BIAS_RAD * math.sqrt(bx_ * bx_ + by_ * by_ + bz_ * bz_)):
+    if ((ha <= HORIZON_BIAS_RAD * math.sqrt(ax_ * ax_ + ay_ * ay_ + az_ * az_) or ha <= min_height)
+            and (hb <= HORIZON_BIAS_RAD * math.sqrt(bx_ * bx_ + by_ * by_ + bz_ * bz_)
+                 or hb <= min_height)):
         return mask
     dx = bx_ - ax_
     dy = by_ - ay_
@@ -337,7 +355,12 @@ def _mark_segment(mask, ax_, ay_, az_, bx_, by_, bz_, r2, nx, ny, nz, vx, vy, vz
                        ox, oy, oz, gamma, cg, sg, inv_pn)
     lo_t = min(th0, th1)
     hi_t = max(th0, th1)
-    if hi_t - lo_t > math.pi:
+    # the segment's arc is the one that holds its midpoint's direction (through the zenith or
+    # round through -V behind P)
+    sm = 0.5 * (s0 + s1)
+    th_m = _slice_angle(ax_ + sm * dx, ay_ + sm * dy, az_ + sm * dz, nx, ny, nz, vx, vy, vz,
+                        ox, oy, oz, gamma, cg, sg, inv_pn)
+    if not (lo_t <= th_m <= hi_t):
         # the arc wraps through -V (behind P): two pieces
         mask = _mark_arc(mask, hi_t, gamma + math.pi, gamma, cg, sg, f_mid, inv_total)
         mask = _mark_arc(mask, gamma - math.pi, lo_t, gamma, cg, sg, f_mid, inv_total)
@@ -348,8 +371,8 @@ def _mark_segment(mask, ax_, ay_, az_, bx_, by_, bz_, r2, nx, ny, nz, vx, vy, vz
 
 @parallel_kernel
 def gtao_main(depth_view, normals, pyramid, n_levels, f_px, cx, cy, radius_world,
-              thickness_world, slices, steps, step_power, max_search_px, min_known_fraction,
-              seed, want_bent, edge_mode, ao_out, bent_out):
+              thickness_world, slices, steps, max_search_px, min_known_fraction,
+              seed, want_bent, edge_mode, extrapolate, thick_scale, ao_out, bent_out):
     """Raw (noisy) AO per pixel; see the module docstring, pass 3."""
     h, w = depth_view.shape
     seed_shift = pixel_random(0, 0, 7, seed)
@@ -369,6 +392,7 @@ def gtao_main(depth_view, normals, pyramid, n_levels, f_px, cx, cy, radius_world
                 continue
             search_px = radius_world * f_px / max(z - radius_world, NEAR_DEPTH_FRACTION * z)
             search_px = min(search_px, max_search_px)
+            min_h = DEPTH_NOISE_REL * z
             px = (x + 0.5 - cx) / f_px * z
             py = -(y + 0.5 - cy) / f_px * z
             pz = -z
@@ -441,24 +465,50 @@ def gtao_main(depth_view, normals, pyramid, n_levels, f_px, cx, cy, radius_world
                     pnz_ = 0.0
                     for k in range(steps):
                         t = (k + step_jit) / steps
-                        off = t ** step_power * search_px
+                        # quadratic step distribution (power 2, as XeGTAO): dense near P
+                        off = t * t * search_px
                         if off < 1.0:
                             off = 1.0
                         sx = x + 0.5 + sgn * dsx * off
                         sy = y + 0.5 + sgn * dsy * off
                         if sx < 0.0 or sy < 0.0 or sx >= w or sy >= h:
-                            if side == 0:
-                                known_hi = False
-                            else:
-                                known_lo = False
+                            # off the array: unknown, never clamped to the edge pixel. If a
+                            # surface was seen last, assume it continues (its tangent plane, cut
+                            # by the view ray at the end of the search); otherwise drop the side.
+                            extended = False
+                            if have_prev and extrapolate:
+                                ex_sx = x + 0.5 + sgn * dsx * search_px
+                                ex_sy = y + 0.5 + sgn * dsy * search_px
+                                rx = (ex_sx - cx) / f_px
+                                ry = -(ex_sy - cy) / f_px
+                                den_r = pnx_ * rx + pny_ * ry - pnz_
+                                qx0 = pfx + px
+                                qy0 = pfy + py
+                                qz0 = pfz + pz
+                                num_r = pnx_ * qx0 + pny_ * qy0 + pnz_ * qz0
+                                if den_r != 0.0:
+                                    tr = num_r / den_r
+                                    if tr > 0.0 and tr < np.inf:
+                                        mask = _mark_segment(
+                                            mask, pfx, pfy, pfz, tr * rx - px, tr * ry - py,
+                                            -tr - pz, r2, min_h, nx, ny, nz, vx, vy, vz, ox, oy,
+                                            oz, gamma, cg, sg, inv_pn, f_mid, inv_total)
+                                        extended = True
+                            if not extended:
+                                if side == 0:
+                                    known_hi = False
+                                else:
+                                    known_lo = False
                             break
                         ix = int(sx)
                         iy = int(sy)
                         # local spacing of the steps decides the pyramid level
-                        spacing = step_power * t ** (step_power - 1.0) * search_px / steps
+                        spacing = 2.0 * t * search_px / steps
                         lvl = 0
-                        while lvl < n_levels and spacing >= 2.0 ** (lvl + 1):
+                        thr = 2.0 * MIP_SPACING_PX
+                        while lvl < n_levels and spacing >= thr:
                             lvl += 1
+                            thr *= 2.0
                         if lvl == 0:
                             si = iy * w + ix
                         else:
@@ -485,18 +535,22 @@ def gtao_main(depth_view, normals, pyramid, n_levels, f_px, cx, cy, radius_world
                         ux = qx / ql
                         uy = qy / ql
                         uz = qz / ql
-                        # the slab: F .. F + thickness U
-                        mask = _mark_segment(mask, fx, fy, fz, fx + thickness_world * ux,
-                                             fy + thickness_world * uy, fz + thickness_world * uz,
-                                             r2, nx, ny, nz, vx, vy, vz, ox, oy, oz, gamma, cg,
-                                             sg, inv_pn, f_mid, inv_total)
-                        # the depth-buffer surface between this sample and the previous one, when
-                        # they look like one surface: the edge lies near both tangent planes (or
-                        # the depth step is within the slab thickness). Without it, sparse steps
-                        # leave gaps between slabs and walls seen edge-on stop occluding.
                         snx = normals[jy, jx, 0]
                         sny = normals[jy, jx, 1]
                         snz = normals[jy, jx, 2]
+                        # the slab: F .. F + thickness U. Scaled by how squarely the sample faces
+                        # the camera: near a silhouette a solid is thin along the view ray, and a
+                        # full slab there would be a phantom occluder beside the object.
+                        th_s = thickness_world
+                        if thick_scale:
+                            th_s *= max(abs(snx * ux + sny * uy + snz * uz), THICKNESS_MIN_SCALE)
+                        mask = _mark_segment(mask, fx, fy, fz, fx + th_s * ux, fy + th_s * uy,
+                                             fz + th_s * uz, r2, min_h, nx, ny, nz, vx, vy, vz,
+                                             ox, oy, oz, gamma, cg, sg, inv_pn, f_mid, inv_total)
+                        # the depth-buffer surface between this sample and the previous one, when
+                        # they look like one surface (edge_mode 1: depth step within the slab
+                        # thickness; 2: edge near both tangent planes). Without it, sparse steps
+                        # leave gaps between slabs and walls seen edge-on stop occluding.
                         if have_prev and edge_mode > 0:
                             ex = fx - pfx
                             ey = fy - pfy
@@ -504,11 +558,14 @@ def gtao_main(depth_view, normals, pyramid, n_levels, f_px, cx, cy, radius_world
                             el = math.sqrt(ex * ex + ey * ey + ez * ez)
                             ci = abs(ex * snx + ey * sny + ez * snz)
                             cp = abs(ex * pnx_ + ey * pny_ + ez * pnz_)
-                            if ((edge_mode == 1 and abs(zs - pzs) <= thickness_world)
-                                    or (edge_mode == 2 and max(ci, cp) <= EDGE_TANGENT_SIN * el)):
-                                mask = _mark_segment(mask, pfx, pfy, pfz, fx, fy, fz, r2, nx, ny,
-                                                     nz, vx, vy, vz, ox, oy, oz, gamma, cg, sg,
-                                                     inv_pn, f_mid, inv_total)
+                            near = abs(zs - pzs) <= thickness_world
+                            tang = max(ci, cp) <= EDGE_TANGENT_SIN * el
+                            if ((edge_mode == 1 and near) or (edge_mode == 2 and tang)
+                                    or (edge_mode == 3 and near and tang)
+                                    or (edge_mode == 4 and (near or tang))):
+                                mask = _mark_segment(mask, pfx, pfy, pfz, fx, fy, fz, r2, min_h,
+                                                     nx, ny, nz, vx, vy, vz, ox, oy, oz, gamma,
+                                                     cg, sg, inv_pn, f_mid, inv_total)
                         have_prev = True
                         pfx = fx
                         pfy = fy
@@ -612,10 +669,11 @@ def denoise(ao_in, depth_view, normals, f_px, cx, cy, half, step, plane_tol_rel,
                     qy = -(yy + 0.5 - cy) / f_px * zq
                     qz = -zq
                     d = ((qx - px) * nx + (qy - py) * ny + (qz - pz) * nz) * inv_tol
-                    dn = nx * normals[yy, xx, 0] + ny * normals[yy, xx, 1] + nz * normals[yy, xx, 2]
+                    dn = (nx * normals[yy, xx, 0] + ny * normals[yy, xx, 1]
+                          + nz * normals[yy, xx, 2])
                     if dn <= 0.0:
                         continue
-                    wgt = math.exp(-d * d) * dn ** normal_power
+                    wgt = math.exp(-d * d) * math.exp(normal_power * math.log(dn))
                     acc += wgt * ao_in[yy, xx]
                     wsum += wgt
             if wsum > 0.0:

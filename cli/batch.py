@@ -1,0 +1,154 @@
+"""``ssaopost batch INPUT... -o OUTDIR``: many frames, in parallel, resumable, farm-friendly.
+
+Thin: parse, build the settings (the same options as ``apply``), hand the frames to
+:mod:`ssaopost.batch`, draw the progress bar and report. See :mod:`ssaopost_cli.report` for
+the exit codes.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+
+import click
+
+from .options import config_option, describe, pass_effect_options, settings_or_usage_error
+from .report import EXIT_CODES_HELP, Report
+
+
+def _library_parser(name):
+    """Option callback running an ``ssaopost.batch`` parser; its SettingsError -> exit 2."""
+    def convert(ctx, param, value):
+        if value is None:
+            return None
+        from ssaopost import batch
+        from ssaopost.errors import SettingsError
+
+        try:
+            return getattr(batch, name)(str(value))
+        except SettingsError as exc:
+            raise click.BadParameter(str(exc), ctx=ctx, param=param) from None
+    return convert
+
+
+@click.command("batch", epilog=EXIT_CODES_HELP)
+@click.argument("inputs", nargs=-1, required=True, metavar="INPUT...")
+@click.option("-o", "--output-dir", required=True, type=click.Path(file_okay=False), metavar="OUTDIR",
+              help="Output folder (created if missing); outputs keep the input file names.")
+@click.option("--frames", callback=_library_parser("parse_frames"), metavar="RANGE",
+              help="Frames to make, e.g. 1001-1100, 1001-1100x2, 1,5,9-12. Expands sequence "
+                   "patterns (shot.####.exr, shot.%04d.exr); filters other inputs by the number "
+                   "in their names. Default: the files that exist.")
+@click.option("--chunk", callback=_library_parser("parse_chunk"), metavar="K/N",
+              help="Only the K-th of N equal, contiguous parts of the frames (one farm task).")
+@click.option("-j", "--jobs", type=click.IntRange(1, None), metavar="N",
+              help="Frames in parallel, in worker processes (default: one per core); the cores "
+                   "are shared among them for the kernels.")
+@click.option("--fail-fast", is_flag=True, default=None,
+              help="Stop at the first failed frame (frames already running finish).")
+@click.option("--focus-smoothing", callback=_library_parser("parse_focus_smoothing"),
+              metavar="median[:N]|ema[:W]|none",
+              help="Autofocus over a sequence without flicker: a temporal median over N frames "
+                   "(odd, default 5) or a zero-lag exponential filter of weight W (default 0.3) "
+                   "of the per-frame autofocus distances, from a quick first pass.")
+@click.option("--focus-curve", type=click.Path(exists=True, dir_okay=False), metavar="FILE.csv",
+              help="Focus pull: rows FRAME,DISTANCE (scene units), linearly interpolated, held "
+                   "before the first and after the last key.")
+@click.option("-q", "--quiet", is_flag=True, default=None,
+              help="No progress bar or summary; failed frames are still reported.")
+@pass_effect_options
+@config_option
+@click.pass_context
+def batch_cmd(ctx, inputs, output_dir, frames, chunk, jobs, fail_fast, focus_smoothing,
+              focus_curve, quiet, effect_kw):
+    """Add AO and DOF to many frames: INPUT is a file, a folder (its *.exr), a glob or a
+    sequence pattern (shot.####.exr, shot.%04d.exr with --frames). Outputs keep the input
+    names inside OUTDIR; existing outputs are skipped (resume) unless --overwrite."""
+    settings = settings_or_usage_error(effect_kw)
+    from ssaopost import batch
+    from ssaopost.errors import SettingsError, SsaoPostError
+
+    try:
+        batch.check_focus_options(settings, focus_smoothing, focus_curve)
+    except SettingsError as exc:
+        raise click.UsageError(str(exc)) from None
+    obj = ctx.find_root().obj or {}
+    quiet = bool(quiet or obj.get("quiet"))
+    verbose = obj.get("verbose", 0)
+    started = time.perf_counter()
+    try:
+        all_jobs = batch.plan_jobs(inputs, output_dir, frames=frames)
+        jobs_list = batch.select_chunk(all_jobs, *chunk) if chunk else all_jobs
+        batch.prepare_output_dir(output_dir)
+        curve = batch.read_focus_curve(focus_curve) if focus_curve else None
+    except SsaoPostError as exc:  # fatal before any frame: exit 1 (EXIT_FATAL)
+        raise click.ClickException(str(exc)) from None
+    jobs_n, threads = batch.plan_workers(len(jobs_list), jobs, obj.get("threads"))
+    report = Report(total=len(jobs_list))
+    try:
+        _run(jobs_list, all_jobs, settings, curve, focus_smoothing, jobs_n, threads,
+             fail_fast, quiet, verbose, report)
+    except KeyboardInterrupt:
+        report.interrupted = True
+    report.elapsed_s = time.perf_counter() - started
+    if not quiet or report.interrupted:
+        click.echo(str(report), err=True)
+    ctx.exit(report.return_code)
+
+
+def _run(jobs_list, all_jobs, settings, curve, smoothing, jobs_n, threads, fail_fast, quiet,
+         verbose, report):
+    from tqdm import tqdm
+    from tqdm.contrib.logging import logging_redirect_tqdm
+
+    from ssaopost import batch
+    from ssaopost._kernels import cache_is_warm
+    from ssaopost.errors import SsaoPostError
+
+    def say(line):
+        tqdm.write(line, file=sys.stderr)
+
+    if not quiet:
+        say(f"{len(jobs_list)} frames, {jobs_n} job{'s' if jobs_n > 1 else ''} x {threads} "
+            f"kernel thread{'s' if threads > 1 else ''}")
+        if jobs_list and not cache_is_warm():
+            say("compiling numba kernels (first run only; cached for later runs)...")
+    pool = batch.WorkerPool(jobs_n, threads) if jobs_n > 1 else None
+    with logging_redirect_tqdm(), (pool if pool is not None else _Null()):
+        if (smoothing is not None or curve is not None) and jobs_list:
+            with tqdm(total=None, desc="focus pass", unit="frame", file=sys.stderr,
+                      disable=quiet or curve is not None, leave=False) as fbar:
+                try:
+                    jobs_list = batch.assign_focus(jobs_list, settings, smoothing=smoothing,
+                                                   curve=curve, all_jobs=all_jobs, jobs_n=jobs_n,
+                                                   pool=pool, progress=fbar.update)
+                except SsaoPostError as exc:  # e.g. a frame without a number for the curve
+                    raise click.ClickException(str(exc)) from None
+        seen_warnings = set()
+        with tqdm(total=len(jobs_list), desc="ssaopost", unit="frame", file=sys.stderr,
+                  disable=quiet, dynamic_ncols=True, mininterval=0.5) as bar:
+            for result in batch.process_frames(jobs_list, settings, jobs_n=jobs_n,
+                                               threads_per_job=threads, fail_fast=bool(fail_fast),
+                                               pool=pool):
+                line = report.done(result)
+                if line:
+                    say(line)
+                    bar.set_postfix(failed=report.failed, refresh=False)
+                elif not quiet:
+                    name = os.path.basename(result.input)
+                    for w in result.warnings:
+                        if w not in seen_warnings:
+                            seen_warnings.add(w)
+                            say(f"warning: {name}: {w} (shown once)")
+                    if verbose and not result.skipped:
+                        say(describe(result))
+                bar.update(1)
+
+
+class _Null:
+    def __enter__(self):
+        return None
+
+    def __exit__(self, *exc):
+        return False

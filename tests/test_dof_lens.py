@@ -1,0 +1,358 @@
+"""Tests of the layered thin-lens DOF (method 'lens'): invariants, a brute-force thin-lens truth,
+a slow numpy reference of the same estimator, thread determinism and non-finite sweeps."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from ssaopost._kernels._jit import threads
+from ssaopost.errors import SsaoPostWarning
+from ssaopost.dof_lens import (FILL_FULL_COVERAGE, RADIUS_STEPS_PER_PX, _far_edges,
+                               apply_lens_dof, span_tables)
+from ssaopost.settings import DOFSettings
+
+
+def lens(**kw):
+    return DOFSettings(method="lens", **kw)
+
+
+def texture(h, w, seed=0, c=3):
+    return np.random.default_rng(seed).random((h, w, c)).astype(np.float32)
+
+
+def depth_like(coc):
+    return np.full(coc.shape, 2.0, dtype=np.float32)
+
+
+# ------------------------------------------------------------------------------------------
+# brute-force thin lens of a two-layer scene (bar in front of a wall), pinhole coordinates:
+# a lens point u in the unit disc sees depth Z at q = p - u * c(Z) / 2.
+# ------------------------------------------------------------------------------------------
+
+BAR = np.array([2.0, 1.5, 0.2])
+
+
+def wall(x, y):
+    return np.stack([0.5 + 0.4 * np.sin(x * 0.35) * np.cos(y * 0.23),
+                     0.5 + 0.4 * ((np.floor(x / 6) + np.floor(y / 6)) % 2 - 0.5),
+                     0.3 + 0.2 * np.sin((x + y) * 0.15)], -1)
+
+
+def bar_scene(h, w, x0, x1, c_bar, c_wall, n_lens=1024, bar=BAR, wall_fn=wall):
+    ys, xs = np.mgrid[0:h, 0:w] + 0.5
+    is_bar = (xs >= x0) & (xs < x1)
+    pin = np.where(is_bar[..., None], bar, wall_fn(xs, ys)).astype(np.float32)
+    coc = np.where(is_bar, c_bar, c_wall).astype(np.float32)
+    k = np.arange(n_lens) + 0.5
+    rr = np.sqrt(k / n_lens)
+    th = k * math.pi * (3 - math.sqrt(5))
+    truth = np.zeros((h, w, 3))
+    for ux, uy in zip(rr * np.cos(th), rr * np.sin(th)):
+        qx = xs - ux * c_bar / 2
+        hit = (qx >= x0) & (qx < x1)
+        truth += np.where(hit[..., None], bar, wall_fn(xs - ux * c_wall / 2, ys - uy * c_wall / 2))
+    return pin, coc, truth / n_lens
+
+
+def psnr(a, b):
+    return 10 * np.log10(1.0 / np.mean((np.asarray(a, np.float64) - b) ** 2))
+
+
+# ------------------------------------------------------------------------------------------
+# invariants
+# ------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("value", [0.37, 1e5])
+def test_constant_image_unchanged(value):
+    rng = np.random.default_rng(1)
+    coc = rng.uniform(-30, 30, (48, 64)).astype(np.float32)
+    coc[:, :20] = rng.uniform(-3, 3, (48, 20))
+    img = np.full((48, 64, 4), value, dtype=np.float32)
+    img[..., 3] = 1.0
+    out = apply_lens_dof(img, depth_like(coc), coc, lens(lens_base_coc_px=4.0))
+    assert out.shape == img.shape and out.dtype == np.float32
+    np.testing.assert_allclose(out[..., :3], value, rtol=1e-5)
+    np.testing.assert_allclose(out[..., 3], 1.0, rtol=1e-5)
+
+
+def test_constant_wide_hdr_row_stays_constant():
+    """Prefix sums over a long row: float64 keeps 1e5 constant to 1e-5 relative."""
+    w = 8192
+    img = np.full((3, w, 3), 1e5, dtype=np.float32)
+    coc = np.full((3, w), 7.0, dtype=np.float32)
+    coc[:, ::3] = -5.0
+    out = apply_lens_dof(img, depth_like(coc), coc, lens())
+    np.testing.assert_allclose(out, 1e5, rtol=1e-5)
+
+
+def test_in_focus_frame_is_copied():
+    img = texture(40, 50, c=4)
+    coc = np.random.default_rng(2).uniform(-0.49, 0.49, (40, 50)).astype(np.float32)
+    before = img.copy(), coc.copy()
+    out = apply_lens_dof(img, depth_like(coc), coc, lens())
+    np.testing.assert_array_equal(out, img)
+    assert out is not img
+    np.testing.assert_array_equal(img, before[0])
+    np.testing.assert_array_equal(coc, before[1])
+
+
+def test_sharp_pixels_are_copied_when_nothing_spreads_over_them():
+    img = texture(40, 60)
+    coc = np.zeros((40, 60), np.float32)
+    coc[:, 45:] = 6.0                        # a blurred far region on the right
+    out = apply_lens_dof(img, depth_like(coc), coc, lens())
+    np.testing.assert_allclose(out[:, :40], img[:, :40], rtol=1e-6, atol=1e-7)
+
+
+@pytest.mark.parametrize("c0", [3.0, -5.0, 9.0, -22.0, 40.0])
+def test_energy_preserved_uniform_coc(c0):
+    img = texture(96, 96, seed=3)
+    coc = np.full((96, 96), c0, np.float32)
+    out = apply_lens_dof(img, depth_like(coc), coc, lens())
+    b = int(abs(c0)) // 2 + 2
+    inner = (slice(b, 96 - b), slice(b, 96 - b))
+    assert abs(out[inner].mean() / img[inner].mean() - 1.0) < 0.01
+    assert np.isfinite(out).all()
+
+
+@pytest.mark.parametrize("c0", [9.0, -22.0, 30.0, -34.0])
+def test_hdr_highlight_keeps_its_energy(c0):
+    img = np.zeros((96, 96, 3), np.float32)
+    img[48, 47] = 1e5
+    coc = np.full((96, 96), c0, np.float32)
+    out = apply_lens_dof(img, depth_like(coc), coc, lens(lens_base_coc_px=4.0))
+    # the bokeh stays clear of the borders, whose coverage is renormalised
+    assert abs(out.sum() / img.sum() - 1.0) < 0.01
+    ys, xs = np.mgrid[0:96, 0:96]
+    wsum = out.sum(-1)
+    cy, cx = (wsum * ys).sum() / wsum.sum(), (wsum * xs).sum() / wsum.sum()
+    assert abs(cy - 48) < 0.6 and abs(cx - 47) < 0.6        # coarse levels keep the centroid
+
+
+def test_input_arrays_not_modified():
+    img = texture(32, 32, c=4)
+    img[..., 3] = np.linspace(0, 1, 32)[None, :]
+    coc = np.random.default_rng(4).uniform(-9, 9, (32, 32)).astype(np.float32)
+    depth = depth_like(coc)
+    copies = img.copy(), coc.copy(), depth.copy()
+    out = apply_lens_dof(img, depth, coc, lens(lens_base_coc_px=3.0))
+    for a, b in zip((img, coc, depth), copies):
+        np.testing.assert_array_equal(a, b)
+    assert np.isfinite(out).all() and out.shape == img.shape
+
+
+# ------------------------------------------------------------------------------------------
+# occlusion: foreground silhouette grows, sharp foreground does not bleed
+# ------------------------------------------------------------------------------------------
+
+def test_blurred_foreground_grows_over_sharp_background():
+    h, w, x0, x1 = 48, 72, 30.0, 38.0
+    pin, coc, truth = bar_scene(h, w, x0, x1, c_bar=-12.0, c_wall=0.0)
+    out = apply_lens_dof(pin, depth_like(coc), coc, lens())
+    # pixels 1..4 px outside the bar's silhouette get bar colour (blue is low in the bar)
+    for x in (26, 28, 39, 41):
+        bar_share = (out[10:-10, x, 0] - pin[10:-10, x, 0]) / (BAR[0] - pin[10:-10, x, 0])
+        assert bar_share.min() > 0.05, x
+    inner = (slice(8, -8), slice(8, -8))
+    assert psnr(out[inner], truth[inner]) > 32.0
+    assert psnr(out[inner], truth[inner]) > psnr(pin[inner], truth[inner]) + 12.0
+
+
+def test_sharp_foreground_does_not_bleed_into_blurred_background():
+    h, w, x0, x1 = 40, 64, 28.0, 36.0
+    red = np.array([1.0, 0.0, 0.0])
+
+    def wall_no_red(x, y):
+        return np.stack([0 * x, 0.5 + 0.4 * np.sin(x * 0.5), 0.5 + 0.3 * np.cos(y * 0.4)], -1)
+
+    pin, coc, truth = bar_scene(h, w, x0, x1, c_bar=0.0, c_wall=10.0, bar=red, wall_fn=wall_no_red)
+    out = apply_lens_dof(pin, depth_like(coc), coc, lens())
+    outside = np.ones(w, bool)
+    outside[28:36] = False
+    assert np.abs(out[:, outside, 0]).max() < 1e-6          # no red outside the bar
+    np.testing.assert_allclose(out[:, 28:36], pin[:, 28:36], atol=1e-6)  # bar stays sharp
+    inner = (slice(8, -8), slice(8, -8))
+    # the wall hidden behind the bar is extrapolated from its visible side: ~32 dB
+    assert psnr(out[inner], truth[inner]) > 30.0
+
+
+# ------------------------------------------------------------------------------------------
+# bokeh shape
+# ------------------------------------------------------------------------------------------
+
+def polygon_inside(px, py, blades, rot_deg, radius, flip):
+    """Signed distance-ish test: >0 inside the polygon (image y down), in px."""
+    ang = math.radians(rot_deg) + 2 * math.pi * np.arange(blades) / blades
+    vx, vy = radius * np.cos(ang), -radius * np.sin(ang)
+    if flip:
+        vx, vy = -vx, -vy
+    d = np.full(px.shape, np.inf)
+    for i in range(blades):
+        ax, ay, bx, by = vx[i], vy[i], vx[(i + 1) % blades], vy[(i + 1) % blades]
+        nx, ny = by - ay, -(bx - ax)                     # outward normal for CCW-on-screen order
+        nlen = math.hypot(nx, ny)
+        nx, ny = nx / nlen, ny / nlen
+        cx, cy = 0.0, 0.0
+        if (cx - ax) * nx + (cy - ay) * ny > 0:          # make it point outwards
+            nx, ny = -nx, -ny
+        d = np.minimum(d, -((px - ax) * nx + (py - ay) * ny))
+    return d
+
+
+@pytest.mark.parametrize("blades,rot,sign", [(0, 0.0, 1), (5, 10.0, 1), (3, 0.0, 1), (3, 0.0, -1),
+                                             (6, 30.0, -1)])
+def test_bokeh_support_is_the_aperture(blades, rot, sign):
+    n, cx, diameter = 57, 28, 24.0
+    img = np.full((n, n, 3), 0.0, np.float32)
+    img[cx, cx] = 1000.0
+    coc = np.full((n, n), sign * diameter, np.float32)
+    out = apply_lens_dof(img, depth_like(coc), coc,
+                         lens(blades=blades, blade_rotation_deg=rot, lens_base_coc_px=32.0))[..., 0]
+    np.testing.assert_allclose(out.sum(), 1000.0, rtol=1e-4)     # energy of the highlight
+    ys, xs = np.mgrid[0:n, 0:n] - cx
+    if blades == 0:
+        d = diameter / 2 - np.hypot(xs, ys)
+    else:
+        d = polygon_inside(xs.astype(float), ys.astype(float), blades, rot, diameter / 2, sign < 0)
+    peak = out.max()
+    assert out[d > 1.0].min() > 0.5 * peak           # flat inside
+    assert out[d < -1.5].max() < 1e-6 * peak         # nothing outside (rows are spans: 1 px AA)
+
+
+# ------------------------------------------------------------------------------------------
+# determinism, reference, robustness
+# ------------------------------------------------------------------------------------------
+
+def test_identical_at_one_and_two_threads():
+    img = texture(64, 80, seed=5, c=4)
+    coc = np.random.default_rng(6).uniform(-25, 25, (64, 80)).astype(np.float32)
+    coc[20:40] = 0.2
+    with threads(1):
+        a = apply_lens_dof(img, depth_like(coc), coc, lens(lens_base_coc_px=3.0))
+    with threads(2):
+        b = apply_lens_dof(img, depth_like(coc), coc, lens(lens_base_coc_px=3.0))
+    np.testing.assert_array_equal(a, b)
+
+
+def _bilinear_half(img, y, x):
+    hc, wc = img.shape[:2]
+    v, u = (y + 0.5) * 0.5 - 0.5, (x + 0.5) * 0.5 - 0.5
+    y0, x0 = math.floor(v), math.floor(u)
+    fy, fx = v - y0, u - x0
+    ya, yb = min(max(y0, 0), hc - 1), min(max(y0 + 1, 0), hc - 1)
+    xa, xb = min(max(x0, 0), wc - 1), min(max(x0 + 1, 0), wc - 1)
+    return ((1 - fy) * ((1 - fx) * img[ya, xa] + fx * img[ya, xb])
+            + fy * ((1 - fx) * img[yb, xa] + fx * img[yb, xb]))
+
+
+def reference_lens_dof(color, coc, settings):
+    """Slow numpy/python version of the same estimator (single pyramid level)."""
+    h, w, nchan = color.shape
+    base = settings.lens_base_coc_px
+    assert np.abs(coc).max() <= base
+    rmax, nq, lut_off, lut_len, _reach, lut_area = span_tables(settings.blades,
+                                                               settings.blade_rotation_deg, base)
+    edges = _far_edges(float(coc.max()), settings.lens_far_layers)
+    nk = 3 + len(edges)
+    layers = np.zeros((nk, h, w, nchan + 1))
+    px = np.arange(w)
+    for y in range(h):
+        for x in range(w):
+            c = float(coc[y, x])
+            val = np.append(color[y, x].astype(np.float64), 1.0)
+            if abs(c) < 0.5:
+                layers[1, y, x] += val
+                continue
+            k = 0 if c <= -0.5 else 2 + int(sum(c >= e for e in edges))
+            shape = 1 if k == 0 else 0
+            q = min(max(int(abs(c) / 2 * RADIUS_STEPS_PER_PX + 0.5), 1), nq - 1)
+            val = val / lut_area[shape, q]
+            for dy in range(-rmax, rmax + 1):
+                if not 0 <= y + dy < h or lut_len[shape, q, dy + rmax] <= 0:
+                    continue
+                a = x + lut_off[shape, q, dy + rmax]
+                b = a + lut_len[shape, q, dy + rmax]
+                cover = np.clip(np.minimum(b, px + 1) - np.maximum(a, px), 0, None)
+                layers[k, y + dy] += cover[:, None] * val[None, :]
+    a_near = layers[0, ..., nchan]
+    near = layers[0, ..., :nchan] / np.maximum(a_near, 1.0)[..., None]
+    tn = 1 - np.minimum(a_near, 1.0)
+    prem = np.zeros((h, w, nchan))
+    trans = np.ones((h, w))
+    for k in range(1, nk):
+        ak = layers[k, ..., nchan]
+        ac = np.minimum(ak, 1.0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            sk = np.where(ak > 1e-12, trans * ac / ak, 0.0)
+        prem += layers[k, ..., :nchan] * sk[..., None]
+        trans = trans * np.where(ak > 1e-12, 1 - ac, 1.0)
+    cov = 1 - trans
+    wgt = np.where(cov > 1e-9, np.minimum(cov / FILL_FULL_COVERAGE, 1.0), 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        bgp = np.where(cov[..., None] > 1e-9, prem * (wgt / cov)[..., None], 0.0)
+    # push-pull
+    ps, ws = [bgp], [wgt]
+    while ps[-1].shape[0] > 1 or ps[-1].shape[1] > 1:
+        p, wt = ps[-1], ws[-1]
+        hc, wc = -(-p.shape[0] // 2), -(-p.shape[1] // 2)
+        pc, wcn = np.zeros((hc, wc, nchan)), np.zeros((hc, wc))
+        for yy in range(p.shape[0]):
+            for xx in range(p.shape[1]):
+                pc[yy // 2, xx // 2] += p[yy, xx]
+                wcn[yy // 2, xx // 2] += wt[yy, xx]
+        sc = np.where(wcn > 1, 1 / np.maximum(wcn, 1e-30), 1.0)
+        ps.append(pc * sc[..., None])
+        ws.append(wcn * sc)
+    filled = ps[-1] / ws[-1][..., None]
+    for lev in range(len(ps) - 2, -1, -1):
+        p, wt = ps[lev], ws[lev]
+        nxt = p.copy()
+        for yy in range(p.shape[0]):
+            for xx in range(p.shape[1]):
+                if wt[yy, xx] < 1:
+                    nxt[yy, xx] += (1 - wt[yy, xx]) * _bilinear_half(filled, yy, xx)
+        filled = nxt
+    return near + tn[..., None] * filled
+
+
+@pytest.mark.parametrize("blades", [0, 5])
+def test_kernel_matches_numpy_reference(blades):
+    rng = np.random.default_rng(7)
+    img = (rng.random((16, 16, 3)) * 2 - 0.2).astype(np.float32)
+    coc = rng.uniform(-7, 7, (16, 16)).astype(np.float32)
+    coc[4:9, 3:12] = -7.5                  # a near block over the rest
+    coc[10:, :] = rng.uniform(-0.4, 0.4, (6, 16))
+    s = lens(lens_base_coc_px=8.0, lens_far_layers=2, blades=blades, blade_rotation_deg=12.0)
+    out = apply_lens_dof(img, depth_like(coc), coc, s)
+    ref = reference_lens_dof(img, coc, s)
+    np.testing.assert_allclose(out, ref, rtol=1e-5, atol=1e-5)
+
+
+def test_non_finite_sweep():
+    rng = np.random.default_rng(8)
+    img = (rng.random((40, 48, 4)) * 3 - 1).astype(np.float32)      # negatives kept
+    img[5, 5] = 1e5
+    img[20, 30, :3] = -50.0
+    img[30, 10] = np.nan
+    img[31, 11] = np.inf
+    depth = rng.uniform(0.3, 5, (40, 48)).astype(np.float32)
+    depth[:10] = np.inf
+    coc = (20.0 * (1 / 1.0 - 1 / depth)).astype(np.float32)
+    coc = np.clip(coc, -30, 30)
+    coc[0, 0] = np.nan
+    with pytest.warns(SsaoPostWarning):
+        out = apply_lens_dof(img, depth, coc, lens(lens_base_coc_px=3.0))
+    assert np.isfinite(out).all()
+    assert (out[..., :3] < 0).any()
+    assert out[..., :3].max() <= 1e5 * 1.0001          # non-finite colour counts as 0
+
+
+def test_settings_validation():
+    from ssaopost.errors import SettingsError
+    with pytest.raises(SettingsError):
+        lens(lens_base_coc_px=0.5)
+    with pytest.raises(SettingsError):
+        lens(lens_far_layers=0)

@@ -1,0 +1,360 @@
+"""GTAO: analytic invariants, robustness sweeps, determinism and a slow reference."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from ssaopost._kernels import gtao as K
+from ssaopost._kernels._jit import threads
+from ssaopost._kernels.noise import interleaved_gradient, pixel_random
+from ssaopost.camera import Camera
+from ssaopost.gtao import QUALITY_PRESETS, compute_gtao
+from ssaopost.settings import AOSettings
+
+
+def _camera(w, h, f):
+    return Camera(w, h, float(f), w / 2, h / 2, 50.0, 36.0)
+
+
+def _rays(w, h, f):
+    i = (np.arange(w) + 0.5 - w / 2) / f
+    j = -(np.arange(h) + 0.5 - h / 2) / f
+    dx, dy = np.meshgrid(i, j)
+    return dx, dy
+
+
+def _tilted_plane(w, h, f, tilt_deg, d0, zmax=np.inf):
+    """Plane through (0, 0, -d0) whose normal is +Z tilted by ``tilt_deg`` towards +Y."""
+    t = math.radians(tilt_deg)
+    n = np.array([0.0, math.sin(t), math.cos(t)])
+    dx, dy = _rays(w, h, f)
+    den = n[0] * dx + n[1] * dy - n[2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = (-n[2] * d0) / den
+    z = np.where((z > 0) & (z < zmax), z, np.inf).astype(np.float32)
+    normals = np.broadcast_to(n.astype(np.float32), (h, w, 3)).copy()
+    return z, normals
+
+
+def _crease(w, h, f, wall_x, floor_y=-1.0, pitch_deg=-40.0):
+    """Camera pitched down over a floor y=floor_y meeting a wall x=wall_x (normal -x)."""
+    p = math.radians(pitch_deg)
+    c, s = math.cos(p), math.sin(p)
+    dx, dy = _rays(w, h, f)
+    dz = -np.ones_like(dx)
+    wx, wy = dx, c * dy - s * dz
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_floor = np.where(wy < 0, floor_y / wy, np.inf)
+        t_wall = np.where(wx > 0, wall_x / wx, np.inf)
+    t_wall = np.where(wy * t_wall >= floor_y, t_wall, np.inf)
+    t_floor = np.where(wx * t_floor <= wall_x, t_floor, np.inf)
+    t = np.minimum(t_floor, t_wall)
+    floor = (t_floor <= t_wall) & np.isfinite(t)
+    n_world = np.where(floor[..., None], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0])
+    ny = c * n_world[..., 1] + s * n_world[..., 2]
+    nz = -s * n_world[..., 1] + c * n_world[..., 2]
+    normals = np.stack([n_world[..., 0], ny, nz], -1).astype(np.float32)
+    return t.astype(np.float32), normals, wall_x - wx * t, floor
+
+
+def _settings(**kw):
+    kw.setdefault("method", "gtao")
+    return AOSettings(**kw)
+
+
+def test_fronto_parallel_plane_is_unoccluded():
+    z = np.full((48, 64), 3.0, np.float32)
+    n = np.zeros((48, 64, 3), np.float32)
+    n[..., 2] = 1.0
+    for normals in (n, None):
+        ao = compute_gtao(z, normals, _camera(64, 48, 50), _settings(), 1.0).ao
+        assert ao.dtype == np.float32 and ao.shape == z.shape
+        assert ao.min() >= 0.999
+
+
+@pytest.mark.parametrize("half", [False, True])
+@pytest.mark.parametrize("tilt", [60.0, 85.0])
+def test_grazing_plane_has_no_acne(tilt, half):
+    # at 85 degrees the rows run from depth 1 to ~226; scaled by 4.4 (radius too) to ~1000
+    w = h = 96
+    f = 100.0
+    t = math.radians(tilt)
+    z_min_per_d0 = math.cos(t) / (math.cos(t) + 0.475 * math.sin(t))   # bottom row
+    z0, n = _tilted_plane(w, h, f, tilt, 1.0 / z_min_per_d0)
+    for scale in (1.0, 4.4):
+        z = z0 * np.float32(scale)
+        if half:
+            z = np.where(np.isfinite(z), z.astype(np.float16).astype(np.float32), np.inf)
+        finite = z[np.isfinite(z)]
+        assert finite.min() < 1.1 * scale and finite.max() > (200.0 if tilt > 80 else 4.0) * scale
+        for normals, denoise in ((n, False), (n, True), (None, False), (None, True)):
+            ao = compute_gtao(z, normals, _camera(w, h, f), _settings(denoise=denoise),
+                              1.0 * scale).ao
+            assert ao[np.isfinite(z)].min() >= 0.99
+
+
+def _analytic_crease(d, radius):
+    a = np.clip(d / radius, 0.0, 1.0)
+    return 1.0 - (np.arccos(a) - a * np.sqrt(1.0 - a * a)) / math.pi
+
+
+def test_floor_next_to_wall_matches_analytic():
+    # Cosine-weighted fraction of the floor's hemisphere that hits an infinite wall within R at
+    # distance d: the disc segment beyond a = d / R (Nusselt analogue).
+    w = h = 96
+    radius = 0.5
+    z, n, dist, floor = _crease(w, h, 60.0, 0.3)
+    ao = compute_gtao(z, n, _camera(w, h, 60.0), _settings(quality="ultra"), radius).ao
+    m = floor & (dist > 0.02) & (dist < 0.6)
+    m[int(0.6 * h):] = False        # lower rows: the wall near P runs off the frame
+    err = ao[m] - _analytic_crease(dist[m], radius)
+    # Tolerance: measured RMSE 0.080 / bias +0.041 at ultra (0.098 / +0.064 at high). The
+    # residual is the screen-space limit (wall parts behind the floor point are seen edge-on,
+    # the slabs are 0.5 R deep) rather than noise; the bound guards against regressions.
+    assert math.sqrt(float(np.mean(err ** 2))) < 0.11
+    assert abs(float(np.mean(err))) < 0.07
+    # the trend is right: near the crease clearly darker than far from it
+    near = ao[m & (dist < 0.1)].mean()
+    far = ao[m & (dist > 0.5)].mean()
+    assert near < 0.8 and far > 0.95
+
+
+def test_sky_is_one_and_radius_under_a_pixel_is_exactly_one():
+    z = np.full((32, 32), np.inf, np.float32)
+    z[8:24, 8:24] = 2.0
+    cam = _camera(32, 32, 30)
+    ao = compute_gtao(z, None, cam, _settings(), 0.3).ao
+    assert np.all(ao[~np.isfinite(z)] == 1.0)
+    # R f / Z = 0.05 * 30 / 2 < 1 px everywhere: exactly 1
+    ao = compute_gtao(z, None, cam, _settings(), 0.05).ao
+    assert np.all(ao == 1.0)
+    # all sky
+    ao = compute_gtao(np.full((8, 8), np.inf, np.float32), None, _camera(8, 8, 8), _settings(),
+                      1.0).ao
+    assert np.all(ao == 1.0)
+
+
+def test_finite_under_bad_normals_and_depth_sweep():
+    rng = np.random.default_rng(3)
+    h, w = 40, 48
+    z = rng.uniform(0.5, 4.0, (h, w)).astype(np.float32)
+    z[rng.random((h, w)) < 0.2] = np.inf
+    z[0, 0] = np.nan
+    z[1, 1] = -1.0
+    z[2, 2] = 0.0
+    n = rng.normal(size=(h, w, 3)).astype(np.float32)
+    n[rng.random((h, w)) < 0.2] = 0.0
+    n[rng.random((h, w)) < 0.1] = np.nan
+    n[rng.random((h, w)) < 0.05] = np.inf
+    n[3, 3] = [1e-30, 0, 0]
+    cam = _camera(w, h, 40)
+    for q in QUALITY_PRESETS:
+        for normals in (n, None):
+            res = compute_gtao(z, normals, cam, _settings(quality=q, bent_normals=True), 0.7)
+            assert np.all(np.isfinite(res.ao)) and res.ao.min() >= 0.0 and res.ao.max() <= 1.0
+            assert res.bent_normals is not None and np.all(np.isfinite(res.bent_normals))
+    sky = ~(np.isfinite(z) & (np.nan_to_num(z, nan=-1.0) > 0))
+    assert np.all(res.ao[sky] == 1.0)
+
+
+def test_valid_rect_and_albedo_options():
+    z, n, _, _ = _crease(32, 32, 20.0, 0.3)
+    cam = _camera(32, 32, 20.0)
+    a = compute_gtao(z, n, cam, _settings(), 0.5).ao
+    b = compute_gtao(z, n, cam, _settings(), 0.5, valid_rect=(2, 2, 30, 30)).ao
+    assert np.array_equal(a, b)          # overscan is sampled like any pixel
+    with pytest.raises(ValueError):
+        compute_gtao(z, n, cam, _settings(), 0.5, valid_rect=(5, 5, 4, 40))
+    mb = compute_gtao(z, n, cam, _settings(multibounce=True), 0.5,
+                      albedo=np.full((32, 32, 3), 0.8, np.float32)).ao
+    assert np.all(mb >= a - 1e-6) and mb.max() <= 1.0
+
+
+def test_identical_at_one_and_two_threads():
+    z, n, _, _ = _crease(64, 48, 40.0, 0.3)
+    cam = _camera(64, 48, 40.0)
+    st = _settings(bent_normals=True)
+    with threads(1):
+        r1 = compute_gtao(z, n, cam, st, 0.5)
+    with threads(2):
+        r2 = compute_gtao(z, n, cam, st, 0.5)
+    assert np.array_equal(r1.ao, r2.ao)
+    assert np.array_equal(r1.bent_normals, r2.bent_normals)
+
+
+# ---- slow reference of the same estimator (no pyramid, edge mode 1, extrapolation on) ----
+
+def _ref_cdf(theta, gamma):
+    """Cosine-weighted slice measure from gamma - pi/2 to theta, by numerical quadrature."""
+    lo = gamma - math.pi / 2
+    hi = min(theta, gamma + math.pi / 2)
+    if hi <= lo:
+        return 0.0
+    t = np.linspace(lo, hi, 4001)
+    dens = np.cos(t - gamma) * np.abs(np.sin(t))
+    return float(np.sum((dens[1:] + dens[:-1]) * 0.5 * np.diff(t)))
+
+
+def _reference_ao(z, normals, f, cx, cy, radius, thickness, slices, steps, seed):
+    h, w = z.shape
+    nb = K.NBITS
+    bias = K.HORIZON_BIAS_RAD
+    out = np.ones((h, w))
+    shift = pixel_random.py_func(0, 0, 7, seed)
+
+    def pos(i, j, zz):
+        return np.array([(i + 0.5 - cx) / f * zz, -(j + 0.5 - cy) / f * zz, -zz])
+
+    for y in range(h):
+        for x in range(w):
+            zc = z[y, x]
+            if not np.isfinite(zc) or radius * f < zc:
+                continue
+            search = min(radius * f / max(zc - radius, K.NEAR_DEPTH_FRACTION * zc), max(h, w))
+            p = pos(x, y, zc)
+            v = -p / np.linalg.norm(p)
+            n = normals[y, x].astype(np.float64)
+            n_slice = (interleaved_gradient.py_func(x, y) + shift) % 1.0
+            n_step = pixel_random.py_func(x, y, 1, seed)
+            acc = {"nk": 0.0, "dk": 0.0, "na": 0.0, "da": 0.0}
+            for s in range(slices):
+                phi = (s + n_slice) * math.pi / slices
+                dsx, dsy = math.cos(phi), math.sin(phi)
+                d3 = np.array([dsx, -dsy, 0.0])
+                o = d3 - d3.dot(v) * v
+                o /= np.linalg.norm(o)
+                axis = np.cross(o, v)
+                pn = n - n.dot(axis) * axis
+                pn_len = np.linalg.norm(pn)
+                gamma = min(max(math.atan2(pn.dot(o), pn.dot(v)), -math.pi / 2), math.pi / 2)
+                total = _ref_cdf(gamma + math.pi / 2, gamma)
+                if pn_len < 1e-6 or total < 1e-9:
+                    continue
+                wdir = -math.sin(gamma) * v + math.cos(gamma) * o
+                bits = np.zeros(nb, bool)
+
+                def angle(e):
+                    c = np.clip(e.dot(n) / np.linalg.norm(e) / pn_len, -1.0, 1.0)
+                    a = math.acos(c)
+                    return gamma + (a if e.dot(wdir) >= 0 else -a)
+
+                def mark(lo_t, hi_t):
+                    lo_t = max(lo_t, gamma - math.pi / 2 + bias)
+                    hi_t = min(hi_t, gamma + math.pi / 2 - bias)
+                    if hi_t <= lo_t:
+                        return
+                    u0 = _ref_cdf(lo_t, gamma) / total
+                    u1 = _ref_cdf(hi_t, gamma) / total
+                    centres = (np.arange(nb) + 0.5) / nb
+                    bits[(centres >= u0) & (centres <= u1)] = True
+
+                min_h = K.DEPTH_NOISE_REL * zc
+
+                def segment(a, b):
+                    if ((a.dot(n) <= bias * np.linalg.norm(a) or a.dot(n) <= min_h)
+                            and (b.dot(n) <= bias * np.linalg.norm(b) or b.dot(n) <= min_h)):
+                        return
+                    dvec = b - a
+                    # points of a + s d, s in [0, 1], within the radius
+                    qa, qb, qc = dvec.dot(dvec), 2 * a.dot(dvec), a.dot(a) - radius ** 2
+                    disc = qb * qb - 4 * qa * qc
+                    if qa <= 0 or disc <= 0:
+                        return
+                    s0 = max((-qb - math.sqrt(disc)) / (2 * qa), 0.0)
+                    s1 = min((-qb + math.sqrt(disc)) / (2 * qa), 1.0)
+                    if s1 <= s0:
+                        return
+                    t0, t1 = angle(a + s0 * dvec), angle(a + s1 * dvec)
+                    tm = angle(a + 0.5 * (s0 + s1) * dvec)
+                    lo_t, hi_t = min(t0, t1), max(t0, t1)
+                    if not lo_t <= tm <= hi_t:
+                        mark(hi_t, gamma + math.pi)
+                        mark(gamma - math.pi, lo_t)
+                    else:
+                        mark(lo_t, hi_t)
+
+                known = [True, True]
+                jit = (n_step + 0.6180339887498949 * s) % 1.0
+                for side, sgn in ((0, 1.0), (1, -1.0)):
+                    last = (x, y)
+                    prev = None
+                    for k in range(steps):
+                        t = (k + jit) / steps
+                        off = max(t * t * search, 1.0)
+                        sx, sy = x + 0.5 + sgn * dsx * off, y + 0.5 + sgn * dsy * off
+                        if not (0 <= sx < w and 0 <= sy < h):
+                            ok = False
+                            if prev is not None:
+                                fq, zq, nq = prev
+                                ex, ey = x + 0.5 + sgn * dsx * search, y + 0.5 + sgn * dsy * search
+                                r = np.array([(ex - cx) / f, -(ey - cy) / f, -1.0])
+                                den = nq.dot(r)
+                                if den != 0:
+                                    tr = nq.dot(fq + p) / den
+                                    if 0 < tr < np.inf:
+                                        segment(fq, tr * r - p)
+                                        ok = True
+                            if not ok:
+                                known[side] = False
+                            break
+                        jx, jy = int(sx), int(sy)
+                        if (jx, jy) == last or (jx, jy) == (x, y):
+                            continue
+                        last = (jx, jy)
+                        zs = z[jy, jx]
+                        if not np.isfinite(zs):
+                            prev = None
+                            continue
+                        q = pos(jx, jy, zs)
+                        fvec = q - p
+                        u = q / np.linalg.norm(q)
+                        segment(fvec, fvec + thickness * u)
+                        ns = normals[jy, jx].astype(np.float64)
+                        if prev is not None and abs(zs - prev[1]) <= thickness:
+                            segment(prev[0], fvec)
+                        prev = (fvec, zs, ns)
+                u_mid = _ref_cdf(0.0, gamma) / total
+                k_mid = min(max(math.ceil(u_mid * nb - 0.5), 0), nb)
+                weight = pn_len * total
+                vis_lo = weight * (u_mid - bits[:k_mid].sum() / nb)
+                vis_hi = weight * ((1 - u_mid) - bits[k_mid:].sum() / nb)
+                acc["na"] += vis_lo + vis_hi
+                acc["da"] += weight
+                if known[1]:
+                    acc["nk"] += vis_lo
+                    acc["dk"] += weight * u_mid
+                if known[0]:
+                    acc["nk"] += vis_hi
+                    acc["dk"] += weight * (1 - u_mid)
+            if acc["dk"] > 0.25 * acc["da"] and acc["dk"] > 0:
+                out[y, x] = acc["nk"] / acc["dk"]
+            elif acc["da"] > 0:
+                out[y, x] = acc["na"] / acc["da"]
+            out[y, x] = min(max(out[y, x], 0.0), 1.0)
+    return out
+
+
+def test_kernel_matches_slow_reference():
+    w = h = 16
+    f = 10.0
+    z, n, _, _ = _crease(w, h, f, 0.3)
+    z[0, 5] = np.inf                        # a sky hole
+    cam = _camera(w, h, f)
+    normals = np.empty((h, w, 3), np.float32)
+    K.prepare_normals(z, n, True, f, cam.cx, cam.cy, normals)
+    radius, thickness, slices, steps, seed = 0.6, 0.3, 3, 5, 11
+    got = np.empty((h, w), np.float32)
+    pyr = np.full((1, 8, 8), -1, np.int32)
+    K.gtao_main(z, normals, pyr, 0, f, cam.cx, cam.cy, radius, thickness, slices, steps,
+                float(max(h, w)), 0.25, seed, False, 1, True, False, got,
+                np.empty((1, 1, 3), np.float32))
+    want = _reference_ao(z, normals, f, cam.cx, cam.cy, radius, thickness, slices, steps, seed)
+    diff = np.abs(got - want)
+    # bit decisions at exact bit-centre ties may differ (quadrature vs closed-form CDF,
+    # fastmath): one bit of one slice is at most ~1/32; nearly all pixels agree to 1e-4
+    assert diff.max() < 0.05
+    assert np.mean(diff < 1e-4) > 0.95
+    assert np.any(want < 0.9)               # the scene really has occlusion
