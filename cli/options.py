@@ -90,13 +90,17 @@ def effect_options(fn):
         click.option("--ao-thickness", type=float, help=f"Assumed surface thickness, as a fraction of the AO radius ({_d(ao, 'thickness')})."),
         click.option("--ao-denoise/--no-ao-denoise", default=None, help="Edge-aware blur of the AO buffer (default on)."),
         click.option("--ao-seed", type=int, help=f"Noise seed ({_d(ao, 'seed')})."),
+        click.option("--ao-albedo-channels", "albedo_layer", metavar="LAYER", help="Multi-bounce AO (GTAO's approximation) from this layer's LAYER.R/G/B diffuse albedo; the debug AO stays the single-bounce pass quantity."),
+        click.option("--ao-bent-normals", is_flag=True, default=None, help="GTAO: also write bent normals (<stem>.bent.exr in --debug-dir)."),
         # DOF
         click.option("--no-dof", is_flag=True, default=None, help="Turn depth of field off."),
         click.option("--dof-method", type=click.Choice(["lens", "gather"]), help=f"DOF method ({_d(dof, 'method')}; gather is the paper's)."),
         click.option("--fstop", type=float, metavar="N", help="f-number; aperture diameter = focal length / N (default: header, else 2.8)."),
         click.option("--focus-distance", type=float, metavar="UNITS", help="Planar focus distance in scene units (default: autofocus)."),
         click.option("--focus-pixel", callback=_pixel, metavar="X,Y", help="Autofocus on the median depth around this pixel (default: image centre)."),
-        click.option("--max-coc", "max_coc_px", type=float, metavar="PX", help=f"Largest blur diameter in pixels ({_d(dof, 'max_coc_px')})."),
+        click.option("--max-coc", "max_coc_px", type=float, metavar="PX", help="Largest blur diameter in pixels (default: 5% of the image width for lens, at least 20; 20 for gather)."),
+        click.option("--lens-base-coc", "lens_base_coc_px", type=float, metavar="PX", help=f"Lens method: largest CoC scattered at full resolution; bigger blur uses coarser levels (1..64, {_d(dof, 'lens_base_coc_px')})."),
+        click.option("--lens-far-layers", type=int, metavar="N", help=f"Lens method: depth layers behind the focus (1..8, {_d(dof, 'lens_far_layers')})."),
         click.option("--blades", type=int, help="Aperture blades: 0 round bokeh (default), 3+ polygon."),
         click.option("--blade-rotation", "blade_rotation_deg", type=float, metavar="DEG", help="Rotation of the polygonal aperture (default 0)."),
         click.option("--units-per-metre", type=float, help="Scene units per metre, to convert the focal length (default 1: scene in metres)."),
@@ -115,10 +119,11 @@ _GROUPS = {
     "camera": ("fov_deg", "focal_length_mm", "sensor_width_mm", "depth_kind", "near", "far",
                "camera_file"),
     "ao": ("ao_method", "ao_radius", "ao_strength", "ao_power", "ao_samples", "ao_quality",
-           "ao_thickness", "ao_denoise", "ao_seed"),
+           "ao_thickness", "ao_denoise", "ao_seed", "ao_bent_normals"),
     "dof": ("dof_method", "fstop", "focus_distance", "focus_pixel", "max_coc_px", "blades",
-            "blade_rotation_deg", "units_per_metre"),
-    "channels": ("color_channels", "depth_channel", "normal_channels", "ao_layer", "view"),
+            "blade_rotation_deg", "units_per_metre", "lens_base_coc_px", "lens_far_layers"),
+    "channels": ("color_channels", "depth_channel", "normal_channels", "ao_layer", "view",
+                 "albedo_layer"),
     "output": ("overwrite", "debug_dir", "debug_channels", "flatten"),
 }
 EFFECT_OPTION_NAMES = tuple(n for g in _GROUPS.values() for n in g) + ("no_ao", "no_dof")
@@ -143,7 +148,7 @@ def build_settings(kw: dict):
     ch = given(_GROUPS["channels"])
     channels = ChannelMap(color=ch.get("color_channels"), depth=ch.get("depth_channel"),
                           normals=ch.get("normal_channels"), ao_layer=ch.get("ao_layer"),
-                          view=ch.get("view"))
+                          view=ch.get("view"), albedo_layer=ch.get("albedo_layer"))
     output = OutputSettings(**{k: bool(v) if k != "debug_dir" else v
                                for k, v in given(_GROUPS["output"]).items()})
     ao = None if kw.get("no_ao") else AOSettings(**ao_kw)

@@ -218,21 +218,14 @@ def method_points() -> list[Point]:
                 for q in ("low", "medium", "high", "ultra")]
     pts += [Point("dof", "gather", f"stride{s}", ("gather", s)) for s in (4, 3, 2, 1)]
     if _has_module("dof_lens"):
-        qualities = _dof_qualities()
-        if qualities:
-            pts += [Point("dof", "lens", q, DOFSettings(method="lens", quality=q)) for q in qualities]
-        else:
-            pts += [Point("dof", "lens", "default", DOFSettings(method="lens"))]
+        # quality of the lens method: the largest CoC scattered at full resolution
+        pts += [Point("dof", "lens", f"base{b}", DOFSettings(method="lens", lens_base_coc_px=float(b)))
+                for b in LENS_BASE_POINTS]
     return pts
 
 
-def _dof_qualities():
-    names = {f.name for f in dataclasses.fields(DOFSettings)}
-    if "quality" not in names:
-        return None
-    from . import settings as st
-
-    return list(getattr(st, "DOF_QUALITIES", ("low", "medium", "high", "ultra")))
+#: Lens-method quality points (``lens_base_coc_px``); 6 is the default.
+LENS_BASE_POINTS = (2, 4, 6, 12)
 
 
 def upscale(scene: BenchScene, factor: int) -> BenchScene:

@@ -156,11 +156,28 @@ class LensConstants:
         return self.aperture_world * self.f_px / self.focus_distance
 
 
+#: The paper's CoC bound, the default for its gather method.
+GATHER_MAX_COC_PX = 20.0
+#: Default CoC bound of the lens method, as a fraction of the display width (2.5 % is the
+#: usual floor for cinematic blur; 5 % leaves headroom at f/1.4 close-ups).
+LENS_MAX_COC_FRACTION = 0.05
+
+
+def max_coc_for(dof: DOFSettings, camera: Camera) -> float:
+    """The CoC bound in pixels: the user's, else the method's default."""
+    if dof.max_coc_px is not None:
+        return float(dof.max_coc_px)
+    if dof.method == "gather":
+        return GATHER_MAX_COC_PX
+    display_width = camera.f_px * camera.sensor_width_mm / camera.focal_length_mm
+    return max(GATHER_MAX_COC_PX, LENS_MAX_COC_FRACTION * display_width)
+
+
 def lens_constants(camera: Camera, dof: DOFSettings, focus_distance: float,
                    fstop: float) -> LensConstants:
     focal_world = camera.focal_length_mm * 1e-3 * dof.units_per_metre
     return LensConstants(focal_world / fstop, camera.f_px, float(focus_distance),
-                         float(dof.max_coc_px))
+                         max_coc_for(dof, camera))
 
 
 def coc_px(depth_planar: np.ndarray, lens: LensConstants) -> np.ndarray:

@@ -44,6 +44,7 @@ class Roles:
     ao_layer: tuple[ChannelRef, ChannelRef, ChannelRef] | None = None
     position: tuple[ChannelRef, ChannelRef, ChannelRef] | None = None
     view: str | None = None
+    albedo_layer: tuple[ChannelRef, ChannelRef, ChannelRef] | None = None
 
     @property
     def color_part(self) -> int:
@@ -238,5 +239,10 @@ def find_roles(image: ExrImage, channel_map: ChannelMap) -> Roles:
         prefix = channel_map.ao_layer
         ao_layer = tuple(_lookup(image, cat, f"{prefix}.{leaf}", "AO layer", "--ao-channels")
                          for leaf in "RGB")
+    albedo_layer = None
+    if channel_map.albedo_layer is not None:
+        prefix = channel_map.albedo_layer
+        albedo_layer = tuple(_lookup(image, cat, f"{prefix}.{leaf}", "albedo layer",
+                                     "--ao-albedo-channels") for leaf in "RGB")
     position = _find_vector(cat, _POSITION_LAYERS)
-    return Roles(color, depth, normals, ao_layer, position, selected)
+    return Roles(color, depth, normals, ao_layer, position, selected, albedo_layer)

@@ -6,6 +6,7 @@ Methods: ``lens`` (layered scatter-as-gather matching a thin-lens render;
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -77,5 +78,6 @@ def apply_dof(color: np.ndarray, depth_view: np.ndarray, camera: Camera, setting
     else:
         from .dof_lens import apply_lens_dof
 
-        out = apply_lens_dof(color, depth_view, coc, settings)
+        out = apply_lens_dof(color, depth_view, coc,
+                             dataclasses.replace(settings, max_coc_px=lens.max_coc_px))
     return DOFResult(out, coc, focus, fstop, lens)

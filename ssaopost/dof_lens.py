@@ -22,6 +22,8 @@ render from a single pinhole layer:
   pinhole image shows as near field, nothing behind is known. The estimate is a push-pull
   fill of the background (coverage-weighted, holes filled from the surrounding background at
   ever coarser scales), i.e. a smooth continuation of the neighbouring background.
+* **Borders.** Parts of a disc beyond the image edges are mirrored back inside, so a layer
+  keeps its energy and full coverage up to the border (no background leaking in there).
 * **Cost.** Spans per row make a disc of diameter d cost d + 1 adds; CoCs above
   ``lens_base_coc_px`` are scattered on a pyramid level (2^L coarser) where their diameter is
   base/2 .. 2 base level pixels, so the frame cost stays nearly flat as blur grows. In-focus
@@ -30,7 +32,8 @@ render from a single pinhole layer:
 Known limits: a single pinhole layer cannot show what is hidden (filled as above); within one
 layer there is no occlusion (near objects overlapping each other blend); a layer boundary
 crossing a continuous far surface weights the two sides slightly unevenly (over operator);
-the parallax of the lens is ignored (the disc is centred on the pinhole position).
+coarse levels soften bokeh edges by about 2^L / 2 px (their variance is matched, their shape
+is not); the parallax of the lens is ignored (the disc is centred on the pinhole position).
 """
 
 from __future__ import annotations
@@ -42,7 +45,7 @@ import warnings
 import numpy as np
 
 from ._kernels import dof_lens as _k
-from .errors import SsaoPostError, SsaoPostWarning
+from .errors import SsaoPostWarning
 from .settings import DOFSettings
 
 #: Background coverage at which the background counts as fully known; below it the push-pull
@@ -168,16 +171,18 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
     """
     color = np.asarray(color)
     if color.ndim != 3 or color.shape[2] not in (3, 4):
-        raise SsaoPostError(f"lens DOF needs an (H, W, 3|4) colour array, got {color.shape}")
+        raise ValueError(f"bug: lens DOF needs an (H, W, 3|4) colour array, got {color.shape}")
     h, w, nchan = color.shape
     if np.shape(coc_px) != (h, w) or np.shape(depth_view) != (h, w):
-        raise SsaoPostError(f"lens DOF: depth {np.shape(depth_view)} and CoC {np.shape(coc_px)} "
+        raise ValueError(f"bug: lens DOF: depth {np.shape(depth_view)} and CoC {np.shape(coc_px)} "
                             f"must match the colour's {(h, w)}")
     col = np.ascontiguousarray(color, dtype=np.float32)
     coc = np.ascontiguousarray(coc_px, dtype=np.float32)
     if not np.isfinite(coc).all():
-        coc = np.nan_to_num(coc, nan=0.0, posinf=settings.max_coc_px,
-                            neginf=-settings.max_coc_px)
+        finite = np.abs(coc[np.isfinite(coc)])
+        limit = settings.max_coc_px if settings.max_coc_px is not None else \
+            float(finite.max()) if finite.size else 0.0
+        coc = np.nan_to_num(coc, nan=0.0, posinf=limit, neginf=-limit)
     stats = np.empty((h, 5), dtype=np.float64)
     _k.scan_inputs(col, coc, stats)
     if stats[:, 4].any():
@@ -241,6 +246,16 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
         flag = up_flag[flag_off[lev]:flag_off[lev] + nlayers * hl].reshape(nlayers, hl)
         _k.spread_level(row_start, reach_ge, rmax, sx, sk, sq, sv, lut_off, lut_len, out, flag)
 
+    # cascade the coarse levels into level 1 (coarse to fine), so the full-resolution pass
+    # upsamples one level only
+    views = {}
+    for lev in range(1, nlev):
+        hl, wl = int(up_h[lev]), int(up_w[lev])
+        views[lev] = (up_data[up_off[lev]:up_off[lev] + nlayers * hl * wl * nc].reshape(nlayers, hl, wl, nc),
+                      up_flag[flag_off[lev]:flag_off[lev] + nlayers * hl].reshape(nlayers, hl))
+    for lev in range(nlev - 1, 1, -1):
+        _k.upsample_add(views[lev][0], views[lev][1], views[lev - 1][0], views[lev - 1][1])
+
     # full resolution: level-0 scatter, copy of in-focus pixels, composite
     cnt = np.zeros((h, rmax + 1), dtype=np.int64)
     _k.count_sources_full(coc, base, nlev, rq, nq, 0, lut_reach, cnt)
@@ -253,7 +268,7 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
     bgp = np.empty((h, w, nchan), dtype=np.float32)
     bgw = np.empty((h, w), dtype=np.float32)
     _k.composite_full(col, coc, row_start, reach_ge, rmax, sx, sk, sq, sv, lut_off, lut_len, nlayers,
-                      up_data, up_off, up_h, up_w, up_flag, flag_off, nlev,
+                      up_data, up_off, up_h, up_w, up_flag, flag_off, min(nlev, 2),
                       FILL_FULL_COVERAGE, near, tn, bgp, bgw)
 
     has_background = bool(bgw.max() > 0.0)

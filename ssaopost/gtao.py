@@ -33,43 +33,33 @@ from ._kernels import gtao as _k
 from .camera import Camera
 from .settings import AOSettings
 
-#: (slices, steps per side) for each ``--ao-quality``; see the module docstring for the numbers.
+#: (slices, steps per side, grid divisor) for each ``--ao-quality``; divisor 2 computes AO at
+#: every second pixel and upsamples it edge-aware. See the module docstring for the numbers.
 QUALITY_PRESETS = {
-    "low": (2, 4),
-    "medium": (3, 6),
-    "high": (4, 8),
-    "ultra": (8, 12),
+    "low": (2, 4, 2),
+    "medium": (2, 6, 2),
+    "high": (2, 8, 2),
+    "ultra": (4, 12, 2),
 }
 
 #: The screen-space search never goes beyond this many pixels (bounded cost for huge radii;
 #: far steps read the min-depth pyramid instead of skipping thin occluders).
 MAX_SEARCH_PX = 512.0
 
-#: 0: slabs only; 1: also connect consecutive samples whose depths differ by < thickness
-#: (measured best); 2: connect when the edge lies near both tangent planes (hurts
-#: sphere_plane: floor-to-silhouette phantoms); 3: 1 and 2; 4: 1 or 2.
-EDGE_MODE = 1
-
-#: Off-array sides continue the last seen surface's tangent plane (else they are dropped).
-EXTRAPOLATE = True
-
-#: Scale each slab by how squarely its sample faces the camera (off: grazing floors then stop
-#: occluding; sphere_plane fell from 18.7 to 15.6 dB).
-THICK_SCALE = False
+#: Slab depth limit near curved silhouettes (see ``_kernels.gtao.thickness_map``); 0 disables.
+CURVATURE_SCALE = 1.0
 
 #: Pyramid levels at most (2^5 = 32 px blocks).
 MAX_PYRAMID_LEVELS = 5
 
-#: If the sides of slices that stayed inside the array carry less than this fraction of the
-#: slice measure, use every side (a pixel in a corner with a huge radius still gets an answer).
+#: If the known directions carry less than this fraction of the hemisphere measure, unknown
+#: directions count as visible (a pixel in a corner with a huge radius still gets an answer).
 MIN_KNOWN_FRACTION = 0.25
 
-#: Denoiser: 5x5 taps (half 2, spacing 1); a neighbour 2 % of the depth off the tangent plane
-#: gets weight e^-1; normals weigh as (n_p . n_q)^8 (a 30 degree crease: 0.32).
+#: Denoiser: 5x5 grid taps; a neighbour 2 % of the depth off the tangent plane gets half weight;
+#: normals weigh as (n_p . n_q)^8 (a 30 degree crease: 0.32).
 DENOISE_HALF = 2
-DENOISE_STEP = 1
 DENOISE_PLANE_TOL_REL = 0.02
-DENOISE_NORMAL_POWER = 8.0
 
 #: Multi-bounce fit of Jimenez et al. 2016 (eq. 10): ao' = max(ao, ((a ao + b) ao + c) ao).
 _MB = ((2.0404, -0.3324), (-4.7951, 0.6417), (2.7552, 0.6903))
@@ -157,22 +147,32 @@ def compute_gtao(depth_view: np.ndarray, normal_view: np.ndarray | None, camera:
         return GTAOResult(ones, bent)
 
     normals = _normals(depth, normal_view, camera)
-    slices, steps = QUALITY_PRESETS[settings.quality]
+    slices, steps, div = QUALITY_PRESETS[settings.quality]
     n_levels = int(min(MAX_PYRAMID_LEVELS, max(0, math.floor(math.log2(max(min(h, w), 1))) - 1)))
     pyramid = _k.build_min_pyramid(depth, n_levels)
-    raw = np.empty((h, w), np.float32)
-    bent = np.empty((h, w, 3), np.float32) if want_bent else np.empty((1, 1, 3), np.float32)
+    thickness_world = float(settings.thickness) * radius_world
+    thick = np.empty((h, w), np.float32)
+    _k.thickness_map(depth, normals, float(camera.f_px), float(camera.cx), float(camera.cy),
+                     thickness_world, float(CURVATURE_SCALE), thick)
+    ho, wo = -(-h // div), -(-w // div)
+    raw = np.empty((ho, wo), np.float32)
+    bent = np.empty((ho, wo, 3), np.float32) if want_bent else np.empty((1, 1, 3), np.float32)
     max_search = float(min(MAX_SEARCH_PX, max(h, w)))
-    _k.gtao_main(depth, normals, pyramid, n_levels, float(camera.f_px), float(camera.cx),
-                 float(camera.cy), radius_world, float(settings.thickness) * radius_world,
-                 int(slices), int(steps), max_search, MIN_KNOWN_FRACTION,
-                 int(settings.seed), want_bent, EDGE_MODE, EXTRAPOLATE, THICK_SCALE, raw,
-                 bent)
+    fpx, cx, cy = float(camera.f_px), float(camera.cx), float(camera.cy)
+    _k.gtao_main(depth, normals, thick, pyramid, n_levels, fpx, cx, cy, radius_world,
+                 thickness_world, int(slices), int(steps), int(div), max_search,
+                 MIN_KNOWN_FRACTION, int(settings.seed), want_bent, raw, bent)
     ao = raw
     if settings.denoise:
         ao = np.empty_like(raw)
-        _k.denoise(raw, depth, normals, float(camera.f_px), float(camera.cx), float(camera.cy),
-                   DENOISE_HALF, DENOISE_STEP, DENOISE_PLANE_TOL_REL, DENOISE_NORMAL_POWER, ao)
+        _k.denoise(raw, depth, normals, fpx, cx, cy, int(div), DENOISE_HALF,
+                   DENOISE_PLANE_TOL_REL, ao)
+    if div > 1:
+        full = np.empty((h, w), np.float32)
+        _k.upsample(ao, depth, normals, fpx, cx, cy, int(div), DENOISE_PLANE_TOL_REL, full)
+        ao = full
+        if want_bent:
+            bent = np.repeat(np.repeat(bent, div, 0), div, 1)[:h, :w]
     if albedo is not None and getattr(settings, "multibounce", False):
         ao = multibounce(ao, albedo)
     ao = np.clip(np.nan_to_num(ao, nan=1.0, posinf=1.0, neginf=0.0), 0.0, 1.0)

@@ -47,6 +47,7 @@ class Frame:
     normal_view: np.ndarray | None
     ao_pass: np.ndarray | None   # (H, W, 3) the layer AO multiplies, or None (whole colour)
     valid_rect: tuple[int, int, int, int]
+    albedo: np.ndarray | None = None  # (H, W, 3) diffuse albedo for multi-bounce AO
 
 
 def _window(part: ExrPart):
@@ -159,6 +160,9 @@ def load_frame(image: ExrImage, roles: Roles, settings: Settings, camera_header:
     ao_pass = None
     if roles.ao_layer is not None:
         ao_pass = np.stack([_aligned(image, r, target, 0.0) for r in roles.ao_layer], axis=-1)
+    albedo = None
+    if roles.albedo_layer is not None:
+        albedo = np.stack([_aligned(image, r, target, 0.0) for r in roles.albedo_layer], axis=-1)
     full_w = target.full_width or target.width
     full_h = target.full_height or target.height
     camera = resolve_camera(settings.camera, target.width, target.height, display_width=full_w,
@@ -205,7 +209,7 @@ def load_frame(image: ExrImage, roles: Roles, settings: Settings, camera_header:
                               SsaoPostWarning, stacklevel=2)
         elif space.space == "unknown":
             warnings.warn(f"normals: {space.describe()}", SsaoPostWarning, stacklevel=2)
-    return Frame(color, depth_view, normals, ao_pass, _display_rect(target)), camera
+    return Frame(color, depth_view, normals, ao_pass, _display_rect(target), albedo), camera
 
 
 def sanitize_color(frame: Frame) -> None:
@@ -302,15 +306,22 @@ def process_file(input_path, output_path, settings: Settings) -> FrameResult:
                                  "fov_deg": camera.fov_deg, "sources": camera.sources}
         sanitize_color(frame)
         composite = frame.color  # a fresh array (stacked from the parts): modified in place
-        ao = coc = None
-        max_coc = settings.dof.max_coc_px if settings.dof else 1.0
+        ao = coc = bent = None
+        max_coc = 1.0
         if settings.ao is not None:
             t = time.perf_counter()
             normal_view = prepare_normals(frame.normal_view, frame.depth_view, camera)
             ao_res = compute_ao(frame.depth_view, normal_view, camera, settings.ao,
                                 valid_rect=frame.valid_rect)
-            ao = ao_res.ao
-            factor = shape_ao(ao, settings.ao.strength, settings.ao.power)
+            ao = ao_res.ao  # the AO pass quantity, reported as is in the debug outputs
+            bent = ao_res.bent_normals
+            shaded = ao
+            if frame.albedo is not None:
+                from .gtao import multibounce
+
+                # Jimenez et al.'s multi-bounce: bright surfaces receive interreflected light
+                shaded = multibounce(ao, frame.albedo)
+            factor = shape_ao(shaded, settings.ao.strength, settings.ao.power)
             if frame.ao_pass is not None:
                 # Rebuild the colour as the paper does: only the ambient/diffuse pass is shaded.
                 composite[:, :, :3] -= frame.ao_pass * (1.0 - factor)[:, :, None]
@@ -325,6 +336,7 @@ def process_file(input_path, output_path, settings: Settings) -> FrameResult:
                                 header_fstop=header.get("fstop"), centre=display_centre(frame))
             composite = dof_res.color
             coc = dof_res.coc_px
+            max_coc = dof_res.lens.max_coc_px
             result.timings["dof"] = time.perf_counter() - t
             result.info["focus_distance"] = dof_res.focus_distance
             result.info["fstop"] = dof_res.fstop
@@ -334,7 +346,7 @@ def process_file(input_path, output_path, settings: Settings) -> FrameResult:
         result.outputs.append(output_path)
         if settings.output.debug_dir:
             result.outputs += write_debug(settings.output.debug_dir, Path(output_path).stem, ao,
-                                          coc, max_coc, settings.output.overwrite)
+                                          coc, max_coc, settings.output.overwrite, bent)
         result.timings["write"] = time.perf_counter() - t
     result.warnings = [str(w.message) for w in caught if issubclass(w.category, SsaoPostWarning)]
     result.timings["total"] = time.perf_counter() - t_all
@@ -416,8 +428,10 @@ def _flat_part(image: ExrImage, roles: Roles, composite) -> ExrPart:
                    channel_formats=tuple(formats), attributes=attrs, uint_channels={})
 
 
-def write_debug(debug_dir, stem: str, ao, coc, max_coc: float, overwrite: bool) -> list[str]:
-    """``<stem>.ao.exr``/``.coc.exr`` (channel Y) and their PNG previews."""
+def write_debug(debug_dir, stem: str, ao, coc, max_coc: float, overwrite: bool,
+                bent=None) -> list[str]:
+    """``<stem>.ao.exr``/``.coc.exr`` (channel Y) and their PNG previews; with bent normals
+    (``--ao-bent-normals``) also ``<stem>.bent.exr`` (N.X/N.Y/N.Z, camera space)."""
     from .debug import ao_preview, coc_preview
 
     folder = Path(debug_dir)
@@ -436,4 +450,9 @@ def write_debug(debug_dir, stem: str, ao, coc, max_coc: float, overwrite: bool) 
         write_channels(p, {"Y": coc}, overwrite=True)
         write_png(folder / f"{stem}.coc.png", coc_preview(coc, max_coc))
         written += [str(p), str(folder / f"{stem}.coc.png")]
+    if bent is not None:
+        p = folder / f"{stem}.bent.exr"
+        write_channels(p, {"N.X": bent[..., 0], "N.Y": bent[..., 1], "N.Z": bent[..., 2]},
+                       overwrite=True)
+        written.append(str(p))
     return written

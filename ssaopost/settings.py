@@ -128,7 +128,7 @@ class AOSettings(_FromMapping):
     power: float = 1.0
     samples: int = 64
     quality: str = "high"
-    thickness: float = 0.5
+    thickness: float = 0.75
     denoise: bool = True
     seed: int = 0
     bent_normals: bool = False
@@ -155,7 +155,9 @@ class DOFSettings(_FromMapping):
     fstop : f-number N; the aperture diameter is focal length / N. None: header, else 2.8.
     focus_distance : planar distance of the focal plane in scene units (None: autofocus).
     focus_pixel : (x, y) pixel whose depth is the focus (None: the image centre).
-    max_coc_px : largest blur-disc diameter in pixels; bigger CoCs are clamped.
+    max_coc_px : largest blur-disc diameter in pixels; bigger CoCs are clamped. None: 20 px for
+        'gather' (the paper's bound), and for 'lens' 5 % of the display width (96 px at
+        1920 wide: cinematic blur is not clipped; the lens method's cost barely grows with it).
     blades : aperture blades; 0 is a circular bokeh, 3 or more a regular polygon.
     blade_rotation_deg : rotation of the polygonal aperture.
     units_per_metre : scene units per metre, to turn the focal length in mm into scene units.
@@ -166,11 +168,11 @@ class DOFSettings(_FromMapping):
         with occlusion; more layers separate a sharper far object from a blurrier one behind it.
     """
 
-    method: str = "gather"
+    method: str = "lens"
     fstop: float | None = None
     focus_distance: float | None = None
     focus_pixel: tuple[int, int] | None = None
-    max_coc_px: float = 20.0
+    max_coc_px: float | None = None
     blades: int = 0
     blade_rotation_deg: float = 0.0
     units_per_metre: float = 1.0
@@ -189,7 +191,8 @@ class DOFSettings(_FromMapping):
             if (not isinstance(fp, tuple) or len(fp) != 2
                     or not all(isinstance(v, int) and v >= 0 for v in fp)):
                 raise SettingsError("--focus-pixel", fp, "must be two non-negative integers X,Y")
-        _finite("--max-coc", self.max_coc_px, 0, 4096, lo_open=True)
+        if self.max_coc_px is not None:
+            _finite("--max-coc", self.max_coc_px, 0, 4096, lo_open=True)
         if self.blades != 0:
             _integer("--blades", self.blades, 3, 64)
         _finite("--blade-rotation", self.blade_rotation_deg)
@@ -207,6 +210,7 @@ class ChannelMap(_FromMapping):
     normals: tuple[str, str, str] | None = None
     ao_layer: str | None = None
     view: str | None = None          # multi-view files: the view to process (None: default view)
+    albedo_layer: str | None = None  # LAYER.R/G/B diffuse albedo for multi-bounce AO
 
     def __post_init__(self):
         if self.color is not None and len(self.color) not in (3, 4):

@@ -76,7 +76,7 @@ def compute_hemisphere_ao(depth_view: np.ndarray, normal_view: np.ndarray, camer
 
 
 def compute_ao(depth_view: np.ndarray, normal_view: np.ndarray, camera: Camera,
-               settings: AOSettings, *, valid_rect=None, albedo=None) -> AOResult:
+               settings: AOSettings, *, valid_rect=None) -> AOResult:
     """Ambient occlusion of one frame.
 
     Parameters
@@ -104,7 +104,7 @@ def compute_ao(depth_view: np.ndarray, normal_view: np.ndarray, camera: Camera,
         from .gtao import compute_gtao
 
         res = compute_gtao(depth_view, normal_view, camera, settings, radius,
-                           valid_rect=valid_rect, albedo=albedo)
+                           valid_rect=valid_rect)
         ao, bent = res.ao, res.bent_normals
     ao = np.nan_to_num(np.clip(ao, 0.0, 1.0), nan=1.0).astype(np.float32, copy=False)
     ao[~np.isfinite(depth_view)] = 1.0

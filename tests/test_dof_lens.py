@@ -271,12 +271,20 @@ def reference_lens_dof(color, coc, settings):
             q = min(max(int(abs(c) / 2 * RADIUS_STEPS_PER_PX + 0.5), 1), nq - 1)
             val = val / lut_area[shape, q]
             for dy in range(-rmax, rmax + 1):
-                if not 0 <= y + dy < h or lut_len[shape, q, dy + rmax] <= 0:
+                yy = y + dy
+                yy = -1 - yy if yy < 0 else (2 * h - 1 - yy if yy >= h else yy)   # mirror
+                if not 0 <= yy < h or lut_len[shape, q, dy + rmax] <= 0:
                     continue
                 a = x + lut_off[shape, q, dy + rmax]
                 b = a + lut_len[shape, q, dy + rmax]
-                cover = np.clip(np.minimum(b, px + 1) - np.maximum(a, px), 0, None)
-                layers[k, y + dy] += cover[:, None] * val[None, :]
+                spans = [(a, b)]
+                if a < 0:
+                    spans.append((-min(b, 0.0), -a))
+                if b > w:
+                    spans.append((2 * w - b, 2 * w - max(a, w)))
+                for sa, sb in spans:
+                    cover = np.clip(np.minimum(sb, px + 1) - np.maximum(sa, px), 0, None)
+                    layers[k, yy] += cover[:, None] * val[None, :]
     a_near = layers[0, ..., nchan]
     near = layers[0, ..., :nchan] / np.maximum(a_near, 1.0)[..., None]
     tn = 1 - np.minimum(a_near, 1.0)

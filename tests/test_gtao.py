@@ -15,6 +15,11 @@ from ssaopost.gtao import QUALITY_PRESETS, compute_gtao
 from ssaopost.settings import AOSettings
 
 
+def _py(fn):
+    """The plain Python function of a kernel (itself under NUMBA_DISABLE_JIT=1)."""
+    return getattr(fn, "py_func", fn)
+
+
 def _camera(w, h, f):
     return Camera(w, h, float(f), w / 2, h / 2, 50.0, 36.0)
 
@@ -185,7 +190,7 @@ def test_identical_at_one_and_two_threads():
     assert np.array_equal(r1.bent_normals, r2.bent_normals)
 
 
-# ---- slow reference of the same estimator (no pyramid, edge mode 1, extrapolation on) ----
+# ---- slow reference of the same estimator (no pyramid, full-resolution grid, constant slab) ----
 
 def _ref_cdf(theta, gamma):
     """Cosine-weighted slice measure from gamma - pi/2 to theta, by numerical quadrature."""
@@ -203,7 +208,7 @@ def _reference_ao(z, normals, f, cx, cy, radius, thickness, slices, steps, seed)
     nb = K.NBITS
     bias = K.HORIZON_BIAS_RAD
     out = np.ones((h, w))
-    shift = pixel_random.py_func(0, 0, 7, seed)
+    shift = _py(pixel_random)(0, 0, 7, seed)
 
     def pos(i, j, zz):
         return np.array([(i + 0.5 - cx) / f * zz, -(j + 0.5 - cy) / f * zz, -zz])
@@ -217,8 +222,8 @@ def _reference_ao(z, normals, f, cx, cy, radius, thickness, slices, steps, seed)
             p = pos(x, y, zc)
             v = -p / np.linalg.norm(p)
             n = normals[y, x].astype(np.float64)
-            n_slice = (interleaved_gradient.py_func(x, y) + shift) % 1.0
-            n_step = pixel_random.py_func(x, y, 1, seed)
+            n_slice = (_py(interleaved_gradient)(x, y) + shift) % 1.0
+            n_step = _py(pixel_random)(x, y, 1, seed)
             acc = {"nk": 0.0, "dk": 0.0, "na": 0.0, "da": 0.0}
             for s in range(slices):
                 phi = (s + n_slice) * math.pi / slices
@@ -268,15 +273,26 @@ def _reference_ao(z, normals, f, cx, cy, radius, thickness, slices, steps, seed)
                     if s1 <= s0:
                         return
                     t0, t1 = angle(a + s0 * dvec), angle(a + s1 * dvec)
-                    tm = angle(a + 0.5 * (s0 + s1) * dvec)
                     lo_t, hi_t = min(t0, t1), max(t0, t1)
-                    if not lo_t <= tm <= hi_t:
+                    # a straight segment subtends less than pi: farther apart, it wraps behind P
+                    if hi_t - lo_t > math.pi:
                         mark(hi_t, gamma + math.pi)
                         mark(gamma - math.pi, lo_t)
                     else:
                         mark(lo_t, hi_t)
 
-                known = [True, True]
+                unknown = np.zeros(nb, bool)
+                axis_v = np.cross(o, v)
+
+                def mark_unknown(lo_a, hi_a):
+                    # directions a in (lo_a, hi_a) (a = theta - gamma), wrapped into [-pi, pi]
+                    centres = (np.arange(nb) + 0.5) / nb
+                    grid = np.linspace(-math.pi / 2, math.pi / 2, 20001)
+                    u = np.array([_ref_cdf(gamma + g, gamma) for g in grid[::200]]) / total
+                    a_of_u = np.interp(centres, u, grid[::200])
+                    rel = (a_of_u - lo_a) % (2 * math.pi)
+                    unknown[rel < (hi_a - lo_a)] = True
+
                 jit = (n_step + 0.6180339887498949 * s) % 1.0
                 for side, sgn in ((0, 1.0), (1, -1.0)):
                     last = (x, y)
@@ -298,7 +314,25 @@ def _reference_ao(z, normals, f, cx, cy, radius, thickness, slices, steps, seed)
                                         segment(fq, tr * r - p)
                                         ok = True
                             if not ok:
-                                known[side] = False
+                                # unknown: directions whose end point P + R w projects past the
+                                # border (the plane through the eye, border point, slice axis)
+                                tb = np.inf
+                                for dd, lim, c0 in ((sgn * dsx, w, x + 0.5), (sgn * dsy, h, y + 0.5)):
+                                    if dd > 1e-12:
+                                        tb = min(tb, (lim - c0) / dd)
+                                    elif dd < -1e-12:
+                                        tb = min(tb, c0 / -dd)
+                                bx, by = x + 0.5 + sgn * dsx * tb, y + 0.5 + sgn * dsy * tb
+                                r = np.array([(bx - cx) / f, -(by - cy) / f, -1.0])
+                                m = np.cross(r, axis_v)
+                                if m.dot(p) < 0:
+                                    m = -m
+                                amp = math.hypot(m.dot(v), m.dot(o))
+                                kap = -m.dot(p) / (radius * amp)
+                                if kap > -1.0:
+                                    ph = math.atan2(m.dot(o), m.dot(v)) - gamma
+                                    ac = math.acos(min(kap, 1.0))
+                                    mark_unknown(ph + ac, ph + 2 * math.pi - ac)
                             break
                         jx, jy = int(sx), int(sy)
                         if (jx, jy) == last or (jx, jy) == (x, y):
@@ -310,25 +344,17 @@ def _reference_ao(z, normals, f, cx, cy, radius, thickness, slices, steps, seed)
                             continue
                         q = pos(jx, jy, zs)
                         fvec = q - p
-                        u = q / np.linalg.norm(q)
+                        u = q / zs
                         segment(fvec, fvec + thickness * u)
                         ns = normals[jy, jx].astype(np.float64)
                         if prev is not None and abs(zs - prev[1]) <= thickness:
                             segment(prev[0], fvec)
                         prev = (fvec, zs, ns)
-                u_mid = _ref_cdf(0.0, gamma) / total
-                k_mid = min(max(math.ceil(u_mid * nb - 0.5), 0), nb)
                 weight = pn_len * total
-                vis_lo = weight * (u_mid - bits[:k_mid].sum() / nb)
-                vis_hi = weight * ((1 - u_mid) - bits[k_mid:].sum() / nb)
-                acc["na"] += vis_lo + vis_hi
+                acc["na"] += weight * (1 - bits.sum() / nb)
                 acc["da"] += weight
-                if known[1]:
-                    acc["nk"] += vis_lo
-                    acc["dk"] += weight * u_mid
-                if known[0]:
-                    acc["nk"] += vis_hi
-                    acc["dk"] += weight * (1 - u_mid)
+                acc["nk"] += weight * (1 - (bits | unknown).sum() / nb)
+                acc["dk"] += weight * (1 - (unknown & ~bits).sum() / nb)
             if acc["dk"] > 0.25 * acc["da"] and acc["dk"] > 0:
                 out[y, x] = acc["nk"] / acc["dk"]
             elif acc["da"] > 0:
@@ -348,9 +374,9 @@ def test_kernel_matches_slow_reference():
     radius, thickness, slices, steps, seed = 0.6, 0.3, 3, 5, 11
     got = np.empty((h, w), np.float32)
     pyr = np.full((1, 8, 8), -1, np.int32)
-    K.gtao_main(z, normals, pyr, 0, f, cam.cx, cam.cy, radius, thickness, slices, steps,
-                float(max(h, w)), 0.25, seed, False, 1, True, False, got,
-                np.empty((1, 1, 3), np.float32))
+    thick = np.full((h, w), thickness, np.float32)
+    K.gtao_main(z, normals, thick, pyr, 0, f, cam.cx, cam.cy, radius, thickness, slices, steps,
+                1, float(max(h, w)), 0.25, seed, False, got, np.empty((1, 1, 3), np.float32))
     want = _reference_ao(z, normals, f, cam.cx, cam.cy, radius, thickness, slices, steps, seed)
     diff = np.abs(got - want)
     # bit decisions at exact bit-centre ties may differ (quadrature vs closed-form CDF,
@@ -358,3 +384,48 @@ def test_kernel_matches_slow_reference():
     assert diff.max() < 0.05
     assert np.mean(diff < 1e-4) > 0.95
     assert np.any(want < 0.9)               # the scene really has occlusion
+
+
+def test_fast_acos_accuracy():
+    x = np.linspace(-1.0, 1.0, 20001)
+    got = np.array([K.fast_acos(v) for v in x])
+    assert np.max(np.abs(got - np.arccos(x))) < 1e-4
+    assert K.fast_acos(1.5) == 0.0 and abs(K.fast_acos(-1.5) - math.pi) < 1e-6
+
+
+def test_thickness_map_thin_at_curved_silhouette_full_on_planes():
+    # a sphere of radius 1 at depth 5 in front of sky, and a grazing plane
+    w = h = 64
+    f = 60.0
+    dx, dy = _rays(w, h, f)
+    d = np.stack([dx, dy, -np.ones_like(dx)], -1)
+    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    c = np.array([0.0, 0.0, -5.0])
+    b = d @ c
+    disc = b * b - (c @ c - 1.0)
+    t = np.where(disc > 0, b - np.sqrt(np.maximum(disc, 0)), np.inf)
+    pts = d * t[..., None]
+    z = np.where(np.isfinite(t), -pts[..., 2], np.inf).astype(np.float32)
+    with np.errstate(invalid="ignore"):
+        n = np.where(np.isfinite(t)[..., None], pts - c, 0.0).astype(np.float32)
+    out = np.empty((h, w), np.float32)
+    K.thickness_map(z, n, f, w / 2, h / 2, 0.7, 1.0, out)
+    centre = out[h // 2, w // 2]
+    assert abs(centre - 0.7) < 1e-6                 # 2 r |n.u| = 2 > T at the centre
+    fin = np.isfinite(z)
+    facing = np.abs(np.sum(n * -d, -1))
+    rim = fin & (facing < 0.2)
+    assert rim.any() and np.all(out[rim] <= 2.0 * 0.2 * 1.05 + 1e-6)
+    zp, npl = _tilted_plane(w, h, f, 80.0, 2.0)
+    K.thickness_map(zp, npl, f, w / 2, h / 2, 0.7, 1.0, out)
+    assert np.allclose(out[np.isfinite(zp)], 0.7)
+
+
+def test_border_without_surface_is_left_out_not_dark():
+    # a floor patch touching the left border, sky elsewhere: the sides that leave the array
+    # having seen no surface are unknown, so AO does not fade toward the border
+    w, h = 48, 32
+    z, n = _tilted_plane(w, h, 40.0, 70.0, 2.0)
+    z[:, 20:] = np.inf
+    ao = compute_gtao(z, n, _camera(w, h, 40.0), _settings(denoise=False), 1.5).ao
+    assert ao[np.isfinite(z)].min() >= 0.99

@@ -12,8 +12,8 @@ from ssaopost.settings import AOSettings, CameraSettings, DOFSettings, OutputSet
 
 from conftest import make_camera, textured, trace_planes, write_frame
 
-AO_METHODS = ["hemisphere"]
-DOF_METHODS = ["gather"]
+AO_METHODS = ["hemisphere", "gtao"]
+DOF_METHODS = ["gather", "lens"]
 
 
 def _settings(ao_method="hemisphere", dof_method="gather", **dof):

@@ -250,8 +250,10 @@ def level_source(coc_acc, k, y, x, wt, scale, rq_per_px, nq):
     """Quantised radius of a coarse source from its mean CoC, shrunk for the coarse path."""
     r = 0.5 * coc_acc[k, y, x] / wt / scale
     # the tent splat and the bilinear upsampling each add a variance of 1/6 level px^2 per
-    # axis; a disc of radius r has r^2 / 4: shrink the disc so the total blur keeps its variance
-    r2 = r * r - COARSE_VARIANCE_PX2 * 4.0
+    # axis, the cascade of upsamplings through the finer levels (1/18)(1 - 4^(1-L)); a disc of
+    # radius r has r^2 / 4: shrink the disc so the total blur keeps its variance
+    var = COARSE_VARIANCE_PX2 + (1.0 - 4.0 / (scale * scale)) / 18.0
+    r2 = r * r - var * 4.0
     r = math.sqrt(r2) if r2 > MIN_COARSE_RADIUS * MIN_COARSE_RADIUS else MIN_COARSE_RADIUS
     return quantise_radius(r, rq_per_px, nq)
 
@@ -307,19 +309,97 @@ def clear_layer(diff, k):
 
 
 @kernel
+def add_span(diff, k, a, b, src_v, i):
+    """Add source i's value times the coverage of [a, b] (pixel j spans [j, j + 1])."""
+    width2 = diff.shape[1]
+    nc = diff.shape[2]
+    fa_floor = math.floor(a)
+    fb_floor = math.floor(b)
+    fa = a - fa_floor
+    fb = b - fb_floor
+    ia = int(fa_floor)
+    ib = int(fb_floor)
+    ia0 = min(max(ia, 0), width2 - 1)
+    ia1 = min(max(ia + 1, 0), width2 - 1)
+    ib0 = min(max(ib, 0), width2 - 1)
+    ib1 = min(max(ib + 1, 0), width2 - 1)
+    wa0 = 1.0 - fa
+    wb0 = fb - 1.0
+    if nc == 4:
+        # unrolled: RGB + coverage, the common case
+        v0 = src_v[i, 0]
+        v1 = src_v[i, 1]
+        v2 = src_v[i, 2]
+        v3 = src_v[i, 3]
+        diff[k, ia0, 0] += v0 * wa0
+        diff[k, ia0, 1] += v1 * wa0
+        diff[k, ia0, 2] += v2 * wa0
+        diff[k, ia0, 3] += v3 * wa0
+        diff[k, ia1, 0] += v0 * fa
+        diff[k, ia1, 1] += v1 * fa
+        diff[k, ia1, 2] += v2 * fa
+        diff[k, ia1, 3] += v3 * fa
+        diff[k, ib0, 0] += v0 * wb0
+        diff[k, ib0, 1] += v1 * wb0
+        diff[k, ib0, 2] += v2 * wb0
+        diff[k, ib0, 3] += v3 * wb0
+        diff[k, ib1, 0] -= v0 * fb
+        diff[k, ib1, 1] -= v1 * fb
+        diff[k, ib1, 2] -= v2 * fb
+        diff[k, ib1, 3] -= v3 * fb
+    else:
+        for ch in range(nc):
+            v = src_v[i, ch]
+            diff[k, ia0, ch] += v * wa0
+            diff[k, ia1, ch] += v * fa
+            diff[k, ib0, ch] += v * wb0
+            diff[k, ib1, ch] -= v * fb
+
+
+@kernel
+def spread_source_row(yq, dy, row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, lut_off,
+                      lut_len, diff, used):
+    """Spans of the sources of row yq on the row dy below them; the parts beyond the left and
+    right image edges are mirrored back inside (so borders keep energy and coverage)."""
+    width = diff.shape[1] - 2
+    n = reach_ge[yq, abs(dy)]
+    s0 = row_start[yq]
+    col = dy + rmax
+    for i in range(s0, s0 + n):
+        k = src_k[i]
+        shape = 1 if k == NEAR_LAYER else 0
+        q = src_q[i]
+        length = lut_len[shape, q, col]
+        if length <= 0.0:
+            continue
+        a = src_x[i] + lut_off[shape, q, col]
+        b = a + length
+        if used[k] == 0:
+            clear_layer(diff, k)
+            used[k] = 1
+        add_span(diff, k, a, b, src_v, i)
+        if a < 0.0:
+            add_span(diff, k, -min(b, 0.0), -a, src_v, i)
+        if b > width:
+            add_span(diff, k, 2.0 * width - b, 2.0 * width - max(a, width), src_v, i)
+
+
+@kernel
 def spread_row(y, nrows, row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, lut_off,
                lut_len, diff, used):
     """Add every source's span on output row ``y`` to ``diff`` (K, W + 2, C + 1) differences.
 
     A source of quantised radius q covers, on the row dy below it, the pixel interval
     [x + lut_off, x + lut_off + lut_len] (in coordinates where pixel i spans [i, i + 1]);
-    its value per unit length is src_v. ``used[k]`` is set for every layer that got a span.
+    its value per unit length is src_v. Bands beyond the top and bottom image edges are
+    mirrored back (row -1 - y lands on row y). ``used[k]`` is set (and the layer zeroed) the
+    first time layer k gets a span.
     """
+    width = diff.shape[1] - 2
     width2 = diff.shape[1]
     nc = diff.shape[2]
-    y_lo = max(0, y - rmax)
-    y_hi = min(nrows, y + rmax + 1)
-    for yq in range(y_lo, y_hi):
+    for yq in range(max(0, y - rmax), min(nrows, y + rmax + 1)):
+        # the hot loop, written out (spread_source_row does the same for mirrored rows)
         dy = y - yq
         n = reach_ge[yq, abs(dy)]
         s0 = row_start[yq]
@@ -333,23 +413,27 @@ def spread_row(y, nrows, row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, 
                 continue
             a = src_x[i] + lut_off[shape, q, col]
             b = a + length
+            if used[k] == 0:
+                clear_layer(diff, k)
+                used[k] = 1
+            if a < 0.0 or b > width:
+                add_span(diff, k, a, b, src_v, i)
+                if a < 0.0:
+                    add_span(diff, k, -min(b, 0.0), -a, src_v, i)
+                if b > width:
+                    add_span(diff, k, 2.0 * width - b, 2.0 * width - max(a, width), src_v, i)
+                continue
             fa_floor = math.floor(a)
             fb_floor = math.floor(b)
             fa = a - fa_floor
             fb = b - fb_floor
-            ia = int(fa_floor)
-            ib = int(fb_floor)
-            ia0 = min(max(ia, 0), width2 - 1)
-            ia1 = min(max(ia + 1, 0), width2 - 1)
-            ib0 = min(max(ib, 0), width2 - 1)
-            ib1 = min(max(ib + 1, 0), width2 - 1)
+            ia0 = int(fa_floor)
+            ib0 = int(fb_floor)
+            ia1 = ia0 + 1
+            ib1 = min(ib0 + 1, width2 - 1)
             wa0 = 1.0 - fa
             wb0 = fb - 1.0
-            if used[k] == 0:
-                clear_layer(diff, k)
-                used[k] = 1
             if nc == 4:
-                # unrolled: RGB + coverage, the common case
                 v0 = src_v[i, 0]
                 v1 = src_v[i, 1]
                 v2 = src_v[i, 2]
@@ -377,6 +461,13 @@ def spread_row(y, nrows, row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, 
                     diff[k, ia1, ch] += v * fa
                     diff[k, ib0, ch] += v * wb0
                     diff[k, ib1, ch] -= v * fb
+    # mirrored rows: virtual row -1 - y above the top, 2 nrows - 1 - y below the bottom
+    for yq in range(0, min(nrows, rmax - y)):
+        spread_source_row(yq, -1 - y - yq, row_start, reach_ge, rmax, src_x, src_k, src_q,
+                          src_v, lut_off, lut_len, diff, used)
+    for yq in range(max(0, 2 * nrows - 1 - y - rmax), nrows):
+        spread_source_row(yq, 2 * nrows - 1 - y - yq, row_start, reach_ge, rmax, src_x, src_k,
+                          src_q, src_v, lut_off, lut_len, diff, used)
 
 
 @kernel
@@ -408,6 +499,34 @@ def spread_level(row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, lut_off,
             for x in range(w):
                 for ch in range(nc):
                     out[k, y, x, ch] = diff[k, x, ch] if used[k] else 0.0
+
+
+@parallel_kernel
+def upsample_add(coarse, coarse_flag, fine, fine_flag):
+    """fine += bilinear 2x upsampling of coarse, per layer (K, h, w, C + 1); flags are ORed."""
+    nk, hc, wc, nc = coarse.shape
+    hf, wf = fine.shape[1], fine.shape[2]
+    for y in prange(hf):
+        v = (y + 0.5) * 0.5 - 0.5
+        y0f = math.floor(v)
+        fy = v - y0f
+        y0 = min(max(int(y0f), 0), hc - 1)
+        y1 = min(max(int(y0f) + 1, 0), hc - 1)
+        for k in range(nk):
+            if coarse_flag[k, y0] == 0 and coarse_flag[k, y1] == 0:
+                continue
+            fine_flag[k, y] = 1
+            for x in range(wf):
+                u = (x + 0.5) * 0.5 - 0.5
+                x0f = math.floor(u)
+                fx = u - x0f
+                x0 = min(max(int(x0f), 0), wc - 1)
+                x1 = min(max(int(x0f) + 1, 0), wc - 1)
+                for ch in range(nc):
+                    fine[k, y, x, ch] += ((1.0 - fy) * ((1.0 - fx) * coarse[k, y0, x0, ch]
+                                                        + fx * coarse[k, y0, x1, ch])
+                                          + fy * ((1.0 - fx) * coarse[k, y1, x0, ch]
+                                                  + fx * coarse[k, y1, x1, ch]))
 
 
 # --------------------------------------------------------------------------------------------

@@ -65,18 +65,14 @@ HORIZON_BIAS_RAD = 0.05
 #: fraction of Z (points that close to the camera are rare and the search would explode).
 NEAR_DEPTH_FRACTION = 0.4
 
-#: Two consecutive samples of a side count as one surface when the edge between them is within
-#: asin(0.5) = 30 degrees of both their tangent planes (a sphere sampled 60 degrees apart still
-#: connects; a foreground silhouette against a far background does not).
-EDGE_TANGENT_SIN = 0.5
-
 #: A step reads pyramid level l when the spacing between steps is at least MIP_SPACING_PX 2^l:
 #: a level's representative pixel can sit up to 2^l px off the slice line, so only sparse
 #: steps (where the full-res read would skip whole occluders) use it.
 MIP_SPACING_PX = 4.0
 
-#: Lower bound of the slab's facing factor |n_s . u_s| (a grazing sample keeps some thickness).
-THICKNESS_MIN_SCALE = 0.1
+#: Neighbours whose depth differs by more than this fraction belong to another surface (for the
+#: curvature estimate of :func:`thickness_map`).
+SURFACE_JUMP_REL = 0.05
 
 #: Heights above the tangent plane below this fraction of the depth are noise, not occluders:
 #: twice the half-float rounding step (2^-11 relative) so half-float depth buffers stay clean.
@@ -276,40 +272,45 @@ def _inverse_cdf(u_target, gamma, cg, sg, f_mid):
     return 0.5 * (lo + hi)
 
 
-@kernel
-def _slice_angle(ex, ey, ez, nx, ny, nz, vx, vy, vz, ox, oy, oz, gamma, cg, sg, inv_pn):
-    """Angle in the slice (from V, towards O) assigned to the direction of offset e from P.
 
-    Samples sit at pixel centres, up to half a pixel (a pyramid block) off the slice plane, so
-    an orthogonal projection onto the slice would lift points of the tangent plane above the
-    slice's horizon (acne on grazing planes). Instead keep the direction's true elevation over
-    the 3D tangent plane: in the slice n . w = |n_proj| cos(theta - gamma), so
-    theta = gamma +- acos((n . e / |e|) / |n_proj|), on the side given by e . W with W the slice
-    direction at gamma + pi/2. Exact for points in the slice plane.
+
+@kernel
+def fast_acos(x):
+    """acos to within 7e-5 rad (Abramowitz & Stegun 4.4.45); x is clamped to [-1, 1]."""
+    ax = abs(x)
+    if ax > 1.0:
+        ax = 1.0
+    r = math.sqrt(1.0 - ax) * (1.5707288 + ax * (-0.2121144 + ax * (0.0742610 - 0.0187293 * ax)))
+    if x < 0.0:
+        return math.pi - r
+    return r
+
+
+@kernel
+def _u_of(a, c, gamma, sg, cg, f_mid, g_lo, g_mid, inv_total):
+    """Normalised cosine-weighted slice measure below the direction a = theta - gamma, cos a = c.
+
+    Closed form of :func:`_slice_cdf` without trigonometric calls: cos(2a + gamma) is expanded in
+    cos a and sin a. Directions within HORIZON_BIAS_RAD of the tangent plane map to 0 or 1.
     """
-    el = math.sqrt(ex * ex + ey * ey + ez * ez)
-    c = (ex * nx + ey * ny + ez * nz) / el * inv_pn
-    if c > 1.0:
-        c = 1.0
-    elif c < -1.0:
-        c = -1.0
-    d = math.acos(c)
-    side_w = -sg * (ex * vx + ey * vy + ez * vz) + cg * (ex * ox + ey * oy + ez * oz)
-    if side_w < 0.0:
-        d = -d
-    return gamma + d
+    lim = _HALF_PI - HORIZON_BIAS_RAD
+    if a <= -lim:
+        return 0.0
+    if a >= lim:
+        return 1.0
+    s = math.sqrt(max(1.0 - c * c, 0.0))
+    if a < 0.0:
+        s = -s
+    cos2 = (2.0 * c * c - 1.0) * cg - 2.0 * s * c * sg
+    g_a = -0.25 * cos2 + 0.5 * a * sg
+    if gamma + a < 0.0:
+        return (g_lo - g_a) * inv_total
+    return (f_mid + g_a - g_mid) * inv_total
 
 
 @kernel
-def _mark_arc(mask, lo_t, hi_t, gamma, cg, sg, f_mid, inv_total):
-    """Set the bits whose centres the arc [lo_t, hi_t] covers (in cosine-weighted measure)."""
-    # keep HORIZON_BIAS_RAD clear of the tangent plane on both sides
-    lo_t = max(lo_t, gamma - _HALF_PI + HORIZON_BIAS_RAD)
-    hi_t = min(hi_t, gamma + _HALF_PI - HORIZON_BIAS_RAD)
-    if hi_t <= lo_t:
-        return mask
-    u0 = _slice_cdf(lo_t, gamma, cg, sg, f_mid) * inv_total
-    u1 = _slice_cdf(hi_t, gamma, cg, sg, f_mid) * inv_total
+def _mark_u(mask, u0, u1):
+    """Set the bits whose centres lie in [u0, u1]."""
     k0 = int(math.ceil(u0 * NBITS - 0.5))
     k1 = int(math.floor(u1 * NBITS - 0.5))
     if k0 < 0:
@@ -322,15 +323,23 @@ def _mark_arc(mask, lo_t, hi_t, gamma, cg, sg, f_mid, inv_total):
 
 
 @kernel
-def _mark_segment(mask, ax_, ay_, az_, bx_, by_, bz_, r2, min_height, nx, ny, nz, vx, vy, vz,
-                  ox, oy, oz, gamma, cg, sg, inv_pn, f_mid, inv_total):
-    """Mark the arc subtended from P by the part of segment A..B (offsets from P) within R."""
-    # both ends below (or within the bias of) the tangent plane: the segment cannot occlude
+def _mark_segment(mask, ax_, ay_, az_, bx_, by_, bz_, r2, min_height, nx, ny, nz, wx, wy, wz,
+                  inv_pn, gamma, sg, cg, f_mid, g_lo, g_mid, inv_total):
+    """Mark the arc subtended from P by the part of segment A..B (offsets from P) within R.
+
+    Each end's slice angle keeps its true elevation over P's 3D tangent plane (samples sit up to
+    half a pixel, or a pyramid block, off the slice plane; projecting them orthogonally would lift
+    points of the tangent plane above the horizon): a = +-acos((n . e / |e|) / |n_proj|), on the
+    side given by e . W, W the slice direction at gamma + pi/2. A straight segment subtends less
+    than pi, so when the two ends are more than pi apart the arc wraps round behind P.
+    """
+    la = math.sqrt(ax_ * ax_ + ay_ * ay_ + az_ * az_)
+    lb = math.sqrt(bx_ * bx_ + by_ * by_ + bz_ * bz_)
     ha = ax_ * nx + ay_ * ny + az_ * nz
     hb = bx_ * nx + by_ * ny + bz_ * nz
-    if ((ha <= HORIZON_BIAS_RAD * math.sqrt(ax_ * ax_ + ay_ * ay_ + az_ * az_) or ha <= min_height)
-            and (hb <= HORIZON_BIAS_RAD * math.sqrt(bx_ * bx_ + by_ * by_ + bz_ * bz_)
-                 or hb <= min_height)):
+    # both ends below (or within the bias of) the tangent plane: the segment cannot occlude
+    if ((ha <= HORIZON_BIAS_RAD * la or ha <= min_height)
+            and (hb <= HORIZON_BIAS_RAD * lb or hb <= min_height)):
         return mask
     dx = bx_ - ax_
     dy = by_ - ay_
@@ -340,7 +349,7 @@ def _mark_segment(mask, ax_, ay_, az_, bx_, by_, bz_, r2, min_height, nx, ny, nz
         return mask
     # clip s in [0, 1] to |A + s D| <= R (hard cut-off)
     b = (ax_ * dx + ay_ * dy + az_ * dz) / dd
-    c = (ax_ * ax_ + ay_ * ay_ + az_ * az_ - r2) / dd
+    c = (la * la - r2) / dd
     disc = b * b - c
     if disc <= 0.0:
         return mask
@@ -349,46 +358,131 @@ def _mark_segment(mask, ax_, ay_, az_, bx_, by_, bz_, r2, min_height, nx, ny, nz
     s1 = min(-b + sq, 1.0)
     if s1 <= s0:
         return mask
-    th0 = _slice_angle(ax_ + s0 * dx, ay_ + s0 * dy, az_ + s0 * dz, nx, ny, nz, vx, vy, vz,
-                       ox, oy, oz, gamma, cg, sg, inv_pn)
-    th1 = _slice_angle(ax_ + s1 * dx, ay_ + s1 * dy, az_ + s1 * dz, nx, ny, nz, vx, vy, vz,
-                       ox, oy, oz, gamma, cg, sg, inv_pn)
-    lo_t = min(th0, th1)
-    hi_t = max(th0, th1)
-    # the segment's arc is the one that holds its midpoint's direction (through the zenith or
-    # round through -V behind P)
-    sm = 0.5 * (s0 + s1)
-    th_m = _slice_angle(ax_ + sm * dx, ay_ + sm * dy, az_ + sm * dz, nx, ny, nz, vx, vy, vz,
-                        ox, oy, oz, gamma, cg, sg, inv_pn)
-    if not (lo_t <= th_m <= hi_t):
-        # the arc wraps through -V (behind P): two pieces
-        mask = _mark_arc(mask, hi_t, gamma + math.pi, gamma, cg, sg, f_mid, inv_total)
-        mask = _mark_arc(mask, gamma - math.pi, lo_t, gamma, cg, sg, f_mid, inv_total)
+    # end 0
+    ex = ax_ + s0 * dx
+    ey = ay_ + s0 * dy
+    ez = az_ + s0 * dz
+    el = la if s0 == 0.0 else math.sqrt(ex * ex + ey * ey + ez * ez)
+    c0 = (ex * nx + ey * ny + ez * nz) / el * inv_pn
+    c0 = min(max(c0, -1.0), 1.0)
+    a0 = fast_acos(c0)
+    if ex * wx + ey * wy + ez * wz < 0.0:
+        a0 = -a0
+    # end 1
+    ex = ax_ + s1 * dx
+    ey = ay_ + s1 * dy
+    ez = az_ + s1 * dz
+    el = lb if s1 == 1.0 else math.sqrt(ex * ex + ey * ey + ez * ez)
+    c1 = (ex * nx + ey * ny + ez * nz) / el * inv_pn
+    c1 = min(max(c1, -1.0), 1.0)
+    a1 = fast_acos(c1)
+    if ex * wx + ey * wy + ez * wz < 0.0:
+        a1 = -a1
+    if a1 < a0:
+        a0, a1 = a1, a0
+        c0, c1 = c1, c0
+    u0 = _u_of(a0, c0, gamma, sg, cg, f_mid, g_lo, g_mid, inv_total)
+    u1 = _u_of(a1, c1, gamma, sg, cg, f_mid, g_lo, g_mid, inv_total)
+    if a1 - a0 > math.pi:
+        mask = _mark_u(mask, u1, 1.0)
+        mask = _mark_u(mask, 0.0, u0)
     else:
-        mask = _mark_arc(mask, lo_t, hi_t, gamma, cg, sg, f_mid, inv_total)
+        mask = _mark_u(mask, u0, u1)
     return mask
 
 
+@kernel
+def _mark_angles(mask, a_lo, a_hi, gamma, sg, cg, f_mid, g_lo, g_mid, inv_total):
+    """Set the bits of the directions a_lo..a_hi (a = theta - gamma, radians, a_hi - a_lo < 2 pi)."""
+    while a_lo >= math.pi:
+        a_lo -= 2.0 * math.pi
+        a_hi -= 2.0 * math.pi
+    while a_lo < -math.pi:
+        a_lo += 2.0 * math.pi
+        a_hi += 2.0 * math.pi
+    if a_hi > math.pi:
+        a_w = a_hi - 2.0 * math.pi
+        mask = _mark_u(mask, 0.0, _u_of(a_w, math.cos(a_w), gamma, sg, cg, f_mid, g_lo, g_mid,
+                                        inv_total))
+        a_hi = math.pi
+    u0 = _u_of(a_lo, math.cos(a_lo), gamma, sg, cg, f_mid, g_lo, g_mid, inv_total)
+    u1 = _u_of(a_hi, math.cos(a_hi), gamma, sg, cg, f_mid, g_lo, g_mid, inv_total)
+    return _mark_u(mask, u0, u1)
+
+
 @parallel_kernel
-def gtao_main(depth_view, normals, pyramid, n_levels, f_px, cx, cy, radius_world,
-              thickness_world, slices, steps, max_search_px, min_known_fraction,
-              seed, want_bent, edge_mode, extrapolate, thick_scale, ao_out, bent_out):
-    """Raw (noisy) AO per pixel; see the module docstring, pass 3."""
+def thickness_map(depth_view, normals, f_px, cx, cy, thickness_world, curv_scale, out):
+    """Per-pixel slab depth: min(T, curv_scale * 2 r |n . u|), r the local radius of curvature.
+
+    A convex body of curvature radius r is 2 r |n . u| deep along the view ray at a point facing
+    the ray at |n . u|: near a curved silhouette the solid is thin and a full slab there is a
+    phantom occluder beside the object. Planes (r infinite) keep the full T, however grazing.
+    r comes from the normal change to the 4-neighbours on the same surface.
+    """
     h, w = depth_view.shape
-    seed_shift = pixel_random(0, 0, 7, seed)
-    r2 = radius_world * radius_world
     for y in prange(h):
         for x in range(w):
             z = depth_view[y, x]
+            if not (z < np.inf) or curv_scale <= 0.0:
+                out[y, x] = thickness_world
+                continue
+            px = (x + 0.5 - cx) / f_px * z
+            py = -(y + 0.5 - cy) / f_px * z
+            pz = -z
+            nx = normals[y, x, 0]
+            ny = normals[y, x, 1]
+            nz = normals[y, x, 2]
+            kmax = 0.0
+            for k in range(4):
+                xx = x + (1 if k == 0 else (-1 if k == 1 else 0))
+                yy = y + (1 if k == 2 else (-1 if k == 3 else 0))
+                if xx < 0 or yy < 0 or xx >= w or yy >= h:
+                    continue
+                zq = depth_view[yy, xx]
+                if not (abs(zq - z) < SURFACE_JUMP_REL * z):
+                    continue
+                qx = (xx + 0.5 - cx) / f_px * zq - px
+                qy = -(yy + 0.5 - cy) / f_px * zq - py
+                qz = -zq - pz
+                dn0 = normals[yy, xx, 0] - nx
+                dn1 = normals[yy, xx, 1] - ny
+                dn2 = normals[yy, xx, 2] - nz
+                dl = math.sqrt(qx * qx + qy * qy + qz * qz)
+                if dl > 0.0:
+                    kk = math.sqrt(dn0 * dn0 + dn1 * dn1 + dn2 * dn2) / dl
+                    if kk > kmax:
+                        kmax = kk
+            plen = math.sqrt(px * px + py * py + pz * pz)
+            facing = abs(nx * px + ny * py + nz * pz) / plen
+            th = thickness_world
+            if kmax > 0.0:
+                th = min(th, curv_scale * 2.0 * facing / kmax)
+            out[y, x] = th
+
+
+@parallel_kernel
+def gtao_main(depth_view, normals, thick, pyramid, n_levels, f_px, cx, cy, radius_world,
+              thickness_world, slices, steps, div, max_search_px, min_known_fraction, seed,
+              want_bent, ao_out, bent_out):
+    """Raw (noisy) AO on the grid of every ``div``-th pixel; see the module docstring, pass 3."""
+    h, w = depth_view.shape
+    ho, wo = ao_out.shape
+    seed_shift = pixel_random(0, 0, 7, seed)
+    r2 = radius_world * radius_world
+    for yo in prange(ho):
+        for xo in range(wo):
+            x = min(xo * div, w - 1)
+            y = min(yo * div, h - 1)
+            z = depth_view[y, x]
             if want_bent:
-                bent_out[y, x, 0] = normals[y, x, 0]
-                bent_out[y, x, 1] = normals[y, x, 1]
-                bent_out[y, x, 2] = normals[y, x, 2]
+                bent_out[yo, xo, 0] = normals[y, x, 0]
+                bent_out[yo, xo, 1] = normals[y, x, 1]
+                bent_out[yo, xo, 2] = normals[y, x, 2]
             if not (z < np.inf):
-                ao_out[y, x] = 1.0
+                ao_out[yo, xo] = 1.0
                 continue
             if radius_world * f_px < z:        # radius under one pixel here: nothing resolvable
-                ao_out[y, x] = 1.0
+                ao_out[yo, xo] = 1.0
                 continue
             search_px = radius_world * f_px / max(z - radius_world, NEAR_DEPTH_FRACTION * z)
             search_px = min(search_px, max_search_px)
@@ -403,8 +497,8 @@ def gtao_main(depth_view, normals, pyramid, n_levels, f_px, cx, cy, radius_world
             nx = float(normals[y, x, 0])
             ny = float(normals[y, x, 1])
             nz = float(normals[y, x, 2])
-            noise_slice = (interleaved_gradient(x, y) + seed_shift) % 1.0
-            noise_step = pixel_random(x, y, 1, seed)
+            noise_slice = (interleaved_gradient(xo, yo) + seed_shift) % 1.0
+            noise_step = pixel_random(xo, yo, 1, seed)
             num_known = 0.0
             den_known = 0.0
             num_all = 0.0
@@ -437,20 +531,26 @@ def gtao_main(depth_view, normals, pyramid, n_levels, f_px, cx, cy, radius_world
                 pny = ny - na * ay
                 pnz = nz - na * az
                 pn_len = math.sqrt(pnx * pnx + pny * pny + pnz * pnz)
+                if not (pn_len > 1e-6):
+                    continue
                 gamma = math.atan2(pnx * ox + pny * oy + pnz * oz, pnx * vx + pny * vy + pnz * vz)
                 gamma = min(max(gamma, -_HALF_PI), _HALF_PI)
                 cg = math.cos(gamma)
                 sg = math.sin(gamma)
                 f_total = cg + gamma * sg
-                f_mid = 0.5 * cg + (0.5 * gamma - 0.25 * math.pi) * sg
-                if not (f_total > 1e-9) or not (pn_len > 1e-6):
+                if not (f_total > 1e-9):
                     continue
+                f_mid = 0.5 * cg + (0.5 * gamma - 0.25 * math.pi) * sg
+                g_lo = 0.25 * cg - 0.25 * math.pi * sg          # G(-pi/2)
+                g_mid = -0.25 * cg - 0.5 * gamma * sg           # G(-gamma)
                 inv_pn = 1.0 / pn_len
                 inv_total = 1.0 / f_total
-                u_mid = f_mid * inv_total
+                # W: the slice direction at gamma + pi/2 (the +a side)
+                wx = -sg * vx + cg * ox
+                wy = -sg * vy + cg * oy
+                wz = -sg * vz + cg * oz
                 mask = 0
-                known_lo = True
-                known_hi = True
+                unknown = 0
                 step_jit = (noise_step + 0.6180339887498949 * s) % 1.0
                 for side in range(2):
                     sgn = 1.0 if side == 0 else -1.0
@@ -472,33 +572,65 @@ def gtao_main(depth_view, normals, pyramid, n_levels, f_px, cx, cy, radius_world
                         sx = x + 0.5 + sgn * dsx * off
                         sy = y + 0.5 + sgn * dsy * off
                         if sx < 0.0 or sy < 0.0 or sx >= w or sy >= h:
-                            # off the array: unknown, never clamped to the edge pixel. If a
-                            # surface was seen last, assume it continues (its tangent plane, cut
-                            # by the view ray at the end of the search); otherwise drop the side.
                             extended = False
-                            if have_prev and extrapolate:
+                            if have_prev:
+                                # continue the last surface's tangent plane to the search end
                                 ex_sx = x + 0.5 + sgn * dsx * search_px
                                 ex_sy = y + 0.5 + sgn * dsy * search_px
                                 rx = (ex_sx - cx) / f_px
                                 ry = -(ex_sy - cy) / f_px
                                 den_r = pnx_ * rx + pny_ * ry - pnz_
-                                qx0 = pfx + px
-                                qy0 = pfy + py
-                                qz0 = pfz + pz
-                                num_r = pnx_ * qx0 + pny_ * qy0 + pnz_ * qz0
+                                num_r = pnx_ * (pfx + px) + pny_ * (pfy + py) + pnz_ * (pfz + pz)
                                 if den_r != 0.0:
                                     tr = num_r / den_r
                                     if tr > 0.0 and tr < np.inf:
                                         mask = _mark_segment(
                                             mask, pfx, pfy, pfz, tr * rx - px, tr * ry - py,
-                                            -tr - pz, r2, min_h, nx, ny, nz, vx, vy, vz, ox, oy,
-                                            oz, gamma, cg, sg, inv_pn, f_mid, inv_total)
+                                            -tr - pz, r2, min_h, nx, ny, nz, wx, wy, wz, inv_pn,
+                                            gamma, sg, cg, f_mid, g_lo, g_mid, inv_total)
                                         extended = True
                             if not extended:
-                                if side == 0:
-                                    known_hi = False
-                                else:
-                                    known_lo = False
+                                # directions whose end point P + R w projects beyond the border
+                                # (beyond the plane through the eye, the border point and the
+                                # slice axis) are unknown: left out of the estimate
+                                tb = np.inf
+                                if dsx * sgn > 1e-12:
+                                    tb = min(tb, (w - (x + 0.5)) / (dsx * sgn))
+                                elif dsx * sgn < -1e-12:
+                                    tb = min(tb, (x + 0.5) / (-dsx * sgn))
+                                if dsy * sgn > 1e-12:
+                                    tb = min(tb, (h - (y + 0.5)) / (dsy * sgn))
+                                elif dsy * sgn < -1e-12:
+                                    tb = min(tb, (y + 0.5) / (-dsy * sgn))
+                                bsx = x + 0.5 + sgn * dsx * tb
+                                bsy = y + 0.5 + sgn * dsy * tb
+                                rx = (bsx - cx) / f_px
+                                ry = -(bsy - cy) / f_px
+                                rz = -1.0
+                                mx = ry * az - rz * ay
+                                my = rz * ax - rx * az
+                                mz = rx * ay - ry * ax
+                                pm = mx * px + my * py + mz * pz
+                                if pm < 0.0:
+                                    mx = -mx
+                                    my = -my
+                                    mz = -mz
+                                    pm = -pm
+                                # w(a) = cos(gamma + a) V + sin(gamma + a) O
+                                mv = mx * vx + my * vy + mz * vz
+                                mo = mx * ox + my * oy + mz * oz
+                                amp = math.sqrt(mv * mv + mo * mo)
+                                if amp > 0.0:
+                                    kap = -pm / (radius_world * amp)
+                                    if kap > -1.0:
+                                        if kap > 1.0:
+                                            kap = 1.0
+                                        ph = math.atan2(mo, mv) - gamma
+                                        ac = math.acos(kap)
+                                        unknown = _mark_angles(unknown, ph + ac,
+                                                               ph + 2.0 * math.pi - ac, gamma,
+                                                               sg, cg, f_mid, g_lo, g_mid,
+                                                               inv_total)
                             break
                         ix = int(sx)
                         iy = int(sy)
@@ -524,78 +656,43 @@ def gtao_main(depth_view, normals, pyramid, n_levels, f_px, cx, cy, radius_world
                         if not (zs < np.inf):
                             have_prev = False
                             continue
-                        qx = (jx + 0.5 - cx) / f_px * zs
-                        qy = -(jy + 0.5 - cy) / f_px * zs
-                        qz = -zs
-                        # front point F = Q - P, back point = F + thickness * (Q / |Q|)
-                        fx = qx - px
-                        fy = qy - py
-                        fz = qz - pz
-                        ql = math.sqrt(qx * qx + qy * qy + qz * qz)
-                        ux = qx / ql
-                        uy = qy / ql
-                        uz = qz / ql
-                        snx = normals[jy, jx, 0]
-                        sny = normals[jy, jx, 1]
-                        snz = normals[jy, jx, 2]
-                        # the slab: F .. F + thickness U. Scaled by how squarely the sample faces
-                        # the camera: near a silhouette a solid is thin along the view ray, and a
-                        # full slab there would be a phantom occluder beside the object.
-                        th_s = thickness_world
-                        if thick_scale:
-                            th_s *= max(abs(snx * ux + sny * uy + snz * uz), THICKNESS_MIN_SCALE)
-                        mask = _mark_segment(mask, fx, fy, fz, fx + th_s * ux, fy + th_s * uy,
-                                             fz + th_s * uz, r2, min_h, nx, ny, nz, vx, vy, vz,
-                                             ox, oy, oz, gamma, cg, sg, inv_pn, f_mid, inv_total)
-                        # the depth-buffer surface between this sample and the previous one, when
-                        # they look like one surface (edge_mode 1: depth step within the slab
-                        # thickness; 2: edge near both tangent planes). Without it, sparse steps
-                        # leave gaps between slabs and walls seen edge-on stop occluding.
-                        if have_prev and edge_mode > 0:
-                            ex = fx - pfx
-                            ey = fy - pfy
-                            ez = fz - pfz
-                            el = math.sqrt(ex * ex + ey * ey + ez * ez)
-                            ci = abs(ex * snx + ey * sny + ez * snz)
-                            cp = abs(ex * pnx_ + ey * pny_ + ez * pnz_)
-                            near = abs(zs - pzs) <= thickness_world
-                            tang = max(ci, cp) <= EDGE_TANGENT_SIN * el
-                            if ((edge_mode == 1 and near) or (edge_mode == 2 and tang)
-                                    or (edge_mode == 3 and near and tang)
-                                    or (edge_mode == 4 and (near or tang))):
-                                mask = _mark_segment(mask, pfx, pfy, pfz, fx, fy, fz, r2, min_h,
-                                                     nx, ny, nz, vx, vy, vz, ox, oy, oz, gamma,
-                                                     cg, sg, inv_pn, f_mid, inv_total)
+                        rjx = (jx + 0.5 - cx) / f_px
+                        rjy = -(jy + 0.5 - cy) / f_px
+                        # front point F = Q - P, back point = F + thickness * Q / Z (along the ray)
+                        fx = rjx * zs - px
+                        fy = rjy * zs - py
+                        fz = -zs - pz
+                        th_s = thick[jy, jx]
+                        mask = _mark_segment(mask, fx, fy, fz, fx + th_s * rjx, fy + th_s * rjy,
+                                             fz - th_s, r2, min_h, nx, ny, nz, wx, wy, wz,
+                                             inv_pn, gamma, sg, cg, f_mid, g_lo, g_mid,
+                                             inv_total)
+                        # the depth-buffer surface between this sample and the previous one,
+                        # when their depths differ by less than the thickness: sparse steps
+                        # otherwise leave gaps between slabs (walls seen edge-on stop occluding)
+                        if have_prev and abs(zs - pzs) <= thickness_world:
+                            mask = _mark_segment(mask, pfx, pfy, pfz, fx, fy, fz, r2, min_h,
+                                                 nx, ny, nz, wx, wy, wz, inv_pn, gamma, sg, cg,
+                                                 f_mid, g_lo, g_mid, inv_total)
                         have_prev = True
                         pfx = fx
                         pfy = fy
                         pfz = fz
                         pzs = zs
-                        pnx_ = snx
-                        pny_ = sny
-                        pnz_ = snz
-                # split the slice at the view vector: bits below u_mid belong to the -side
-                k_mid = int(math.ceil(u_mid * NBITS - 0.5))
-                if k_mid < 0:
-                    k_mid = 0
-                if k_mid > NBITS:
-                    k_mid = NBITS
-                lo_mask = (1 << k_mid) - 1
-                occ_lo = _popcount32(mask & lo_mask) / NBITS
-                occ_hi = _popcount32(mask & ~lo_mask) / NBITS
+                        pnx_ = normals[jy, jx, 0]
+                        pny_ = normals[jy, jx, 1]
+                        pnz_ = normals[jy, jx, 2]
                 weight = pn_len * f_total
-                vis_lo = weight * (u_mid - occ_lo)
-                vis_hi = weight * ((1.0 - u_mid) - occ_hi)
-                num_all += vis_lo + vis_hi
+                # a direction already seen blocked is known, whatever lies beyond the border
+                n_unk = _popcount32(unknown & ~mask)
+                num_all += weight * (NBITS - _popcount32(mask)) / NBITS
                 den_all += weight
-                if known_lo:
-                    num_known += vis_lo
-                    den_known += weight * u_mid
-                if known_hi:
-                    num_known += vis_hi
-                    den_known += weight * (1.0 - u_mid)
+                num_known += weight * (NBITS - _popcount32(mask | unknown)) / NBITS
+                den_known += weight * (NBITS - n_unk) / NBITS
                 if want_bent:
                     # mid-direction of the free arc around the view vector (debug quality)
+                    u_mid = f_mid * inv_total
+                    k_mid = min(max(int(math.ceil(u_mid * NBITS - 0.5)), 0), NBITS)
                     k_lo = k_mid
                     while k_lo > 0 and (mask >> (k_lo - 1)) & 1 == 0:
                         k_lo -= 1
@@ -620,25 +717,83 @@ def gtao_main(depth_view, normals, pyramid, n_levels, f_px, cx, cy, radius_world
                 ao = 0.0
             if ao > 1.0:
                 ao = 1.0
-            ao_out[y, x] = ao
+            ao_out[yo, xo] = ao
             if want_bent:
                 bl = math.sqrt(bx * bx + by * by + bz * bz)
                 if bl > 0.0 and bl < np.inf:
-                    bent_out[y, x, 0] = bx / bl
-                    bent_out[y, x, 1] = by / bl
-                    bent_out[y, x, 2] = bz / bl
+                    bent_out[yo, xo, 0] = bx / bl
+                    bent_out[yo, xo, 1] = by / bl
+                    bent_out[yo, xo, 2] = bz / bl
+
+
+@kernel
+def _edge_weight(px, py, pz, nx, ny, nz, inv_tol, depth_view, normals, xx, yy, f_px, cx, cy):
+    """Cross-bilateral weight of pixel (xx, yy) for a centre P with normal n (0: reject)."""
+    zq = depth_view[yy, xx]
+    if not (zq < np.inf):
+        return 0.0
+    qx = (xx + 0.5 - cx) / f_px * zq
+    qy = -(yy + 0.5 - cy) / f_px * zq
+    d = ((qx - px) * nx + (qy - py) * ny + (-zq - pz) * nz) * inv_tol
+    dn = nx * normals[yy, xx, 0] + ny * normals[yy, xx, 1] + nz * normals[yy, xx, 2]
+    if dn <= 0.0:
+        return 0.0
+    dn *= dn
+    dn *= dn
+    dn *= dn                          # (n_p . n_q)^8
+    return dn / (1.0 + d * d)
 
 
 @parallel_kernel
-def denoise(ao_in, depth_view, normals, f_px, cx, cy, half, step, plane_tol_rel, normal_power,
-            ao_out):
-    """Cross-bilateral blur over a (2 half + 1)^2 grid with spacing ``step``.
+def denoise(ao_in, depth_view, normals, f_px, cx, cy, div, half, plane_tol_rel, ao_out):
+    """Cross-bilateral blur of the AO grid (every ``div``-th pixel) over (2 half + 1)^2 taps.
 
-    Weight of neighbour q for centre p: exp(-(d / (plane_tol_rel Z_p))^2) with d the distance of
-    q from p's tangent plane, times max(0, n_p . n_q)^normal_power. Sky is neither read nor
-    written (AO 1).
+    Weight of neighbour q for centre p: (n_p . n_q)^8 / (1 + (d / (plane_tol_rel Z_p))^2), d the
+    distance of q from p's tangent plane. Sky is neither read nor written (AO 1).
     """
     h, w = depth_view.shape
+    ho, wo = ao_in.shape
+    for yo in prange(ho):
+        for xo in range(wo):
+            x = min(xo * div, w - 1)
+            y = min(yo * div, h - 1)
+            z = depth_view[y, x]
+            if not (z < np.inf):
+                ao_out[yo, xo] = 1.0
+                continue
+            px = (x + 0.5 - cx) / f_px * z
+            py = -(y + 0.5 - cy) / f_px * z
+            pz = -z
+            nx = normals[y, x, 0]
+            ny = normals[y, x, 1]
+            nz = normals[y, x, 2]
+            inv_tol = 1.0 / (plane_tol_rel * z)
+            acc = 0.0
+            wsum = 0.0
+            for j in range(max(yo - half, 0), min(yo + half + 1, ho)):
+                yy = min(j * div, h - 1)
+                for i in range(max(xo - half, 0), min(xo + half + 1, wo)):
+                    xx = min(i * div, w - 1)
+                    wgt = _edge_weight(px, py, pz, nx, ny, nz, inv_tol, depth_view, normals,
+                                       xx, yy, f_px, cx, cy)
+                    acc += wgt * ao_in[j, i]
+                    wsum += wgt
+            if wsum > 0.0:
+                ao_out[yo, xo] = acc / wsum
+            else:
+                ao_out[yo, xo] = ao_in[yo, xo]
+
+
+@parallel_kernel
+def upsample(ao_grid, depth_view, normals, f_px, cx, cy, div, plane_tol_rel, ao_out):
+    """Joint bilateral upsampling of the AO grid (sample (i, j) sits at pixel (div i, div j)).
+
+    Each pixel blends the 2x2 grid samples around it: bilinear weight times the edge weight of
+    :func:`denoise`. When no sample is on the pixel's surface, the nearest-in-plane one is used.
+    """
+    h, w = depth_view.shape
+    ho, wo = ao_grid.shape
+    inv_div = 1.0 / div
     for y in prange(h):
         for x in range(w):
             z = depth_view[y, x]
@@ -652,31 +807,31 @@ def denoise(ao_in, depth_view, normals, f_px, cx, cy, half, step, plane_tol_rel,
             ny = normals[y, x, 1]
             nz = normals[y, x, 2]
             inv_tol = 1.0 / (plane_tol_rel * z)
+            i0 = x // div
+            j0 = y // div
+            fx = (x - i0 * div) * inv_div
+            fy = (y - j0 * div) * inv_div
             acc = 0.0
             wsum = 0.0
-            for j in range(-half, half + 1):
-                yy = y + j * step
-                if yy < 0 or yy >= h:
-                    continue
-                for i in range(-half, half + 1):
-                    xx = x + i * step
-                    if xx < 0 or xx >= w:
-                        continue
-                    zq = depth_view[yy, xx]
-                    if not (zq < np.inf):
-                        continue
-                    qx = (xx + 0.5 - cx) / f_px * zq
-                    qy = -(yy + 0.5 - cy) / f_px * zq
-                    qz = -zq
-                    d = ((qx - px) * nx + (qy - py) * ny + (qz - pz) * nz) * inv_tol
-                    dn = (nx * normals[yy, xx, 0] + ny * normals[yy, xx, 1]
-                          + nz * normals[yy, xx, 2])
-                    if dn <= 0.0:
-                        continue
-                    wgt = math.exp(-d * d) * math.exp(normal_power * math.log(dn))
-                    acc += wgt * ao_in[yy, xx]
+            best = -1.0
+            best_v = 1.0
+            for dj in range(2):
+                j = min(j0 + dj, ho - 1)
+                yy = min(j * div, h - 1)
+                wy_ = fy if dj == 1 else 1.0 - fy
+                for di in range(2):
+                    i = min(i0 + di, wo - 1)
+                    xx = min(i * div, w - 1)
+                    wx_ = fx if di == 1 else 1.0 - fx
+                    e = _edge_weight(px, py, pz, nx, ny, nz, inv_tol, depth_view, normals,
+                                     xx, yy, f_px, cx, cy)
+                    if e > best:
+                        best = e
+                        best_v = ao_grid[j, i]
+                    wgt = (wx_ * wy_ + 1e-3) * e
+                    acc += wgt * ao_grid[j, i]
                     wsum += wgt
-            if wsum > 0.0:
+            if wsum > 1e-4:
                 ao_out[y, x] = acc / wsum
             else:
-                ao_out[y, x] = ao_in[y, x]
+                ao_out[y, x] = best_v
