@@ -6,20 +6,24 @@ pass). The method is the GTAO family (slices through the view vector, closed-for
 arcs weighted by the projected normal) with a visibility bitmask of finite-thickness slabs;
 see :mod:`ssaopost._kernels.gtao` for the passes and the departures from the papers.
 
-Quality presets (slices per pixel, steps per side of a slice). Measured with
-``scratch/gtao/compare.py`` on the three 640x360 reference scenes (xPSNR in dB against the Cycles
-AO pass; time per frame on the shared 2-core machine, warm JIT, median of 3, noisy):
+Quality presets (slices per pixel, steps per side, grid divisor: 2 = AO at every second pixel,
+denoised on that grid and upsampled edge-aware). Measured with ``scratch/gtao2/bench.py
+low,medium,high,ultra --time`` on the three 640x360 reference scenes (xPSNR in dB against the
+Cycles AO pass; time ratio against the hemisphere kernel at 64 samples in the same run, median
+of 5, shared 2-core machine: 0.8-1.3 when quiet, up to 1.6 when loaded), thickness 0.75 R:
 
-=========  ======  =====  =======  ============  ======  =========
-quality    slices  steps  cornell  sphere_plane  stairs  time (s)
-=========  ======  =====  =======  ============  ======  =========
-low        2       4      19.9     17.7          17.3    0.14-0.36
-medium     3       6      22.1     18.8          18.7    0.30-0.65
-high       4       8      23.7     18.3          19.4    0.41-1.17
-ultra      8       12     25.1     19.2          19.9    1.0-3.9
-=========  ======  =====  =======  ============  ======  =========
+=========  ============  =======  ============  ======  ==============
+quality    grid          cornell  sphere_plane  stairs  time / hemi-64
+=========  ============  =======  ============  ======  ==============
+low        2 x 4, /2     20.9     19.8          19.2    0.7-1.0
+medium     2 x 6, /2     23.1     22.3          20.1    0.8-1.5
+high       2 x 8, /2     24.3     23.4          20.4    1.0-1.6
+ultra      4 x 12, /2    25.7     22.4          20.5    2.0-3.1
+=========  ============  =======  ============  ======  ==============
 
-(The paper's hemisphere kernel, 64 samples: 14.3 / 12.9 / 12.6 dB, 0.06-0.11 s.)
+(The paper's hemisphere kernel, 64 samples: 14.3 / 12.9 / 12.6 dB.) Stairs stays near 20 dB:
+half its error is the outer 5 % band, where the lowest riser's crease with the step below and
+the side wall's corner lie off screen (no screen-space data shows them).
 """
 
 from __future__ import annotations

@@ -115,14 +115,14 @@ class AOSettings(_FromMapping):
     samples : hemisphere kernel size (method 'hemisphere').
     quality : preset of the GTAO sampling (slices and steps); see :mod:`ssaopost.gtao`.
     thickness : assumed thickness of depth-buffer surfaces in scene units, as a fraction of the
-        radius (GTAO); thin occluders stop occluding behind this.
+        radius (GTAO; limited near curved silhouettes); thin occluders stop occluding behind it.
     denoise : run the edge-aware blur of the AO buffer.
     seed : noise seed; output is deterministic for a given seed.
     bent_normals : also return GTAO bent normals (debug output).
     multibounce : apply the GTAO multi-bounce fit from an albedo (when the frame has one).
     """
 
-    method: str = "hemisphere"
+    method: str = "gtao"
     radius: float | None = None
     strength: float = 1.0
     power: float = 1.0

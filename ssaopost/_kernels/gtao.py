@@ -20,21 +20,26 @@ Passes (each ``prange`` over rows, each iteration writes only its own row):
    of each 2^l x 2^l block. Far samples read a level so sparse steps still see thin occluders;
    because the level stores the *index* of a real pixel, the sample's position is exact (a
    min-depth value put at the wrong pixel would lift planes into self-occlusion).
-3. :func:`gtao_main` - per pixel, ``slices`` slice directions (rotated by per-pixel noise), on
-   each side ``steps`` samples out to the screen-space search radius. Each sample is a slab
-   from its surface point back along its view ray by ``thickness_world``; the part of the slab
-   inside the sphere of radius R around P (exact hard cut-off) subtends an arc of the slice.
-   The arc is mapped through the slice's cosine-weighted CDF (closed form) to [0, 1] and marks
-   bits whose centres it covers, so every bit carries equal cosine-weighted measure and a
-   sliver at the horizon marks nothing (no acne). Consecutive samples of a side whose depths
-   differ by less than the thickness are joined by the segment between them (the depth-buffer
-   surface), which closes the gaps sparse steps leave between slabs. Angles keep each point's
-   true elevation over the 3D tangent plane (see :func:`_slice_angle`). Slice visibility =
-   1 - popcount / NBITS, weighted by the slice's measure |n_proj| (cos g + g sin g) in a ratio
-   estimator (unoccluded gives exactly 1). A side whose search leaves the array is never
-   clamped: the last surface seen is continued along its tangent plane to the end of the
-   search; a side that saw no surface is dropped from numerator and denominator.
-4. :func:`denoise` - edge-aware (plane-distance and normal) cross-bilateral blur.
+3. :func:`thickness_map` - per-pixel slab depth: the thickness T, limited near curved
+   silhouettes to 2 r |n . u| (the depth of a convex body of curvature radius r along the ray).
+4. :func:`gtao_main` - on the grid of every ``div``-th pixel, ``slices`` slice directions
+   (rotated by per-pixel noise), on each side ``steps`` samples out to the screen-space search
+   radius. Each sample is a slab from its surface point back along its view ray (depth extent
+   from the thickness map); the part of the slab inside the sphere of radius R around P (exact
+   hard cut-off) subtends an arc of the slice. The arc is mapped through the slice's
+   cosine-weighted CDF (closed form, one fast acos per end) to [0, 1] and marks bits whose
+   centres it covers, so every bit carries equal cosine-weighted measure and a sliver at the
+   horizon marks nothing (no acne). Consecutive samples of a side whose depths differ by less
+   than T are joined by the segment between them. Slice visibility is weighted by the slice's
+   measure |n_proj| (cos g + g sin g) in a ratio estimator (unoccluded gives exactly 1). A side
+   whose search leaves the array continues the last surface seen along its tangent plane to the
+   end of the search; a side that saw no surface marks the directions whose end point P + R w
+   projects past the border as unknown, and those are left out of numerator and denominator
+   (directions already seen blocked stay known).
+5. :func:`denoise` on the grid, then :func:`upsample` (joint bilateral, 2x2 taps) when div > 1.
+
+Departure: the old midpoint test for arcs wrapping behind P is replaced by "the two ends are
+more than pi apart" (a straight segment subtends less than pi; exact for in-plane points).
 
 Inputs: planar depth (H, W) float32, +inf = sky; normals (H, W, 3) float32; plain scalars.
 Output: AO (H, W) float32 in [0, 1], sky = 1; optional bent normals (H, W, 3).

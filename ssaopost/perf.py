@@ -1,0 +1,223 @@
+"""Performance figures for ``ssaopost bench --perf`` (issue 9): a 1080p frame against the
+I/O floor, start-up, scaling with resolution and cores, peak memory. Returns plain dicts; the
+CLI prints them.
+
+Frames: the ``fence`` reference scene (:mod:`ssaopost.scenes`) rendered at 1920x1080 with few
+rays (colour quality is irrelevant here, geometry is exact), written as a ZIP EXR with 10 float
+channels (R,G,B,A, Z, N.X/Y/Z and two pass-through channels); 4K is that frame pixel-repeated
+2x, 8K (optional) 4x. Timings in a batch share the start-up, so "per frame" is measured warm,
+in process, median of ``repeats``. Start-up and memory are measured in fresh subprocesses.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .exr import read_exr, write_channels, write_exr
+
+PERF_SCENE = "fence"
+
+
+def make_frames(folder, *, with_8k: bool = False) -> dict:
+    """Write the perf frames into ``folder`` (reused when present); {name: path}."""
+    from . import scenes
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = {"1080p": folder / "perf_1080p.exr", "4k": folder / "perf_4k.exr",
+             "64px": folder / "perf_64px.exr"}
+    if with_8k:
+        paths["8k"] = folder / "perf_8k.exr"
+    if all(p.exists() for p in paths.values()):
+        return paths
+    r = scenes.render_scene(PERF_SCENE, 1920, 1080, ao_rays=1, dof_rays=1, aa_rays=1,
+                            measure_noise=False)
+    depth = np.where(np.isfinite(r.depth_view), r.depth_view, scenes.SKY_DEPTH_VALUE)
+    base = {"R": r.colour_pinhole[..., 0], "G": r.colour_pinhole[..., 1],
+            "B": r.colour_pinhole[..., 2], "A": np.ones_like(depth), "Z": depth,
+            "N.X": r.normal_view[..., 0], "N.Y": r.normal_view[..., 1],
+            "N.Z": r.normal_view[..., 2], "mask.R": r.ao, "mask.G": r.ao * 0.5}
+    cam = r.camera
+    attrs = {"pinholeFocalLength": float(cam.focal_length_mm),
+             "sensorOverallDimensions": (float(cam.sensor_width_mm), float(cam.sensor_width_mm * 9 / 16)),
+             "aperture": float(r.spec.fstop), "focus": float(r.focus_distance)}
+
+    def write(path, factor):
+        ch = {k: (np.repeat(np.repeat(v, factor, 0), factor, 1) if factor > 1 else v)
+              for k, v in base.items()}
+        write_channels(path, ch, attributes=attrs, overwrite=True)
+
+    write(paths["1080p"], 1)
+    write(paths["4k"], 2)
+    if with_8k:
+        write(paths["8k"], 4)
+    # a 64x64 crop around the image centre for the start-up figures
+    crop = {k: v[508:572, 928:992] for k, v in base.items()}
+    write_channels(paths["64px"], crop, attributes=attrs, overwrite=True)
+    return paths
+
+
+def _median_time(fn, repeats):
+    times = []
+    for _ in range(max(1, repeats)):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times)
+
+
+def io_floor(path, out_dir, repeats=3) -> float:
+    """OpenImageIO read + write of ``path`` (all parts, same channels and compression)."""
+    out = Path(out_dir) / "io_floor.exr"
+
+    def run():
+        image = read_exr(path)
+        write_exr(out, image.parts, overwrite=True)
+    run()
+    return _median_time(run, repeats)
+
+
+def frame_time(path, out_dir, settings, repeats=3, threads=None) -> dict:
+    """Warm per-frame wall time of ``process_file`` (start-up shared, as in a batch)."""
+    from ._kernels._jit import threads as use_threads
+    from .pipeline import process_file
+
+    out = Path(out_dir) / ("frame_" + Path(path).name)
+    settings = _overwriting(settings)
+    with use_threads(threads):
+        process_file(path, out, settings)  # warm-up: JIT cache load, first-touch
+        results = []
+        for _ in range(max(1, repeats)):
+            r = process_file(path, out, settings)
+            results.append(r.timings)
+    best = sorted(results, key=lambda t: t["total"])[len(results) // 2]
+    return {k: float(v) for k, v in best.items()}
+
+
+def _overwriting(settings):
+    import dataclasses
+
+    return dataclasses.replace(settings, output=dataclasses.replace(settings.output, overwrite=True))
+
+
+def _cli() -> list:
+    exe = shutil.which("ssaopost")
+    return [exe] if exe else [sys.executable, "-m", "ssaopost_cli.main"]
+
+
+def _run_timed(args, env=None) -> tuple[float, subprocess.CompletedProcess]:
+    t = time.perf_counter()
+    proc = subprocess.run(args, capture_output=True, text=True, env=env)
+    return time.perf_counter() - t, proc
+
+
+def startup(paths, out_dir, repeats=3) -> dict:
+    """``--help``, a warm run on 64x64, and a cold run with an empty numba cache (seconds)."""
+    out = str(Path(out_dir) / "startup_out.exr")
+    help_t = statistics.median(_run_timed(_cli() + ["--help"])[0] for _ in range(repeats))
+    apply = _cli() + ["apply", str(paths["64px"]), "-o", out, "--overwrite"]
+    _run_timed(apply)  # make sure the normal cache is warm
+    warm = []
+    for _ in range(repeats):
+        t, proc = _run_timed(apply)
+        if proc.returncode != 0:
+            raise RuntimeError(f"bug: warm run failed: {proc.stderr.strip()}")
+        warm.append(t)
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        cold, proc = _run_timed(apply, env)
+        if proc.returncode != 0:
+            raise RuntimeError(f"bug: cold run failed: {proc.stderr.strip()}")
+        said = "compiling numba kernels" in proc.stderr
+    return {"help_s": help_t, "warm_64px_s": statistics.median(warm), "cold_64px_s": cold,
+            "cold_run_says_compiling": said}
+
+
+_PEAK_SCRIPT = r"""
+import json, resource, sys
+from ssaopost.pipeline import process_file
+from ssaopost.settings import Settings, OutputSettings
+r = process_file(sys.argv[1], sys.argv[2], Settings(output=OutputSettings(overwrite=True)))
+print(json.dumps({"maxrss_kb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
+                  "total_s": r.timings["total"]}))
+"""
+
+
+def peak_memory(path, out_dir) -> dict:
+    """Peak resident memory (GiB) of a fresh process running ``process_file`` on ``path``."""
+    out = str(Path(out_dir) / ("peak_" + Path(path).name))
+    proc = subprocess.run([sys.executable, "-c", _PEAK_SCRIPT, str(path), out],
+                          capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise RuntimeError(f"bug: peak-memory run failed: {proc.stderr.strip()[-500:]}")
+    data = json.loads(proc.stdout.strip().splitlines()[-1])
+    return {"peak_gib": data["maxrss_kb"] / 2**20, "total_s": data["total_s"]}
+
+
+def run_perf(folder, *, repeats: int = 3, with_8k: bool = False, progress=None) -> dict:
+    """Every figure of the perf section, measured side by side in one run."""
+    from .settings import Settings
+
+    def step(text):
+        if progress:
+            progress(text)
+
+    folder = Path(folder)
+    paths = make_frames(folder / "frames", with_8k=with_8k)
+    step("frames")
+    settings = Settings()
+    res = {"frames": {k: str(v) for k, v in paths.items()}}
+    res["io_1080p_s"] = io_floor(paths["1080p"], folder, repeats)
+    step("io floor")
+    res["frame_1080p"] = frame_time(paths["1080p"], folder, settings, repeats)
+    res["ratio_frame_over_io"] = res["frame_1080p"]["total"] / res["io_1080p_s"]
+    step("1080p frame")
+    res["frame_4k"] = frame_time(paths["4k"], folder, settings, max(1, repeats // 2))
+    res["ratio_4k_over_1080p"] = res["frame_4k"]["total"] / res["frame_1080p"]["total"]
+    step("4k frame")
+    one = frame_time(paths["4k"], folder, settings, max(1, repeats // 2), threads=1)
+    res["frame_4k_1thread"] = one
+    res["speedup_2_cores_4k"] = one["total"] / res["frame_4k"]["total"]
+    step("threads")
+    res["startup"] = startup(paths, folder, repeats)
+    step("start-up")
+    res["peak_1080p"] = peak_memory(paths["1080p"], folder)
+    if with_8k:
+        res["peak_8k"] = peak_memory(paths["8k"], folder)
+    step("memory")
+    return res
+
+
+def perf_markdown(res: dict) -> str:
+    f = res["frame_1080p"]
+    rows = [
+        ("1080p frame through apply (default AO + DOF), warm, per frame", f"{f['total']:.3f} s",
+         f"read {f.get('read', 0):.3f} / AO {f.get('ao', 0):.3f} / DOF {f.get('dof', 0):.3f} / write {f.get('write', 0):.3f} s"),
+        ("OpenImageIO read + write of the same file", f"{res['io_1080p_s']:.3f} s", ""),
+        ("ratio frame / I/O (target <= 2)", f"{res['ratio_frame_over_io']:.2f}", ""),
+        ("4K frame (2x pixel repeat), warm", f"{res['frame_4k']['total']:.3f} s", ""),
+        ("ratio 4K / 1080p (target 3.6-4.4)", f"{res['ratio_4k_over_1080p']:.2f}", ""),
+        ("4K frame on 1 thread", f"{res['frame_4k_1thread']['total']:.3f} s", ""),
+        ("speed-up of the 2nd core on 4K (target >= 1.7)", f"{res['speedup_2_cores_4k']:.2f}", ""),
+        ("`ssaopost --help` (target <= 0.3 s)", f"{res['startup']['help_s']:.3f} s", ""),
+        ("warm run, 64x64 (target <= 1.5 s)", f"{res['startup']['warm_64px_s']:.3f} s", ""),
+        ("cold run, empty numba cache (target <= 15 s)", f"{res['startup']['cold_64px_s']:.2f} s",
+         "says it is compiling: " + ("yes" if res["startup"]["cold_run_says_compiling"] else "no")),
+        ("peak memory, 1080p (target <= 1 GiB)", f"{res['peak_1080p']['peak_gib']:.2f} GiB", ""),
+    ]
+    if "peak_8k" in res:
+        rows.append(("peak memory, 8K 7680x4320 (target <= 4 GiB)",
+                     f"{res['peak_8k']['peak_gib']:.2f} GiB", f"frame {res['peak_8k']['total_s']:.1f} s"))
+    lines = ["| figure | value | detail |", "|---|---|---|"]
+    lines += [f"| {a} | {b} | {c} |" for a, b, c in rows]
+    return "\n".join(lines)
