@@ -138,9 +138,9 @@ def compute_gtao(depth_view: np.ndarray, normal_view: np.ndarray | None, camera:
     want_bent = bool(getattr(settings, "bent_normals", False))
     ones = np.ones((h, w), np.float32)
     radius_world = float(radius_world)
-    finite = depth[np.isfinite(depth)]
-    if (finite.size == 0 or not (radius_world > 0 and math.isfinite(radius_world))
-            or radius_world * camera.f_px < float(finite.min())):
+    nearest = float(np.min(depth, where=np.isfinite(depth), initial=np.inf))
+    if (not math.isfinite(nearest) or not (radius_world > 0 and math.isfinite(radius_world))
+            or radius_world * camera.f_px < nearest):
         # no geometry, or the radius is under one pixel everywhere: nothing to resolve
         bent = None
         if want_bent:

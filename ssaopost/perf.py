@@ -143,13 +143,27 @@ def startup(paths, out_dir, repeats=3) -> dict:
             "cold_run_says_compiling": said}
 
 
+# The peak is read from /proc/self/status (VmHWM: this process's own address space). Linux's
+# ru_maxrss is not usable here: exec records the forking parent's resident size into it, so a
+# child of the bench (which holds the 4K frames) reported ~1.7 GiB for a 0.56 GiB run.
 _PEAK_SCRIPT = r"""
 import json, resource, sys
 from ssaopost.pipeline import process_file
 from ssaopost.settings import Settings, OutputSettings
 r = process_file(sys.argv[1], sys.argv[2], Settings(output=OutputSettings(overwrite=True)))
-print(json.dumps({"maxrss_kb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
-                  "total_s": r.timings["total"]}))
+peak_kb = None
+try:
+    with open("/proc/self/status") as fh:
+        for line in fh:
+            if line.startswith("VmHWM:"):
+                peak_kb = int(line.split()[1])
+except OSError:
+    pass
+if peak_kb is None:   # not Linux: ru_maxrss (kB on Linux, bytes on macOS)
+    peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    if sys.platform == "darwin":
+        peak_kb //= 1024
+print(json.dumps({"maxrss_kb": peak_kb, "total_s": r.timings["total"]}))
 """
 
 

@@ -72,6 +72,22 @@ def _aligned(image: ExrImage, ref, target: ExrPart, fill: float) -> np.ndarray:
     return out
 
 
+def _stacked(image: ExrImage, refs, target: ExrPart, fill: float) -> np.ndarray:
+    """Channels ``refs`` as a fresh (H, W, len(refs)) float32 array in ``target``'s window.
+
+    When they all live in one part with target's window this is one gather of the channel
+    axis (np.take: a single pass over the pixels), else a stack of :func:`_aligned` planes.
+    """
+    parts = {r.part for r in refs}
+    if len(parts) == 1:
+        src = image.parts[next(iter(parts))]
+        if _window(src) == _window(target) and src.pixels.dtype == np.float32:
+            idx = [src.channel_names.index(r.name) for r in refs]
+            return np.take(src.pixels, idx, axis=2)
+    return np.ascontiguousarray(np.stack([_aligned(image, r, target, fill) for r in refs],
+                                         axis=-1), dtype=np.float32)
+
+
 def check_paths(input_path, output_path, overwrite: bool) -> None:
     """Refuse an output equal to the input, or an existing output without overwrite."""
     inp = os.path.abspath(input_path)
@@ -148,21 +164,20 @@ def load_frame(image: ExrImage, roles: Roles, settings: Settings, camera_header:
 
     _complete_header(camera_header, settings)
     target = image.parts[roles.color_part]
-    color = np.stack([_aligned(image, r, target, 0.0) for r in roles.color], axis=-1)
-    color = np.ascontiguousarray(color, dtype=np.float32)
+    color = _stacked(image, roles.color, target, 0.0)
     depth_raw = _aligned(image, roles.depth, target, np.nan)
     normals = None
     if roles.normals is not None:
-        normals = np.stack([_aligned(image, r, target, 0.0) for r in roles.normals], axis=-1)
+        normals = _stacked(image, roles.normals, target, 0.0)
     position = None
     if roles.position is not None:
-        position = np.stack([_aligned(image, r, target, np.nan) for r in roles.position], axis=-1)
+        position = _stacked(image, roles.position, target, np.nan)
     ao_pass = None
     if roles.ao_layer is not None:
-        ao_pass = np.stack([_aligned(image, r, target, 0.0) for r in roles.ao_layer], axis=-1)
+        ao_pass = _stacked(image, roles.ao_layer, target, 0.0)
     albedo = None
     if roles.albedo_layer is not None:
-        albedo = np.stack([_aligned(image, r, target, 0.0) for r in roles.albedo_layer], axis=-1)
+        albedo = _stacked(image, roles.albedo_layer, target, 0.0)
     full_w = target.full_width or target.width
     full_h = target.full_height or target.height
     camera = resolve_camera(settings.camera, target.width, target.height, display_width=full_w,
@@ -371,9 +386,15 @@ def build_output_parts(image: ExrImage, roles: Roles, composite, ao, coc, settin
         # The image was read for this call and is not used afterwards: the colour channels are
         # overwritten in place and untouched parts share their pixels (no frame-sized copies).
         parts = [replace(p, attributes=list(p.attributes)) for p in image.parts]
-        for c, ref in enumerate(roles.color):
-            part = parts[ref.part]
-            part.pixels[:, :, part.channel_names.index(ref.name)] = composite[:, :, c]
+        part = parts[roles.color[0].part]
+        idx = [part.channel_names.index(r.name) if r.part == roles.color[0].part else -1
+               for r in roles.color]
+        if idx == list(range(idx[0], idx[0] + len(idx))) and idx[0] >= 0:
+            part.pixels[:, :, idx[0]:idx[0] + len(idx)] = composite   # one pass, same values
+        else:
+            for c, ref in enumerate(roles.color):
+                part = parts[ref.part]
+                part.pixels[:, :, part.channel_names.index(ref.name)] = composite[:, :, c]
         target = parts[roles.color_part]
     if settings.output.debug_channels:
         extra = []

@@ -126,10 +126,17 @@ def decimate(arr: np.ndarray, camera: Camera, max_pixels: int = DETECT_MAX_PIXEL
     return small, cam, k
 
 
+def _dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Dot product along a last axis of length 3, written out: the same sum as
+    ``np.sum(a * b, axis=-1)`` ((a0 b0 + a1 b1) + a2 b2), without numpy's slow reduction over
+    a short inner axis."""
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
+
+
 def _unit(n: np.ndarray):
     n = np.asarray(n, dtype=np.float64)
     with np.errstate(invalid="ignore", over="ignore"):
-        length = np.sqrt(np.sum(n * n, axis=-1))
+        length = np.sqrt(_dot3(n, n))
         ok = np.isfinite(length) & (length > 0.5)
         u = np.where(ok[..., None], n / np.where(ok, length, 1.0)[..., None], 0.0)
     return u, ok
@@ -137,7 +144,7 @@ def _unit(n: np.ndarray):
 
 def angles_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Angle in degrees between unit vectors along the last axis."""
-    dot = np.clip(np.sum(a * b, axis=-1), -1.0, 1.0)
+    dot = np.clip(_dot3(a, b), -1.0, 1.0)
     return np.degrees(np.arccos(dot))
 
 
@@ -152,7 +159,7 @@ def _smooth(u: np.ndarray, ok: np.ndarray, cos_limit: float) -> np.ndarray:
     for dy, dx in ((-1, 0), (1, 0), (0, -1), (0, 1)):
         nb = u[1 + dy:h - 1 + dy, 1 + dx:w - 1 + dx]
         nb_ok = ok[1 + dy:h - 1 + dy, 1 + dx:w - 1 + dx]
-        inner &= nb_ok & (np.sum(c * nb, axis=-1) > cos_limit)
+        inner &= nb_ok & (_dot3(c, nb) > cos_limit)
     return good
 
 
@@ -333,22 +340,39 @@ def _ray_length(shape, camera: Camera) -> np.ndarray:
     return np.sqrt(1.0 + i[None, :] ** 2 + j[:, None] ** 2)
 
 
-def _second_differences(q: np.ndarray, valid: np.ndarray, s: int, d: np.ndarray) -> np.ndarray:
-    """Relative second differences of q over step s along x and y, flat, over triples that lie
-    on one smooth surface: both raw-depth steps within a factor DEPTH_KIND_SMOOTH_RATIO of each
-    other (a triple across a silhouette votes at random otherwise)."""
-    vals = []
+def _triple_masks(valid: np.ndarray, s: int, d: np.ndarray) -> list:
+    """Per axis (0, 1): the triples over step s that lie on one smooth surface (all three
+    valid, both raw-depth steps within a factor DEPTH_KIND_SMOOTH_RATIO of each other: a
+    triple across a silhouette votes at random otherwise); None where the axis is too short.
+    The masks depend on the raw depth only, so every reading shares them."""
+    masks = []
     for axis in (0, 1):
-        a = np.moveaxis(q, axis, 0)
         v = np.moveaxis(valid, axis, 0)
         r = np.moveaxis(d, axis, 0)
-        if a.shape[0] <= 2 * s:
+        if v.shape[0] <= 2 * s:
+            masks.append(None)
             continue
         ok = v[:-2 * s] & v[s:-s] & v[2 * s:]
         with np.errstate(invalid="ignore"):
             s1 = np.abs(r[s:-s] - r[:-2 * s])
             s2 = np.abs(r[2 * s:] - r[s:-s])
             ok &= (s1 <= DEPTH_KIND_SMOOTH_RATIO * s2) & (s2 <= DEPTH_KIND_SMOOTH_RATIO * s1)
+        masks.append(ok)
+    return masks
+
+
+def _second_differences(q: np.ndarray, valid: np.ndarray, s: int, d: np.ndarray,
+                        masks: list | None = None) -> np.ndarray:
+    """Relative second differences of q over step s along x and y, flat, over the triples of
+    :func:`_triple_masks` (pass ``masks`` to reuse them across readings)."""
+    if masks is None:
+        masks = _triple_masks(valid, s, d)
+    vals = []
+    for axis in (0, 1):
+        ok = masks[axis]
+        if ok is None:
+            continue
+        a = np.moveaxis(q, axis, 0)
         with np.errstate(invalid="ignore", divide="ignore"):
             rel = np.abs(a[:-2 * s] - 2.0 * a[s:-s] + a[2 * s:]) / np.abs(a[s:-s])
         vals.append(rel[ok])
@@ -358,10 +382,19 @@ def _second_differences(q: np.ndarray, valid: np.ndarray, s: int, d: np.ndarray)
 def _votes(residuals: np.ndarray):
     """Per triple, the reading with the clearly smallest residual (DEPTH_KIND_MARGIN below the
     runner-up); returns (votes per reading, number of decisive triples)."""
-    order = np.sort(residuals, axis=0)
-    decisive = (np.isfinite(order[1]) & (order[1] > DEPTH_KIND_MARGIN * order[0])
-                & (order[1] > DEPTH_KIND_NOISE_FLOOR))
-    winner = np.argmin(residuals, axis=0)[decisive]
+    if residuals.shape[0] == 3:
+        # smallest and second smallest of three rows without a sort (same values as
+        # np.sort(axis=0)[:2]; the residuals are finite: q is finite on valid triples)
+        r0, r1, r2 = residuals
+        lo01 = np.minimum(r0, r1)
+        first = np.minimum(lo01, r2)
+        second = np.maximum(lo01, np.minimum(np.maximum(r0, r1), r2))
+    else:
+        order = np.sort(residuals, axis=0)
+        first, second = order[0], order[1]
+    decisive = (np.isfinite(second) & (second > DEPTH_KIND_MARGIN * first)
+                & (second > DEPTH_KIND_NOISE_FLOOR))
+    winner = np.argmin(residuals[:, decisive], axis=0)
     return np.bincount(winner, minlength=residuals.shape[0]), int(decisive.sum())
 
 
@@ -394,7 +427,8 @@ def detect_depth_kind(depth_raw: np.ndarray, camera: Camera, *,
     kinds = list(qs)
     best_step = None
     for step in DEPTH_KIND_STEPS:
-        res = np.stack([_second_differences(qs[k], valid, step, d) for k in kinds])
+        masks = _triple_masks(valid, step, d)
+        res = np.stack([_second_differences(qs[k], valid, step, d, masks) for k in kinds])
         if res.shape[1] == 0:
             continue
         votes, n = _votes(res)

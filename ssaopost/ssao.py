@@ -94,8 +94,9 @@ def compute_ao(depth_view: np.ndarray, normal_view: np.ndarray, camera: Camera,
     radius = settings.radius if settings.radius is not None else auto_radius(depth_view)
     h, w = depth_view.shape
     # A radius under one pixel at every geometry depth cannot occlude anything we can resolve.
-    finite = depth_view[np.isfinite(depth_view)]
-    if finite.size == 0 or radius * camera.f_px / float(finite.min()) < 1.0:
+    # nearest geometry depth without a copy of the finite pixels (inf when there are none)
+    nearest = float(np.min(depth_view, where=np.isfinite(depth_view), initial=np.inf))
+    if not math.isfinite(nearest) or radius * camera.f_px / nearest < 1.0:
         return AOResult(np.ones((h, w), np.float32), radius)
     if settings.method == "hemisphere":
         ao = compute_hemisphere_ao(depth_view, normal_view, camera, settings, radius)

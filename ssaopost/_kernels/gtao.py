@@ -338,11 +338,15 @@ def _mark_segment(mask, ax_, ay_, az_, bx_, by_, bz_, r2, min_height, nx, ny, nz
     side given by e . W, W the slice direction at gamma + pi/2. A straight segment subtends less
     than pi, so when the two ends are more than pi apart the arc wraps round behind P.
     """
-    la = math.sqrt(ax_ * ax_ + ay_ * ay_ + az_ * az_)
-    lb = math.sqrt(bx_ * bx_ + by_ * by_ + bz_ * bz_)
     ha = ax_ * nx + ay_ * ny + az_ * nz
     hb = bx_ * nx + by_ * ny + bz_ * nz
-    # both ends below (or within the bias of) the tangent plane: the segment cannot occlude
+    # both ends below (or within the bias of) the tangent plane: the segment cannot occlude.
+    # (The common case on flat ground; the height test needs no square root, so the lengths
+    # are taken only when it does not decide.)
+    if ha <= min_height and hb <= min_height:
+        return mask
+    la = math.sqrt(ax_ * ax_ + ay_ * ay_ + az_ * az_)
+    lb = math.sqrt(bx_ * bx_ + by_ * by_ + bz_ * bz_)
     if ((ha <= HORIZON_BIAS_RAD * la or ha <= min_height)
             and (hb <= HORIZON_BIAS_RAD * lb or hb <= min_height)):
         return mask
@@ -474,6 +478,43 @@ def gtao_main(depth_view, normals, thick, pyramid, n_levels, f_px, cx, cy, radiu
     ho, wo = ao_out.shape
     seed_shift = pixel_random(0, 0, 7, seed)
     r2 = radius_world * radius_world
+    # depth and slab depth side by side: a sample reads both, so one cache line serves it
+    # (the samples of a pixel scatter over hundreds of pixels; two arrays meant two misses)
+    depth_thick = np.empty((h, w, 2), np.float32)
+    for y in prange(h):
+        for x in range(w):
+            depth_thick[y, x, 0] = depth_view[y, x]
+            depth_thick[y, x, 1] = thick[y, x]
+    # the pyramid levels packed without padding, each entry's depth and slab depth beside
+    # it: a far sample then costs two independent reads instead of two dependent misses
+    nl = max(n_levels, 1)
+    lev_off = np.zeros(nl, np.int64)
+    lev_w = np.zeros(nl, np.int64)
+    lev_h = np.zeros(nl, np.int64)
+    hl = h
+    wl = w
+    total = 0
+    for lv in range(n_levels):
+        hl = (hl + 1) // 2
+        wl = (wl + 1) // 2
+        lev_off[lv] = total
+        lev_h[lv] = hl
+        lev_w[lv] = wl
+        total += hl * wl
+    lev_idx = np.empty(max(total, 1), np.int32)
+    lev_dt = np.empty((max(total, 1), 2), np.float32)
+    for lv in range(n_levels):
+        for r in prange(lev_h[lv]):
+            for c in range(lev_w[lv]):
+                e = lev_off[lv] + r * lev_w[lv] + c
+                i = pyramid[lv, r, c]
+                lev_idx[e] = i
+                if i >= 0:
+                    lev_dt[e, 0] = depth_view[i // w, i % w]
+                    lev_dt[e, 1] = thick[i // w, i % w]
+                else:
+                    lev_dt[e, 0] = np.inf
+                    lev_dt[e, 1] = 0.0
     for yo in prange(ho):
         for xo in range(wo):
             x = min(xo * div, w - 1)
@@ -565,9 +606,7 @@ def gtao_main(depth_view, normals, thick, pyramid, n_levels, f_px, cx, cy, radiu
                     pfy = 0.0
                     pfz = 0.0
                     pzs = 0.0
-                    pnx_ = 0.0
-                    pny_ = 0.0
-                    pnz_ = 0.0
+                    pj = 0
                     for k in range(steps):
                         t = (k + step_jit) / steps
                         # quadratic step distribution (power 2, as XeGTAO): dense near P
@@ -580,6 +619,11 @@ def gtao_main(depth_view, normals, thick, pyramid, n_levels, f_px, cx, cy, radiu
                             extended = False
                             if have_prev:
                                 # continue the last surface's tangent plane to the search end
+                                pjy = pj // w
+                                pjx = pj - pjy * w
+                                pnx_ = normals[pjy, pjx, 0]
+                                pny_ = normals[pjy, pjx, 1]
+                                pnz_ = normals[pjy, pjx, 2]
                                 ex_sx = x + 0.5 + sgn * dsx * search_px
                                 ex_sy = y + 0.5 + sgn * dsy * search_px
                                 rx = (ex_sx - cx) / f_px
@@ -648,16 +692,24 @@ def gtao_main(depth_view, normals, thick, pyramid, n_levels, f_px, cx, cy, radiu
                             thr *= 2.0
                         if lvl == 0:
                             si = iy * w + ix
+                            if si == last_i or si == y * w + x:
+                                continue
+                            jy = iy
+                            jx = ix
+                            zs = depth_thick[jy, jx, 0]
+                            th_s = depth_thick[jy, jx, 1]
                         else:
-                            si = pyramid[lvl - 1, iy >> lvl, ix >> lvl]
+                            e = lev_off[lvl - 1] + (iy >> lvl) * lev_w[lvl - 1] + (ix >> lvl)
+                            si = lev_idx[e]
                             if si < 0:
                                 continue
-                        if si == last_i or si == y * w + x:
-                            continue
+                            if si == last_i or si == y * w + x:
+                                continue
+                            jy = si // w
+                            jx = si - jy * w
+                            zs = lev_dt[e, 0]
+                            th_s = lev_dt[e, 1]
                         last_i = si
-                        jy = si // w
-                        jx = si - jy * w
-                        zs = depth_view[jy, jx]
                         if not (zs < np.inf):
                             have_prev = False
                             continue
@@ -667,7 +719,6 @@ def gtao_main(depth_view, normals, thick, pyramid, n_levels, f_px, cx, cy, radiu
                         fx = rjx * zs - px
                         fy = rjy * zs - py
                         fz = -zs - pz
-                        th_s = thick[jy, jx]
                         mask = _mark_segment(mask, fx, fy, fz, fx + th_s * rjx, fy + th_s * rjy,
                                              fz - th_s, r2, min_h, nx, ny, nz, wx, wy, wz,
                                              inv_pn, gamma, sg, cg, f_mid, g_lo, g_mid,
@@ -684,9 +735,7 @@ def gtao_main(depth_view, normals, thick, pyramid, n_levels, f_px, cx, cy, radiu
                         pfy = fy
                         pfz = fz
                         pzs = zs
-                        pnx_ = normals[jy, jx, 0]
-                        pny_ = normals[jy, jx, 1]
-                        pnz_ = normals[jy, jx, 2]
+                        pj = si       # its normal is read only if the border extension needs it
                 weight = pn_len * f_total
                 # a direction already seen blocked is known, whatever lies beyond the border
                 n_unk = _popcount32(unknown & ~mask)
