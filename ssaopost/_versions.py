@@ -4,25 +4,29 @@ from __future__ import annotations
 
 import platform
 import sys
+from importlib import metadata
+
+
+def _dist_version(name: str) -> str:
+    try:
+        return metadata.version(name)
+    except metadata.PackageNotFoundError:
+        return "not installed"
 
 
 def versions() -> dict:
-    import numba
     import numpy
-    import OpenImageIO
 
     from . import __version__
+    from ._kernels._jit import threading_info
+    from .exr import oiio_version
 
-    try:
-        layer = numba.threading_layer()
-    except ValueError:
-        layer = "not yet initialised"
-    return {
-        "ssaopost": __version__, "python": sys.version.split()[0],
-        "platform": platform.platform(), "numpy": numpy.__version__, "numba": numba.__version__,
-        "llvmlite": __import__("llvmlite").__version__, "OpenImageIO": OpenImageIO.__version__,
-        "numba threads": numba.get_num_threads(), "numba threading layer": layer,
-    }
+    info = {"ssaopost": __version__, "python": sys.version.split()[0],
+            "platform": platform.platform(), "numpy": numpy.__version__,
+            "numba": _dist_version("numba"), "llvmlite": _dist_version("llvmlite"),
+            "OpenImageIO": oiio_version()}
+    info.update(threading_info())
+    return info
 
 
 def versions_text() -> str:

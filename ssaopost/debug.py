@@ -16,8 +16,13 @@ def ao_preview(ao: np.ndarray) -> np.ndarray:
 
 
 def coc_preview(coc_px: np.ndarray, max_coc_px: float) -> np.ndarray:
-    """Signed CoC in two hues: warm in front of the focal plane, cool behind; black in focus."""
-    scale = float(max(max_coc_px, 1e-6))
+    """Signed CoC in two hues: warm in front of the focal plane, cool behind; black in focus.
+
+    Full brightness is the largest |CoC| in the frame (at most ``max_coc_px``, at least 1 px), so
+    the preview uses its whole range; the data image ``.coc.exr`` holds the values in pixels."""
+    finite = np.abs(coc_px[np.isfinite(coc_px)])
+    peak = float(finite.max()) if finite.size else 0.0
+    scale = float(max(min(peak, max_coc_px), 1.0))
     t = np.clip(np.abs(np.nan_to_num(coc_px)) / scale, 0.0, 1.0)[:, :, None]
     hue = np.where((coc_px < 0)[:, :, None], NEAR_HUE, FAR_HUE)
     return (t * hue).astype(np.float32)

@@ -66,8 +66,10 @@ def apply_gather_dof(color: np.ndarray, depth_view: np.ndarray, coc: np.ndarray,
 
 def apply_dof(color: np.ndarray, depth_view: np.ndarray, camera: Camera, settings: DOFSettings,
               *, header_focus: float | None = None, header_fstop: float | None = None,
-              centre=None) -> DOFResult:
-    """Depth of field of one frame. ``color`` (H, W, C) float32 scene-linear; input unchanged.
+              centre=None, overwrite_input: bool = False) -> DOFResult:
+    """Depth of field of one frame. ``color`` (H, W, C) float32 scene-linear; input unchanged
+    unless ``overwrite_input`` (then the lens method may reuse it for the result, saving a
+    frame-sized buffer; the values are the same).
 
     ``centre``: array pixel of the display window's centre, for the centre autofocus."""
     focus, _source = resolve_focus(depth_view, camera, settings, header_focus, centre)
@@ -79,5 +81,6 @@ def apply_dof(color: np.ndarray, depth_view: np.ndarray, camera: Camera, setting
         from .dof_lens import apply_lens_dof
 
         out = apply_lens_dof(color, depth_view, coc,
-                             dataclasses.replace(settings, max_coc_px=lens.max_coc_px))
+                             dataclasses.replace(settings, max_coc_px=lens.max_coc_px),
+                             overwrite_input=overwrite_input)
     return DOFResult(out, coc, focus, fstop, lens)

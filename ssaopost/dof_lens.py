@@ -161,13 +161,15 @@ def _source_arrays(n: int, nc: int):
 
 
 def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray,
-                   settings: DOFSettings) -> np.ndarray:
+                   settings: DOFSettings, *, overwrite_input: bool = False) -> np.ndarray:
     """Thin-lens depth of field of a pinhole frame.
 
     color (H, W, C) float32 linear, C = 3 or 4 (alpha is blurred like colour); depth_view
     (H, W) planar depth (+inf sky), used only for validation: the signed CoC orders the layers;
     coc_px (H, W) signed blur-disc diameter in pixels, already clamped. Returns a new
-    (H, W, C) float32 array; the inputs are not modified.
+    (H, W, C) float32 array; the inputs are not modified, except with ``overwrite_input``:
+    then ``color`` (when it is float32 and C-contiguous) may be reused for the result (the
+    returned array), saving a frame-sized buffer.
     """
     color = np.asarray(color)
     if color.ndim != 3 or color.shape[2] not in (3, 4):
@@ -192,7 +194,7 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
         _k.scan_inputs(col, coc, stats)
     cmax = float(stats[:, 0].max()) if h else 0.0
     if cmax < 0.5:
-        return col.copy() if col is color else col
+        return col.copy() if col is color and not overwrite_input else col
 
     # a constant alpha channel stays constant (every pixel's coverage is normalised to 1), so
     # it is left out of the scatter: RGB + coverage is the kernels' unrolled fast path.
@@ -223,8 +225,16 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
         flag_off[lev] = fsizes
         sizes += nlayers * up_h[lev] * up_w[lev] * nc
         fsizes += nlayers * up_h[lev]
-    up_data = np.zeros(max(sizes, 1), dtype=np.float32)
+    # level 1 (offset 0) and the coarser levels live in separate buffers: the full-resolution
+    # pass reads level 1 only, so the coarser ones are freed before it
+    size1 = int(nlayers * up_h[1] * up_w[1] * nc) if nlev > 1 else 0
+    up_data = np.zeros(max(size1, 1), dtype=np.float32)
+    up_coarse = np.zeros(max(sizes - size1, 1), dtype=np.float32)
     up_flag = np.zeros(max(fsizes, 1), dtype=np.int8)
+
+    def level_view(lev, hl, wl):
+        buf, off = (up_data, 0) if lev == 1 else (up_coarse, int(up_off[lev]) - size1)
+        return buf[off:off + nlayers * hl * wl * nc].reshape(nlayers, hl, wl, nc)
     if nlev > 1:
         lev0 = np.empty((h, w), dtype=np.int8)
         levf = np.empty((h, w), dtype=np.float32)
@@ -242,19 +252,23 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
         sx, sk, sq, sv = _source_arrays(int(row_start[-1]), nc)
         _k.fill_sources_level(acc, coc_acc, scale, rmax, rq, nq, lut_reach, lut_area,
                               row_start, reach_ge, sx, sk, sq, sv)
-        out = up_data[up_off[lev]:up_off[lev] + nlayers * hl * wl * nc].reshape(nlayers, hl, wl, nc)
+        out = level_view(lev, hl, wl)
         flag = up_flag[flag_off[lev]:flag_off[lev] + nlayers * hl].reshape(nlayers, hl)
         _k.spread_level(row_start, reach_ge, rmax, sx, sk, sq, sv, lut_off, lut_len, out, flag)
+        del acc, coc_acc, cnt, row_start, reach_ge, sx, sk, sq, sv, out, flag
+    if nlev > 1:
+        del lev0, levf, row_mask   # frees frame-sized buffers before the full-resolution pass
 
     # cascade the coarse levels into level 1 (coarse to fine), so the full-resolution pass
     # upsamples one level only
     views = {}
     for lev in range(1, nlev):
         hl, wl = int(up_h[lev]), int(up_w[lev])
-        views[lev] = (up_data[up_off[lev]:up_off[lev] + nlayers * hl * wl * nc].reshape(nlayers, hl, wl, nc),
+        views[lev] = (level_view(lev, hl, wl),
                       up_flag[flag_off[lev]:flag_off[lev] + nlayers * hl].reshape(nlayers, hl))
     for lev in range(nlev - 1, 1, -1):
         _k.upsample_add(views[lev][0], views[lev][1], views[lev - 1][0], views[lev - 1][1])
+    del views, level_view, up_coarse
 
     # full resolution: level-0 scatter, copy of in-focus pixels, composite
     cnt = np.zeros((h, rmax + 1), dtype=np.int64)
@@ -270,15 +284,18 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
     _k.composite_full(col, coc, row_start, reach_ge, rmax, sx, sk, sq, sv, lut_off, lut_len, nlayers,
                       up_data, up_off, up_h, up_w, up_flag, flag_off, min(nlev, 2),
                       FILL_FULL_COVERAGE, near, tn, bgp, bgw)
+    del up_data, up_flag, row_start, reach_ge, sx, sk, sq, sv, cnt
 
     has_background = bool(bgw.max() > 0.0)
     if has_background and h * w > 1 and bgw.min() < 1.0:
         p1 = np.empty(((h + 1) // 2, (w + 1) // 2, nchan), dtype=np.float64)
         w1 = np.empty(((h + 1) // 2, (w + 1) // 2), dtype=np.float64)
         _k.pull_first(bgp, bgw, p1, w1)
-        filled_half = _k.push_pull_coarse(p1, w1)
+        filled_half = _k.push_pull_coarse(p1, w1)   # p1 is overwritten (filled in place)
+        del p1, w1
     else:
         filled_half = np.zeros((1, 1, nchan), dtype=np.float32)
-    out = np.empty((h, w, nout), dtype=np.float32)
+    # final_composite reads only the layers, never the colour: it may write into it
+    out = col if overwrite_input and col is color else np.empty((h, w, nout), dtype=np.float32)
     _k.final_composite(near, tn, bgp, bgw, filled_half, has_background, const_alpha, out)
     return out

@@ -21,6 +21,10 @@ import OpenImageIO as oiio
 
 from .errors import InputError, OutputError, OutputExistsError
 
+#: Rows per read of a scanline part (a multiple of ZIP's 16-row and PIZ's 32-row chunks): the
+#: read buffer is a band, not a second copy of the frame (at 8K with 10 channels, 1.2 GiB).
+READ_BAND_ROWS = 256
+
 # Attributes that describe the file layout rather than the image; OIIO recomputes them.
 _LAYOUT_ATTRIBUTES = {"oiio:subimages", "openexr:chunkCount", "oiio:subimagename"}
 
@@ -142,13 +146,26 @@ def _read_part(inp, path, sub) -> ExrPart:
         formats = tuple(_format_name(t) for t in spec.channelformats)
     else:
         formats = (_format_name(spec.format),) * spec.nchannels
-    pixels = np.empty((spec.height, spec.width, spec.nchannels), np.float32)
+    pixels = None   # allocated below unless the whole part is one float read
     uints = {}
     c = 0
     while c < spec.nchannels:  # read runs of channels of one type natively
         e = c
         while e < spec.nchannels and (formats[e] == "uint") == (formats[c] == "uint"):
             e += 1
+        if formats[c] != "uint" and not spec.tile_width and spec.height > READ_BAND_ROWS:
+            # scanline file: read in row bands straight into the part (OIIO's read_image
+            # holds its own frame-sized buffer besides the array it returns)
+            if pixels is None:
+                pixels = np.empty((spec.height, spec.width, spec.nchannels), np.float32)
+            for y0 in range(0, spec.height, READ_BAND_ROWS):
+                y1 = min(spec.height, y0 + READ_BAND_ROWS)
+                band = inp.read_scanlines(sub, 0, spec.y + y0, spec.y + y1, 0, c, e, "float")
+                if band is None or not isinstance(band, np.ndarray):
+                    raise InputError(path, f"cannot read pixels of part {sub}: {_oiio_error(inp)}")
+                pixels[y0:y1, :, c:e] = band.reshape(y1 - y0, spec.width, e - c)
+            c = e
+            continue
         if formats[c] == "uint":
             data = inp.read_image(sub, 0, c, e, "uint")
         else:
@@ -156,12 +173,20 @@ def _read_part(inp, path, sub) -> ExrPart:
         if data is None or not isinstance(data, np.ndarray):
             raise InputError(path, f"cannot read pixels of part {sub}: {_oiio_error(inp)}")
         data = data.reshape(spec.height, spec.width, e - c)
+        if c == 0 and e == spec.nchannels and formats[c] != "uint" \
+                and data.dtype == np.float32 and data.flags.c_contiguous and data.flags.writeable:
+            pixels = data   # one run of float channels: OIIO's array is the part (no copy)
+            c = e
+            continue
+        if pixels is None:
+            pixels = np.empty((spec.height, spec.width, spec.nchannels), np.float32)
         if formats[c] == "uint":
             for k in range(c, e):
                 uints[names[k]] = np.ascontiguousarray(data[:, :, k - c])
             pixels[:, :, c:e] = data.astype(np.float32)
         else:
             pixels[:, :, c:e] = data
+        del data   # before the next run is read
         c = e
     attrs = [(a.name, str(a.type), a.value) for a in spec.extra_attribs
              if a.name not in _LAYOUT_ATTRIBUTES]
@@ -335,3 +360,8 @@ def set_io_threads(n: int) -> None:
     n = max(1, int(n))
     oiio.attribute("threads", n)
     oiio.attribute("exr_threads", n)
+
+
+def oiio_version() -> str:
+    """The OpenImageIO version in use (for bug reports)."""
+    return str(oiio.__version__)

@@ -21,9 +21,11 @@ high       2 x 8, /2     24.3     23.4          20.4    1.0-1.6
 ultra      4 x 12, /2    25.7     22.4          20.5    2.0-3.1
 =========  ============  =======  ============  ======  ==============
 
-(The paper's hemisphere kernel, 64 samples: 14.3 / 12.9 / 12.6 dB.) Stairs stays near 20 dB:
-half its error is the outer 5 % band, where the lowest riser's crease with the step below and
-the side wall's corner lie off screen (no screen-space data shows them).
+(The paper's hemisphere kernel, 64 samples: 14.3 / 12.9 / 12.6 dB.) Those numbers predate the
+off-screen slice prior (:data:`SLICE_PRIOR`); the README's bench table has the current
+figures. Stairs' remaining error is mostly the outer 5 % band, where the lowest riser's crease
+with the step below and the side wall's corner lie off screen (no screen-space data shows
+them).
 """
 
 from __future__ import annotations
@@ -59,6 +61,26 @@ MAX_PYRAMID_LEVELS = 5
 #: If the known directions carry less than this fraction of the hemisphere measure, unknown
 #: directions count as visible (a pixel in a corner with a huge radius still gets an answer).
 MIN_KNOWN_FRACTION = 0.25
+
+#: Off-screen priors (measured with ``scratch/gtao3/bench8.py`` on the 3 Cycles refscenes and
+#: the 5 generated bench scenes, 'high'). SLICE_PRIOR: the unknown directions of a side that saw
+#: no surface before leaving the array get the visibility of the known part of the same slice
+#: (instead of the pooled visibility of all slices): sphere_plane 23.4 -> 29.5 dB, depth_range
+#: 21.6 -> 22.9, 8-scene mean 26.0 -> 26.9, worst scene -0.02 dB.
+SLICE_PRIOR = True
+
+#: A side that leaves the array after seeing a surface continues its tangent plane (unchanged);
+#: of the directions that stay free, those whose end point projects past the border and that
+#: point down (camera -Y) count with this visibility, but only for a pixel whose search saw some
+#: occluder on screen and no sky (a closed scene: a wall cut by the frame bottom usually meets
+#: a floor just below - stairs' lowest riser, Cycles AO 0.46-0.82 there). A lone plane, a
+#: floating object against the sky and the tests' planes are untouched. 0.5: worst scene
+#: (stairs) 20.4 -> 21.9 dB, mean 26.0 -> 26.8; 0.8: 21.1 / 27.1; 0.4: 21.8 / 26.6; without
+#: the occluder condition 0.9 gave 21.5 / 26.0 and broke the plane tests. 1.0 disables.
+#: Disabled (1.0): it bets that camera -Y is world down (wrong for a rolled or tilted camera),
+#: was tuned on the very scenes it is scored on, still leaves stairs under 22 dB and costs the
+#: fence scene 0.7 dB. Kept as a measured, documented option for a later decision.
+OFFSCREEN_DOWN_VISIBILITY = 1.0
 
 #: Denoiser: 5x5 grid taps; a neighbour 2 % of the depth off the tangent plane gets half weight;
 #: normals weigh as (n_p . n_q)^8 (a 30 degree crease: 0.32).
@@ -165,7 +187,8 @@ def compute_gtao(depth_view: np.ndarray, normal_view: np.ndarray | None, camera:
     fpx, cx, cy = float(camera.f_px), float(camera.cx), float(camera.cy)
     _k.gtao_main(depth, normals, thick, pyramid, n_levels, fpx, cx, cy, radius_world,
                  thickness_world, int(slices), int(steps), int(div), max_search,
-                 MIN_KNOWN_FRACTION, int(settings.seed), want_bent, raw, bent)
+                 MIN_KNOWN_FRACTION, int(settings.seed), want_bent, raw, bent,
+                 bool(SLICE_PRIOR), float(OFFSCREEN_DOWN_VISIBILITY))
     ao = raw
     if settings.denoise:
         ao = np.empty_like(raw)

@@ -20,19 +20,26 @@ def reconstruct_normals(depth_view: np.ndarray, camera: Camera) -> np.ndarray:
 
 
 def prepare_normals(normal_view: np.ndarray | None, depth_view: np.ndarray,
-                    camera: Camera) -> np.ndarray:
+                    camera: Camera, *, overwrite_input: bool = False) -> np.ndarray:
     """Unit camera-space normals for every geometry pixel.
 
     Given normals are renormalised (anti-aliased edge normals are shorter than 1). Pixels whose
     normal is zero, NaN or infinite are replaced by the depth-derived normal; normals facing
     away from the camera (possible on silhouettes and with flipped geometry) are flipped to face
     it. No normals at all: all rebuilt from depth, with a warning.
+
+    ``normal_view`` is not modified unless ``overwrite_input`` (then a float32 C-contiguous
+    array is repaired in place and returned, saving a frame-sized copy).
     """
     if normal_view is None:
         warnings.warn("no normal channels; reconstructing normals from depth",
                       SsaoPostWarning, stacklevel=2)
         return reconstruct_normals(depth_view, camera)
-    n = np.array(normal_view, dtype=np.float32)  # a copy: the caller's array is not modified
+    if overwrite_input and normal_view.dtype == np.float32 and normal_view.flags.c_contiguous \
+            and normal_view.flags.writeable:
+        n = normal_view
+    else:
+        n = np.array(normal_view, dtype=np.float32)  # a copy: the caller's array is not modified
     with np.errstate(invalid="ignore", over="ignore"):
         # float32 is exact enough for a unit vector; huge components overflow to inf -> "bad"
         length = np.sqrt(n[..., 0] * n[..., 0] + n[..., 1] * n[..., 1] + n[..., 2] * n[..., 2])
@@ -41,10 +48,12 @@ def prepare_normals(normal_view: np.ndarray | None, depth_view: np.ndarray,
         length[bad] = 1.0
         n /= length[..., None]
         n[bad] = 0.0
+    del length
     need = bad & geometry
     if need.any():
         rebuilt = reconstruct_normals(depth_view, camera)
         n[need] = rebuilt[need]
+        del rebuilt
         if need.mean() > 0.01:
             warnings.warn(f"{need.mean():.1%} of geometry pixels had zero or invalid normals; "
                           "rebuilt those from depth", SsaoPostWarning, stacklevel=2)
@@ -54,6 +63,8 @@ def prepare_normals(normal_view: np.ndarray | None, depth_view: np.ndarray,
     vy = -(np.arange(h, dtype=np.float32) + 0.5 - camera.cy) / camera.f_px
     facing = n[..., 0] * vx[None, :] + n[..., 1] * vy[:, None] - n[..., 2]
     flip = facing > 0
+    del facing
     n[flip] = -n[flip]
+    del flip
     n[~geometry] = 0.0
     return n

@@ -325,11 +325,16 @@ def process_file(input_path, output_path, settings: Settings) -> FrameResult:
         max_coc = 1.0
         if settings.ao is not None:
             t = time.perf_counter()
-            normal_view = prepare_normals(frame.normal_view, frame.depth_view, camera)
+            # frame.normal_view is this call's own array (stacked from the parts): repaired in
+            # place, and dropped once AO is done (at 8K each (H, W, 3) buffer is 0.37 GiB)
+            normal_view = prepare_normals(frame.normal_view, frame.depth_view, camera,
+                                          overwrite_input=True)
+            frame.normal_view = None
             ao_res = compute_ao(frame.depth_view, normal_view, camera, settings.ao,
                                 valid_rect=frame.valid_rect)
+            del normal_view
             ao = ao_res.ao  # the AO pass quantity, reported as is in the debug outputs
-            bent = ao_res.bent_normals
+            bent = ao_res.bent_normals if settings.output.debug_dir else None
             shaded = ao
             if frame.albedo is not None:
                 from .gtao import multibounce
@@ -342,13 +347,19 @@ def process_file(input_path, output_path, settings: Settings) -> FrameResult:
                 composite[:, :, :3] -= frame.ao_pass * (1.0 - factor)[:, :, None]
             else:
                 composite[:, :, :3] *= factor[:, :, None]
-            result.timings["ao"] = time.perf_counter() - t
+            del factor, shaded
+            frame.ao_pass = frame.albedo = None
             result.info["ao_radius"] = ao_res.radius_world
+            del ao_res
+            if not (settings.output.debug_channels or settings.output.debug_dir):
+                ao = None   # only the debug outputs report it
+            result.timings["ao"] = time.perf_counter() - t
         if settings.dof is not None:
             t = time.perf_counter()
             dof_res = apply_dof(composite, frame.depth_view, camera, settings.dof,
                                 header_focus=header.get("focus_distance"),
-                                header_fstop=header.get("fstop"), centre=display_centre(frame))
+                                header_fstop=header.get("fstop"), centre=display_centre(frame),
+                                overwrite_input=True)   # composite is ours: reused for the result
             composite = dof_res.color
             coc = dof_res.coc_px
             max_coc = dof_res.lens.max_coc_px

@@ -46,3 +46,12 @@ def threads(n: int | None):
         yield
     finally:
         numba.set_num_threads(previous)
+
+
+def threading_info() -> dict:
+    """numba's thread count and threading layer (for bug reports)."""
+    try:
+        layer = numba.threading_layer()
+    except ValueError:  # no parallel kernel has run yet in this process
+        layer = "not yet initialised"
+    return {"numba threads": numba.get_num_threads(), "numba threading layer": layer}

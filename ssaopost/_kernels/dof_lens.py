@@ -710,7 +710,11 @@ def push_pull_coarse(p1, w1):
             top[0, 0, ch] /= ws[-1][0, 0]
     filled = top
     for lev in range(len(ps) - 2, -1, -1):
-        filled = push_level(ps[lev], ws[lev], filled)
+        # the half-resolution level (the caller's p1, not needed afterwards) is filled in
+        # place: each output pixel reads only its own input pixel (saves a float64 frame/4)
+        dst = ps[lev] if lev == 0 else np.empty(ps[lev].shape)
+        push_level(ps[lev], ws[lev], filled, dst)
+        filled = dst
     return filled
 
 
@@ -733,9 +737,9 @@ def bilinear_half(img, y, x, ch):
 
 
 @kernel
-def push_level(p, wt, filled_coarse):
+def push_level(p, wt, filled_coarse, out):
+    """out = p + (1 - wt) * bilinear(filled_coarse); ``out`` may be ``p`` (per-pixel update)."""
     h, w, nchan = p.shape
-    out = np.empty((h, w, nchan))
     for y in range(h):
         for x in range(w):
             rest = 1.0 - wt[y, x]
@@ -744,7 +748,6 @@ def push_level(p, wt, filled_coarse):
             if rest > 0.0:
                 for ch in range(nchan):
                     out[y, x, ch] += rest * bilinear_half(filled_coarse, y, x, ch)
-    return out
 
 
 @parallel_kernel

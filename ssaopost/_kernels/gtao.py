@@ -34,8 +34,12 @@ Passes (each ``prange`` over rows, each iteration writes only its own row):
    measure |n_proj| (cos g + g sin g) in a ratio estimator (unoccluded gives exactly 1). A side
    whose search leaves the array continues the last surface seen along its tangent plane to the
    end of the search; a side that saw no surface marks the directions whose end point P + R w
-   projects past the border as unknown, and those are left out of numerator and denominator
-   (directions already seen blocked stay known).
+   projects past the border as unknown (directions already seen blocked stay known). Unknown
+   directions are left out of numerator and denominator, or with ``slice_prior`` given the
+   visibility of the known part of their own slice. With ``down_prior`` < 1, the free
+   directions of an extended side that point down (camera -Y) and end past the border count
+   with visibility ``down_prior``, only for a pixel whose search saw an occluder and no sky
+   (the frame bottom usually cuts a wall just above a floor).
 5. :func:`denoise` on the grid, then :func:`upsample` (joint bilateral, 2x2 taps) when div > 1.
 
 Departure: the old midpoint test for arcs wrapping behind P is replaced by "the two ends are
@@ -419,6 +423,53 @@ def _mark_angles(mask, a_lo, a_hi, gamma, sg, cg, f_mid, g_lo, g_mid, inv_total)
     return _mark_u(mask, u0, u1)
 
 
+@kernel
+def _beyond_border(x, y, w, h, sgn, dsx, dsy, cx, cy, f_px, px, py, pz, ax, ay, az, vx, vy, vz,
+                   ox, oy, oz, radius_world, gamma, sg, cg, f_mid, g_lo, g_mid, inv_total):
+    """Bits of the directions whose end point P + R w projects beyond the border on this side.
+
+    That is, beyond the plane through the eye, the border point of the side and the slice axis.
+    """
+    tb = np.inf
+    if dsx * sgn > 1e-12:
+        tb = min(tb, (w - (x + 0.5)) / (dsx * sgn))
+    elif dsx * sgn < -1e-12:
+        tb = min(tb, (x + 0.5) / (-dsx * sgn))
+    if dsy * sgn > 1e-12:
+        tb = min(tb, (h - (y + 0.5)) / (dsy * sgn))
+    elif dsy * sgn < -1e-12:
+        tb = min(tb, (y + 0.5) / (-dsy * sgn))
+    bsx = x + 0.5 + sgn * dsx * tb
+    bsy = y + 0.5 + sgn * dsy * tb
+    rx = (bsx - cx) / f_px
+    ry = -(bsy - cy) / f_px
+    rz = -1.0
+    mx = ry * az - rz * ay
+    my = rz * ax - rx * az
+    mz = rx * ay - ry * ax
+    pm = mx * px + my * py + mz * pz
+    if pm < 0.0:
+        mx = -mx
+        my = -my
+        mz = -mz
+        pm = -pm
+    # w(a) = cos(gamma + a) V + sin(gamma + a) O
+    mv = mx * vx + my * vy + mz * vz
+    mo = mx * ox + my * oy + mz * oz
+    amp = math.sqrt(mv * mv + mo * mo)
+    out = 0
+    if amp > 0.0:
+        kap = -pm / (radius_world * amp)
+        if kap > -1.0:
+            if kap > 1.0:
+                kap = 1.0
+            ph = math.atan2(mo, mv) - gamma
+            ac = math.acos(kap)
+            out = _mark_angles(0, ph + ac, ph + 2.0 * math.pi - ac, gamma, sg, cg, f_mid, g_lo,
+                               g_mid, inv_total)
+    return out
+
+
 @parallel_kernel
 def thickness_map(depth_view, normals, f_px, cx, cy, thickness_world, curv_scale, out):
     """Per-pixel slab depth: min(T, curv_scale * 2 r |n . u|), r the local radius of curvature.
@@ -472,7 +523,8 @@ def thickness_map(depth_view, normals, f_px, cx, cy, thickness_world, curv_scale
 @parallel_kernel
 def gtao_main(depth_view, normals, thick, pyramid, n_levels, f_px, cx, cy, radius_world,
               thickness_world, slices, steps, div, max_search_px, min_known_fraction, seed,
-              want_bent, ao_out, bent_out):
+              want_bent, ao_out, bent_out, slice_prior=False, down_prior=1.0,
+              need_occluder=True):
     """Raw (noisy) AO on the grid of every ``div``-th pixel; see the module docstring, pass 3."""
     h, w = depth_view.shape
     ho, wo = ao_out.shape
@@ -549,6 +601,10 @@ def gtao_main(depth_view, normals, thick, pyramid, n_levels, f_px, cx, cy, radiu
             den_known = 0.0
             num_all = 0.0
             den_all = 0.0
+            num_slice = 0.0
+            down_w = 0.0
+            saw_sky = False
+            saw_occluder = False
             bx = 0.0
             by = 0.0
             bz = 0.0
@@ -597,6 +653,9 @@ def gtao_main(depth_view, normals, thick, pyramid, n_levels, f_px, cx, cy, radiu
                 wz = -sg * vz + cg * oz
                 mask = 0
                 unknown = 0
+                offdown = 0
+                # slice angle (a = theta - gamma) of camera +Y: w . Y = cos(gamma + a) vy + sin(gamma + a) oy
+                gdown = math.atan2(oy, vy) - gamma
                 step_jit = (noise_step + 0.6180339887498949 * s) % 1.0
                 for side in range(2):
                     sgn = 1.0 if side == 0 else -1.0
@@ -617,6 +676,17 @@ def gtao_main(depth_view, normals, thick, pyramid, n_levels, f_px, cx, cy, radiu
                         sy = y + 0.5 + sgn * dsy * off
                         if sx < 0.0 or sy < 0.0 or sx >= w or sy >= h:
                             extended = False
+                            if have_prev and down_prior < 1.0:
+                                # the free directions of this side whose end point projects
+                                # beyond the border and that point down (camera -Y) are only
+                                # probably free: see OFFSCREEN_DOWN_VISIBILITY
+                                down = _mark_angles(0, gdown + _HALF_PI, gdown + 1.5 * math.pi,
+                                                    gamma, sg, cg, f_mid, g_lo, g_mid,
+                                                    inv_total)
+                                offdown |= down & _beyond_border(
+                                    x, y, w, h, sgn, dsx, dsy, cx, cy, f_px, px, py, pz, ax, ay,
+                                    az, vx, vy, vz, ox, oy, oz, radius_world, gamma, sg, cg,
+                                    f_mid, g_lo, g_mid, inv_total)
                             if have_prev:
                                 # continue the last surface's tangent plane to the search end
                                 pjy = pj // w
@@ -640,46 +710,11 @@ def gtao_main(depth_view, normals, thick, pyramid, n_levels, f_px, cx, cy, radiu
                                         extended = True
                             if not extended:
                                 # directions whose end point P + R w projects beyond the border
-                                # (beyond the plane through the eye, the border point and the
-                                # slice axis) are unknown: left out of the estimate
-                                tb = np.inf
-                                if dsx * sgn > 1e-12:
-                                    tb = min(tb, (w - (x + 0.5)) / (dsx * sgn))
-                                elif dsx * sgn < -1e-12:
-                                    tb = min(tb, (x + 0.5) / (-dsx * sgn))
-                                if dsy * sgn > 1e-12:
-                                    tb = min(tb, (h - (y + 0.5)) / (dsy * sgn))
-                                elif dsy * sgn < -1e-12:
-                                    tb = min(tb, (y + 0.5) / (-dsy * sgn))
-                                bsx = x + 0.5 + sgn * dsx * tb
-                                bsy = y + 0.5 + sgn * dsy * tb
-                                rx = (bsx - cx) / f_px
-                                ry = -(bsy - cy) / f_px
-                                rz = -1.0
-                                mx = ry * az - rz * ay
-                                my = rz * ax - rx * az
-                                mz = rx * ay - ry * ax
-                                pm = mx * px + my * py + mz * pz
-                                if pm < 0.0:
-                                    mx = -mx
-                                    my = -my
-                                    mz = -mz
-                                    pm = -pm
-                                # w(a) = cos(gamma + a) V + sin(gamma + a) O
-                                mv = mx * vx + my * vy + mz * vz
-                                mo = mx * ox + my * oy + mz * oz
-                                amp = math.sqrt(mv * mv + mo * mo)
-                                if amp > 0.0:
-                                    kap = -pm / (radius_world * amp)
-                                    if kap > -1.0:
-                                        if kap > 1.0:
-                                            kap = 1.0
-                                        ph = math.atan2(mo, mv) - gamma
-                                        ac = math.acos(kap)
-                                        unknown = _mark_angles(unknown, ph + ac,
-                                                               ph + 2.0 * math.pi - ac, gamma,
-                                                               sg, cg, f_mid, g_lo, g_mid,
-                                                               inv_total)
+                                # are unknown
+                                unknown |= _beyond_border(
+                                    x, y, w, h, sgn, dsx, dsy, cx, cy, f_px, px, py, pz, ax, ay,
+                                    az, vx, vy, vz, ox, oy, oz, radius_world, gamma, sg, cg,
+                                    f_mid, g_lo, g_mid, inv_total)
                             break
                         ix = int(sx)
                         iy = int(sy)
@@ -711,6 +746,7 @@ def gtao_main(depth_view, normals, thick, pyramid, n_levels, f_px, cx, cy, radiu
                             th_s = lev_dt[e, 1]
                         last_i = si
                         if not (zs < np.inf):
+                            saw_sky = True
                             have_prev = False
                             continue
                         rjx = (jx + 0.5 - cx) / f_px
@@ -741,8 +777,19 @@ def gtao_main(depth_view, normals, thick, pyramid, n_levels, f_px, cx, cy, radiu
                 n_unk = _popcount32(unknown & ~mask)
                 num_all += weight * (NBITS - _popcount32(mask)) / NBITS
                 den_all += weight
-                num_known += weight * (NBITS - _popcount32(mask | unknown)) / NBITS
+                n_free_known = NBITS - _popcount32(mask | unknown)
+                n_down = _popcount32(offdown & ~(mask | unknown))
+                num_known += weight * n_free_known / NBITS
+                down_w += weight * n_down / NBITS
+                if mask != 0:
+                    saw_occluder = True
                 den_known += weight * (NBITS - n_unk) / NBITS
+                if slice_prior:
+                    # unknown directions: the visibility of the known part of the same slice
+                    v_unk = 1.0
+                    if NBITS - n_unk > 0:
+                        v_unk = n_free_known / (NBITS - n_unk)
+                    num_slice += weight * (n_free_known + v_unk * n_unk) / NBITS
                 if want_bent:
                     # mid-direction of the free arc around the view vector (debug quality)
                     u_mid = f_mid * inv_total
@@ -761,7 +808,13 @@ def gtao_main(depth_view, normals, thick, pyramid, n_levels, f_px, cx, cy, radiu
                         bx += wgt * (math.cos(tm) * vx + math.sin(tm) * ox)
                         by += wgt * (math.cos(tm) * vy + math.sin(tm) * oy)
                         bz += wgt * (math.cos(tm) * vz + math.sin(tm) * oz)
-            if den_known > min_known_fraction * den_all and den_known > 0.0:
+            if not saw_sky and (saw_occluder or not need_occluder):
+                # a pixel whose search saw no sky is taken to stand in a closed scene
+                num_known -= (1.0 - down_prior) * down_w
+                num_slice -= (1.0 - down_prior) * down_w
+            if slice_prior and den_all > 0.0:
+                ao = num_slice / den_all
+            elif den_known > min_known_fraction * den_all and den_known > 0.0:
                 ao = num_known / den_known
             elif den_all > 0.0:
                 ao = num_all / den_all

@@ -1,0 +1,48 @@
+"""Scanline parts are read in row bands (issue 9, peak memory): the result must equal a
+whole-part read, for any band size, with offset data windows, mixed half/float channels
+and several parts."""
+
+import numpy as np
+import OpenImageIO as oiio
+import pytest
+
+from ssaopost import exr
+from ssaopost.exr import ExrPart, read_exr, write_exr
+
+
+def _whole_read(path):
+    """Reference: OIIO's read_image of every part (all channels as float)."""
+    inp = oiio.ImageInput.open(str(path))
+    out = []
+    sub = 0
+    while inp.seek_subimage(sub, 0):
+        spec = inp.spec()
+        out.append(np.asarray(inp.read_image(sub, 0, 0, spec.nchannels, "float"))
+                   .reshape(spec.height, spec.width, spec.nchannels))
+        sub += 1
+    inp.close()
+    return out
+
+
+@pytest.mark.parametrize("band", [1, 7, 16, 33, 1000])
+def test_banded_read_equals_whole_read(tmp_path, monkeypatch, band):
+    rng = np.random.default_rng(3)
+    h, w = 45, 38
+    a = rng.normal(size=(h, w, 3)).astype(np.float32)
+    a[3, 4, 0] = np.inf
+    a[5, 6, 1] = np.nan
+    b = rng.normal(size=(h - 6, w, 2)).astype(np.float32)
+    parts = [ExrPart("beauty", a, ("R", "G", "B"), ("half", "half", "float"), x=-3, y=-5,
+                     full_width=w, full_height=h - 10),
+             ExrPart("aux", b, ("Z", "V"), ("float", "float"), x=2, y=7,
+                     full_width=w, full_height=h - 10)]
+    path = tmp_path / "mixed.exr"
+    write_exr(path, parts, overwrite=True)
+    monkeypatch.setattr(exr, "READ_BAND_ROWS", band)
+    img = read_exr(path)
+    ref = _whole_read(path)
+    assert len(img.parts) == 2
+    for part, want in zip(img.parts, ref):
+        assert part.pixels.dtype == np.float32 and part.pixels.flags.c_contiguous
+        np.testing.assert_array_equal(part.pixels, want)
+    assert (img.parts[0].x, img.parts[0].y, img.parts[1].x, img.parts[1].y) == (-3, -5, 2, 7)
