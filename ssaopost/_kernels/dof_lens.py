@@ -309,22 +309,10 @@ def clear_layer(diff, k):
 
 
 @kernel
-def add_span(diff, k, a, b, src_v, i):
-    """Add source i's value times the coverage of [a, b] (pixel j spans [j, j + 1])."""
-    width2 = diff.shape[1]
+def splat_span(diff, k, ia0, ia1, ib0, ib1, wa0, fa, wb0, fb, src_v, i):
+    """The four difference-array updates of one anti-aliased span (indices already in range):
+    +wa0 at ia0, +fa at ia1, +wb0 at ib0, -fb at ib1, times source i's value."""
     nc = diff.shape[2]
-    fa_floor = math.floor(a)
-    fb_floor = math.floor(b)
-    fa = a - fa_floor
-    fb = b - fb_floor
-    ia = int(fa_floor)
-    ib = int(fb_floor)
-    ia0 = min(max(ia, 0), width2 - 1)
-    ia1 = min(max(ia + 1, 0), width2 - 1)
-    ib0 = min(max(ib, 0), width2 - 1)
-    ib1 = min(max(ib + 1, 0), width2 - 1)
-    wa0 = 1.0 - fa
-    wb0 = fb - 1.0
     if nc == 4:
         # unrolled: RGB + coverage, the common case
         v0 = src_v[i, 0]
@@ -354,6 +342,25 @@ def add_span(diff, k, a, b, src_v, i):
             diff[k, ia1, ch] += v * fa
             diff[k, ib0, ch] += v * wb0
             diff[k, ib1, ch] -= v * fb
+
+
+@kernel
+def add_span(diff, k, a, b, src_v, i):
+    """Add source i's value times the coverage of [a, b] (pixel j spans [j, j + 1])."""
+    width2 = diff.shape[1]
+    fa_floor = math.floor(a)
+    fb_floor = math.floor(b)
+    fa = a - fa_floor
+    fb = b - fb_floor
+    ia = int(fa_floor)
+    ib = int(fb_floor)
+    ia0 = min(max(ia, 0), width2 - 1)
+    ia1 = min(max(ia + 1, 0), width2 - 1)
+    ib0 = min(max(ib, 0), width2 - 1)
+    ib1 = min(max(ib + 1, 0), width2 - 1)
+    wa0 = 1.0 - fa
+    wb0 = fb - 1.0
+    splat_span(diff, k, ia0, ia1, ib0, ib1, wa0, fa, wb0, fb, src_v, i)
 
 
 @kernel
@@ -433,34 +440,7 @@ def spread_row(y, nrows, row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, 
             ib1 = min(ib0 + 1, width2 - 1)
             wa0 = 1.0 - fa
             wb0 = fb - 1.0
-            if nc == 4:
-                v0 = src_v[i, 0]
-                v1 = src_v[i, 1]
-                v2 = src_v[i, 2]
-                v3 = src_v[i, 3]
-                diff[k, ia0, 0] += v0 * wa0
-                diff[k, ia0, 1] += v1 * wa0
-                diff[k, ia0, 2] += v2 * wa0
-                diff[k, ia0, 3] += v3 * wa0
-                diff[k, ia1, 0] += v0 * fa
-                diff[k, ia1, 1] += v1 * fa
-                diff[k, ia1, 2] += v2 * fa
-                diff[k, ia1, 3] += v3 * fa
-                diff[k, ib0, 0] += v0 * wb0
-                diff[k, ib0, 1] += v1 * wb0
-                diff[k, ib0, 2] += v2 * wb0
-                diff[k, ib0, 3] += v3 * wb0
-                diff[k, ib1, 0] -= v0 * fb
-                diff[k, ib1, 1] -= v1 * fb
-                diff[k, ib1, 2] -= v2 * fb
-                diff[k, ib1, 3] -= v3 * fb
-            else:
-                for ch in range(nc):
-                    v = src_v[i, ch]
-                    diff[k, ia0, ch] += v * wa0
-                    diff[k, ia1, ch] += v * fa
-                    diff[k, ib0, ch] += v * wb0
-                    diff[k, ib1, ch] -= v * fb
+            splat_span(diff, k, ia0, ia1, ib0, ib1, wa0, fa, wb0, fb, src_v, i)
     # mirrored rows: virtual row -1 - y above the top, 2 nrows - 1 - y below the bottom
     for yq in range(0, min(nrows, rmax - y)):
         spread_source_row(yq, -1 - y - yq, row_start, reach_ge, rmax, src_x, src_k, src_q,
