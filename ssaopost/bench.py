@@ -173,8 +173,10 @@ def flip_error(estimate: np.ndarray, truth: np.ndarray) -> float | None:
         import flip_evaluator as flip
     except ImportError:
         return None
-    _map, mean, _params = flip.evaluate(np.ascontiguousarray(truth, np.float32),
-                                        np.ascontiguousarray(estimate, np.float32), "HDR")
+    # HDR-FLIP takes non-negative radiance; filter ringing can leave small negative values
+    ref = np.ascontiguousarray(np.maximum(truth, 0.0), np.float32)
+    test = np.ascontiguousarray(np.maximum(estimate, 0.0), np.float32)
+    _map, mean, _params = flip.evaluate(ref, test, "HDR")
     return float(mean)
 
 
