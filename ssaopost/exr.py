@@ -92,6 +92,9 @@ def _oiio_error(obj=None) -> str:
     return msg or "unknown OpenImageIO error"
 
 
+#: The fix for a file OpenImageIO cannot decode, appended to those errors.
+DAMAGED_HINT = " (the file is damaged or truncated: render or copy it again)"
+
 # What OpenImageIO's bindings raise on damaged data, instead of returning None.
 _OIIO_READ_ERRORS = (RuntimeError, ValueError, UnicodeDecodeError, OverflowError, TypeError)
 
@@ -117,9 +120,9 @@ def read_exr(path) -> ExrImage:
     try:
         inp = oiio.ImageInput.open(path)
     except _OIIO_READ_ERRORS as exc:
-        raise InputError(path, f"cannot open EXR: {exc}") from None
+        raise InputError(path, f"cannot open EXR: {exc}{DAMAGED_HINT}") from None
     if inp is None:
-        raise InputError(path, f"cannot open EXR: {_oiio_error()}")
+        raise InputError(path, f"cannot open EXR: {_oiio_error()}{DAMAGED_HINT}")
     try:
         parts = []
         sub = 0
@@ -127,7 +130,7 @@ def read_exr(path) -> ExrImage:
             parts.append(_read_part(inp, path, sub))
             sub += 1
     except _OIIO_READ_ERRORS as exc:
-        raise InputError(path, f"damaged EXR: {' '.join(str(exc).split())[:300]}") from None
+        raise InputError(path, f"damaged EXR: {' '.join(str(exc).split())[:300]}{DAMAGED_HINT}") from None
     finally:
         inp.close()
     if not parts:
@@ -162,7 +165,7 @@ def _read_part(inp, path, sub) -> ExrPart:
                 y1 = min(spec.height, y0 + READ_BAND_ROWS)
                 band = inp.read_scanlines(sub, 0, spec.y + y0, spec.y + y1, 0, c, e, "float")
                 if band is None or not isinstance(band, np.ndarray):
-                    raise InputError(path, f"cannot read pixels of part {sub}: {_oiio_error(inp)}")
+                    raise InputError(path, f"cannot read pixels of part {sub}: {_oiio_error(inp)}{DAMAGED_HINT}")
                 pixels[y0:y1, :, c:e] = band.reshape(y1 - y0, spec.width, e - c)
             c = e
             continue
@@ -171,7 +174,7 @@ def _read_part(inp, path, sub) -> ExrPart:
         else:
             data = inp.read_image(sub, 0, c, e, "float")
         if data is None or not isinstance(data, np.ndarray):
-            raise InputError(path, f"cannot read pixels of part {sub}: {_oiio_error(inp)}")
+            raise InputError(path, f"cannot read pixels of part {sub}: {_oiio_error(inp)}{DAMAGED_HINT}")
         data = data.reshape(spec.height, spec.width, e - c)
         if c == 0 and e == spec.nchannels and formats[c] != "uint" \
                 and data.dtype == np.float32 and data.flags.c_contiguous and data.flags.writeable:
