@@ -57,6 +57,7 @@ import numpy as np
 
 from ._jit import kernel, parallel_kernel, prange
 from .noise import interleaved_gradient, pixel_random
+from .normals import depth_normal
 
 #: Sectors per slice. 32 keeps the mask in one machine word with plain int64 arithmetic; the
 #: per-slice quantisation (1/32 of the slice measure, unbiased with the centre rule) is far
@@ -128,60 +129,15 @@ def prepare_normals(depth_view, normal_in, has_normals, f_px, cx, cy, out):
                     out[y, x, 1] = ny * inv
                     out[y, x, 2] = nz * inv
                     continue
-            # tangent along x: the neighbour with the smaller depth step
-            tx0 = 0.0
-            tx1 = 0.0
-            tx2 = 0.0
-            okx = False
-            best = np.inf
-            for dx in (-1, 1):
-                xn = x + dx
-                if 0 <= xn < w:
-                    zn = depth_view[y, xn]
-                    if zn < np.inf and abs(zn - z) < best:
-                        best = abs(zn - z)
-                        qx = (xn + 0.5 - cx) / f_px * zn
-                        qy = -(y + 0.5 - cy) / f_px * zn
-                        qz = -zn
-                        tx0 = (qx - px) * dx
-                        tx1 = (qy - py) * dx
-                        tx2 = (qz - pz) * dx
-                        okx = True
-            ty0 = 0.0
-            ty1 = 0.0
-            ty2 = 0.0
-            oky = False
-            best = np.inf
-            for dy in (-1, 1):
-                yn = y + dy
-                if 0 <= yn < h:
-                    zn = depth_view[yn, x]
-                    if zn < np.inf and abs(zn - z) < best:
-                        best = abs(zn - z)
-                        qx = (x + 0.5 - cx) / f_px * zn
-                        qy = -(yn + 0.5 - cy) / f_px * zn
-                        qz = -zn
-                        # image y grows downwards: flip so the tangent points up (+Y view)
-                        ty0 = -(qx - px) * dy
-                        ty1 = -(qy - py) * dy
-                        ty2 = -(qz - pz) * dy
-                        oky = True
-            nx = vx
-            ny = vy
-            nz = vz
-            if okx and oky:
-                cx_ = tx1 * ty2 - tx2 * ty1
-                cy_ = tx2 * ty0 - tx0 * ty2
-                cz_ = tx0 * ty1 - tx1 * ty0
-                cl = math.sqrt(cx_ * cx_ + cy_ * cy_ + cz_ * cz_)
-                if cl > 0.0 and cl < np.inf:
-                    nx = cx_ / cl
-                    ny = cy_ / cl
-                    nz = cz_ / cl
-                    if nx * vx + ny * vy + nz * vz < 0.0:
-                        nx = -nx
-                        ny = -ny
-                        nz = -nz
+            nx, ny, nz = depth_normal(depth_view, x, y, f_px, cx, cy)
+            if nx == 0.0 and ny == 0.0 and nz == 0.0:
+                nx = vx   # no plane through the neighbours: face the camera
+                ny = vy
+                nz = vz
+            elif nx * vx + ny * vy + nz * vz < 0.0:
+                nx = -nx
+                ny = -ny
+                nz = -nz
             out[y, x, 0] = nx
             out[y, x, 1] = ny
             out[y, x, 2] = nz

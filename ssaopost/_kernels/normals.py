@@ -9,7 +9,68 @@ from __future__ import annotations
 
 import math
 
-from ._jit import parallel_kernel, prange
+from ._jit import kernel, parallel_kernel, prange
+
+
+@kernel
+def depth_normal(depth_view, x, y, f_px, cx, cy):
+    """Camera-space unit normal of pixel (x, y) from its depth and its neighbours', as
+    (nx, ny, nz), or (0, 0, 0) when no finite neighbour pair spans a plane. On each axis the
+    neighbour with the smaller depth step is used (so silhouettes do not mix surfaces). The
+    sign follows the tangents (right x up); callers orient it. The pixel must not be sky."""
+    h, w = depth_view.shape
+    inf = math.inf
+    z = depth_view[y, x]
+    px = (x + 0.5 - cx) / f_px * z
+    py = -(y + 0.5 - cy) / f_px * z
+    # tangent along +x
+    best = inf
+    tx0 = 0.0
+    tx1 = 0.0
+    tx2 = 0.0
+    for s in (-1, 1):
+        xn = x + s
+        if xn < 0 or xn >= w:
+            continue
+        zn = depth_view[y, xn]
+        if not zn < inf:
+            continue
+        d = abs(zn - z)
+        if d < best:
+            best = d
+            qx = (xn + 0.5 - cx) / f_px * zn
+            qy = -(y + 0.5 - cy) / f_px * zn
+            tx0 = (qx - px) * s
+            tx1 = (qy - py) * s
+            tx2 = (-zn + z) * s
+    # tangent along image +y (view -Y)
+    best = inf
+    ty0 = 0.0
+    ty1 = 0.0
+    ty2 = 0.0
+    for s in (-1, 1):
+        yn = y + s
+        if yn < 0 or yn >= h:
+            continue
+        zn = depth_view[yn, x]
+        if not zn < inf:
+            continue
+        d = abs(zn - z)
+        if d < best:
+            best = d
+            qx = (x + 0.5 - cx) / f_px * zn
+            qy = -(yn + 0.5 - cy) / f_px * zn
+            ty0 = (qx - px) * s
+            ty1 = (qy - py) * s
+            ty2 = (-zn + z) * s
+    # n = tx x (-ty): tx points right, -ty points up
+    nx = tx1 * (-ty2) - tx2 * (-ty1)
+    ny = tx2 * (-ty0) - tx0 * (-ty2)
+    nz = tx0 * (-ty1) - tx1 * (-ty0)
+    length = math.sqrt(nx * nx + ny * ny + nz * nz)
+    if not (length > 0.0 and length < inf):
+        return 0.0, 0.0, 0.0
+    return nx / length, ny / length, nz / length
 
 
 @parallel_kernel
@@ -25,59 +86,16 @@ def normals_from_depth(depth_view, f_px, cx, cy, out):
                 out[y, x, 1] = 0.0
                 out[y, x, 2] = 0.0
                 continue
-            px = (x + 0.5 - cx) / f_px * z
-            py = -(y + 0.5 - cy) / f_px * z
-            # horizontal tangent
-            best = inf
-            tx0 = 0.0
-            tx1 = 0.0
-            tx2 = 0.0
-            for s in (-1, 1):
-                xn = x + s
-                if xn < 0 or xn >= w:
-                    continue
-                zn = depth_view[y, xn]
-                if not zn < inf:
-                    continue
-                d = abs(zn - z)
-                if d < best:
-                    best = d
-                    qx = (xn + 0.5 - cx) / f_px * zn
-                    qy = -(y + 0.5 - cy) / f_px * zn
-                    tx0 = (qx - px) * s
-                    tx1 = (qy - py) * s
-                    tx2 = (-zn + z) * s
-            best = inf
-            ty0 = 0.0
-            ty1 = 0.0
-            ty2 = 0.0
-            for s in (-1, 1):
-                yn = y + s
-                if yn < 0 or yn >= h:
-                    continue
-                zn = depth_view[yn, x]
-                if not zn < inf:
-                    continue
-                d = abs(zn - z)
-                if d < best:
-                    best = d
-                    qx = (x + 0.5 - cx) / f_px * zn
-                    qy = -(yn + 0.5 - cy) / f_px * zn
-                    # image y grows downward, view y upward: step "down" the image
-                    ty0 = (qx - px) * s
-                    ty1 = (qy - py) * s
-                    ty2 = (-zn + z) * s
-            # n = tx x (-ty): tx points right, -ty points up
-            nx = tx1 * (-ty2) - tx2 * (-ty1)
-            ny = tx2 * (-ty0) - tx0 * (-ty2)
-            nz = tx0 * (-ty1) - tx1 * (-ty0)
-            length = math.sqrt(nx * nx + ny * ny + nz * nz)
-            if not (length > 0.0 and length < inf):
+            nx, ny, nz = depth_normal(depth_view, x, y, f_px, cx, cy)
+            if nx == 0.0 and ny == 0.0 and nz == 0.0:
                 # isolated pixel: face the camera
-                nx = -px
-                ny = -py
+                nx = -(x + 0.5 - cx) / f_px * z
+                ny = (y + 0.5 - cy) / f_px * z
                 nz = z
                 length = math.sqrt(nx * nx + ny * ny + nz * nz)
-            out[y, x, 0] = nx / length
-            out[y, x, 1] = ny / length
-            out[y, x, 2] = nz / length
+                nx /= length
+                ny /= length
+                nz /= length
+            out[y, x, 0] = nx
+            out[y, x, 1] = ny
+            out[y, x, 2] = nz
