@@ -69,18 +69,12 @@ MIN_KNOWN_FRACTION = 0.25
 #: 21.6 -> 22.9, 8-scene mean 26.0 -> 26.9, worst scene -0.02 dB.
 SLICE_PRIOR = True
 
-#: A side that leaves the array after seeing a surface continues its tangent plane (unchanged);
-#: of the directions that stay free, those whose end point projects past the border and that
-#: point down (camera -Y) count with this visibility, but only for a pixel whose search saw some
-#: occluder on screen and no sky (a closed scene: a wall cut by the frame bottom usually meets
-#: a floor just below - stairs' lowest riser, Cycles AO 0.46-0.82 there). A lone plane, a
-#: floating object against the sky and the tests' planes are untouched. 0.5: worst scene
-#: (stairs) 20.4 -> 21.9 dB, mean 26.0 -> 26.8; 0.8: 21.1 / 27.1; 0.4: 21.8 / 26.6; without
-#: the occluder condition 0.9 gave 21.5 / 26.0 and broke the plane tests. 1.0 disables.
-#: Disabled (1.0): it bets that camera -Y is world down (wrong for a rolled or tilted camera),
-#: was tuned on the very scenes it is scored on, still leaves stairs under 22 dB and costs the
-#: fence scene 0.7 dB. Kept as a measured, documented option for a later decision.
-OFFSCREEN_DOWN_VISIBILITY = 1.0
+#: Rejected, measured: a "down" prior (free directions of a side that left the array pointing to
+#: camera -Y, past the border, counted as partly blocked for pixels whose search saw an occluder
+#: and no sky; the frame bottom often cuts a wall just above a floor). Visibility 0.5 lifted
+#: stairs from 20.4 to 21.9 dB (8-scene mean 26.0 -> 26.8) but bets that camera -Y is world
+#: down (wrong for a rolled or tilted camera), was tuned on the scenes it is scored on, still
+#: left stairs under 22 dB and cost the fence scene 0.7 dB; the code was removed.
 
 #: Denoiser: 5x5 grid taps; a neighbour 2 % of the depth off the tangent plane gets half weight;
 #: normals weigh as (n_p . n_q)^8 (a 30 degree crease: 0.32).
@@ -188,7 +182,7 @@ def compute_gtao(depth_view: np.ndarray, normal_view: np.ndarray | None, camera:
     _k.gtao_main(depth, normals, thick, pyramid, n_levels, fpx, cx, cy, radius_world,
                  thickness_world, int(slices), int(steps), int(div), max_search,
                  MIN_KNOWN_FRACTION, int(settings.seed), want_bent, raw, bent,
-                 bool(SLICE_PRIOR), float(OFFSCREEN_DOWN_VISIBILITY))
+                 bool(SLICE_PRIOR))
     ao = raw
     if settings.denoise:
         ao = np.empty_like(raw)

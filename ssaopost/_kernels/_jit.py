@@ -1,14 +1,29 @@
-"""One numba configuration shared by every kernel.
+"""One numba configuration shared by every kernel, and the row-parallel launcher.
 
 FASTMATH deliberately omits ``nnan`` and ``ninf``: EXR depth holds +inf (or huge sentinels) for
 sky, and the kernels test for it with ``x < inf`` comparisons that those flags would let LLVM
 fold away. ``error_model='numpy'`` makes a division by zero give inf/NaN instead of raising, so
 kernels need no Python-level exception machinery in their inner loops.
+
+Parallelism. Every kernel is a serial, GIL-free (``nogil``) numba function. A *row kernel*
+takes a row range ``(y0, y1)`` as its first two arguments and writes only those rows of its
+outputs; :func:`row_parallel` turns it into a function of the remaining arguments that runs the
+rows in bands on a thread pool. Compared with numba's ``parallel=True``/``prange`` this compiles
+far faster (numba's parallel lowering added about 2.5 s per kernel to a cold start, measured on
+this package's largest kernels: 8.5 -> 6.1 s and 9.6 -> 4.6 s), the thread count is a plain
+per-thread setting (:func:`threads`), and concurrent callers (frames processed in parallel
+threads of a batch) share one pool without oversubscription. Rows are independent, so results
+do not depend on the thread count or the banding.
 """
 
 from __future__ import annotations
 
 import contextlib
+import functools
+import itertools
+import os
+import threading
+from concurrent.futures import ThreadPoolExecutor
 
 import numba
 
@@ -16,42 +31,107 @@ FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
 _COMMON = dict(cache=True, fastmath=set(FASTMATH), error_model="numpy", nogil=True)
 
+#: Bands per thread of one launch: more bands balance uneven rows (sky, in-focus regions) at
+#: the cost of one dispatcher call per band (~tens of microseconds).
+BANDS_PER_THREAD = 4
+
 
 def kernel(fn):
-    """Serial kernel (helpers inlined into parallel kernels, or small passes)."""
+    """A serial kernel (also the helpers inlined into other kernels)."""
     return numba.njit(**_COMMON)(fn)
 
 
-def parallel_kernel(fn):
-    """Kernel whose outer ``prange`` loop runs over image rows."""
-    return numba.njit(parallel=True, **_COMMON)(fn)
+def _max_threads() -> int:
+    # numba's setting honours NUMBA_NUM_THREADS; it defaults to the machine's cores
+    return max(1, int(numba.config.NUMBA_NUM_THREADS or os.cpu_count() or 1))
 
 
-prange = numba.prange
+_local = threading.local()
+_pool: ThreadPoolExecutor | None = None
+_pool_lock = threading.Lock()
 
 
 def get_num_threads() -> int:
-    return numba.get_num_threads()
+    """Threads the calling thread's kernel launches may use."""
+    return getattr(_local, "n", None) or _max_threads()
 
 
 @contextlib.contextmanager
 def threads(n: int | None):
-    """Run the enclosed kernels on ``n`` threads (None: leave as is); always restores."""
+    """Run the enclosed kernels on ``n`` threads (None: leave as is); per calling thread."""
     if n is None:
         yield
         return
-    previous = numba.get_num_threads()
-    numba.set_num_threads(max(1, min(int(n), numba.config.NUMBA_NUM_THREADS)))
+    previous = getattr(_local, "n", None)
+    _local.n = max(1, min(int(n), _max_threads()))
     try:
         yield
     finally:
-        numba.set_num_threads(previous)
+        _local.n = previous
+
+
+def _get_pool() -> ThreadPoolExecutor:
+    global _pool
+    with _pool_lock:
+        if _pool is None:
+            _pool = ThreadPoolExecutor(max_workers=_max_threads(), thread_name_prefix="ssaopost")
+        return _pool
+
+
+def launch_rows(fn, n_rows: int, args: tuple) -> None:
+    """Run ``fn(y0, y1, *args)`` over the rows 0..n_rows in bands on up to
+    :func:`get_num_threads` threads (the calling thread is one of them)."""
+    n_rows = int(n_rows)
+    n_threads = min(get_num_threads(), n_rows)
+    if n_threads <= 1:
+        if n_rows > 0:
+            fn(0, n_rows, *args)
+        return
+    n_bands = min(n_rows, n_threads * BANDS_PER_THREAD)
+    edges = [n_rows * b // n_bands for b in range(n_bands + 1)]
+    counter = itertools.count()   # next() is atomic under the GIL: bands are taken dynamically
+
+    def work():
+        while True:
+            b = next(counter)
+            if b >= n_bands:
+                return
+            fn(edges[b], edges[b + 1], *args)
+
+    pool = _get_pool()
+    futures = [pool.submit(work) for _ in range(n_threads - 1)]
+    try:
+        work()
+    finally:
+        for f in futures:
+            f.result()   # re-raises a band's exception
+
+
+def row_parallel(rows):
+    """Decorator: compile ``fn(y0, y1, *args)`` as a serial kernel and return a launcher
+    ``launch(*args)`` that runs it over ``rows(*args)`` rows in parallel bands.
+
+    The compiled kernel is available as ``launch.rows`` (for tests and for serial use)."""
+    def decorate(fn):
+        compiled = kernel(fn)
+
+        @functools.wraps(fn)
+        def launch(*args):
+            launch_rows(compiled, rows(*args), args)
+
+        launch.rows = compiled
+        return launch
+    return decorate
+
+
+def rows_of(arg_index: int, axis: int = 0):
+    """``rows`` for :func:`row_parallel`: the launch covers ``args[arg_index].shape[axis]``
+    rows (the array the kernel's row loop sweeps)."""
+    def rows(*args):
+        return args[arg_index].shape[axis]
+    return rows
 
 
 def threading_info() -> dict:
-    """numba's thread count and threading layer (for bug reports)."""
-    try:
-        layer = numba.threading_layer()
-    except ValueError:  # no parallel kernel has run yet in this process
-        layer = "not yet initialised"
-    return {"numba threads": numba.get_num_threads(), "numba threading layer": layer}
+    """Kernel threads of the calling thread (for bug reports)."""
+    return {"kernel threads": get_num_threads(), "kernel threading": "ssaopost row bands"}

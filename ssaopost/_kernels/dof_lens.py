@@ -6,7 +6,7 @@ The estimator (see the wrapper's docstring for the model):
   polygon), normalised to unit mass, into the depth layer its signed CoC belongs to. The scatter
   is written as a gather over rows (each output row visits the source rows its sources reach,
   sources sorted by reach so only those that reach are visited), so rows are independent and the
-  ``prange`` loop writes only its own row;
+  row loop writes only its own rows (bands run in parallel: ``_jit.row_parallel``);
 * one source row contributes to an output row with one horizontal *span* whose length is the
   exact area of the shape inside that one-pixel band (tables per quantised radius and row
   offset, built by the wrapper); spans go into a per-row difference buffer (fractional,
@@ -27,7 +27,7 @@ import math
 
 import numpy as np
 
-from ._jit import kernel, parallel_kernel, prange
+from ._jit import kernel, row_parallel, rows_of
 
 #: Layer index of the near field (signed CoC <= -0.5 px) and of the in-focus pixels.
 NEAR_LAYER = 0
@@ -95,11 +95,11 @@ def quantise_radius(r, rq_per_px, nq):
 # Source lists (CSR per row, sorted by reach, largest first)
 # --------------------------------------------------------------------------------------------
 
-@parallel_kernel
-def count_sources_full(coc, base, nlev, rq_per_px, nq, q_offset, lut_reach, cnt):
+@row_parallel(rows_of(0, 0))  # rows of coc
+def count_sources_full(y0, y1, coc, base, nlev, rq_per_px, nq, q_offset, lut_reach, cnt):
     """Level-0 sources per row and reach: defocused pixels (|c| >= 0.5) with level-0 weight."""
     h, w = coc.shape
-    for y in prange(h):
+    for y in range(y0, y1):
         for x in range(w):
             c = coc[y, x]
             a = abs(c)
@@ -111,13 +111,13 @@ def count_sources_full(coc, base, nlev, rq_per_px, nq, q_offset, lut_reach, cnt)
             cnt[y, lut_reach[1 if c <= -0.5 else 0, q]] += 1
 
 
-@parallel_kernel
-def fill_sources_full(color, coc, far_edges, base, nlev, rmax, rq_per_px, nq, q_offset, lut_reach,
+@row_parallel(rows_of(1, 0))  # rows of coc
+def fill_sources_full(y0, y1, color, coc, far_edges, base, nlev, rmax, rq_per_px, nq, q_offset, lut_reach,
                       lut_area, row_start, reach_ge, src_x, src_k, src_q, src_v):
     """Write the level-0 sources: position, layer, radius and colour/area (last channel: 1/area)."""
     h, w = coc.shape
     nchan = src_v.shape[1] - 1            # colour channels used (an alpha may be left out)
-    for y in prange(h):
+    for y in range(y0, y1):
         pos = np.empty(rmax + 1, dtype=np.int64)
         for j in range(rmax + 1):
             pos[j] = row_start[y] + (reach_ge[y, j + 1] if j + 1 <= rmax else 0)
@@ -144,12 +144,12 @@ def fill_sources_full(color, coc, far_edges, base, nlev, rmax, rq_per_px, nq, q_
             src_v[i, nchan] = s
 
 
-@parallel_kernel
-def level_prep(coc, base, nlev, lev0, levf, row_mask):
+@row_parallel(rows_of(0, 0))  # rows of coc
+def level_prep(y0, y1, coc, base, nlev, lev0, levf, row_mask):
     """Per pixel: pyramid level L0 and the share f going to L0 + 1 (-1 for in-focus pixels);
     per row: row_mask[y, L] = 1 where some pixel of the row has weight on level L."""
     h, w = coc.shape
-    for y in prange(h):
+    for y in range(y0, y1):
         for lev in range(nlev):
             row_mask[y, lev] = 0
         for x in range(w):
@@ -187,8 +187,8 @@ def tent_weight(u, target, n):
     return wt
 
 
-@parallel_kernel
-def downsample_level(color, coc, lev0, levf, row_mask, far_edges, level, acc, coc_acc):
+@row_parallel(rows_of(7, 1))  # rows of acc
+def downsample_level(y0, y1, color, coc, lev0, levf, row_mask, far_edges, level, acc, coc_acc):
     """Tent-splatted sums (scaled by 1/4^L) of the level's share of every pixel, per layer.
 
     acc (K, h, w, C + 1): premultiplied colour and coverage; coc_acc (K, h, w): weight times |c|
@@ -202,7 +202,7 @@ def downsample_level(color, coc, lev0, levf, row_mask, far_edges, level, acc, co
     inv = inv_s * inv_s
     h = acc.shape[1]
     wl = acc.shape[2]
-    for yl in prange(h):
+    for yl in range(y0, y1):
         y_lo = max(0, int(math.floor((yl - 1.0) * s + 0.5 * s - 0.5)))
         y_hi = min(hh, int(math.ceil((yl + 1.0) * s + 0.5 * s - 0.5)) + 1)
         if yl == 0:
@@ -258,10 +258,10 @@ def level_source(coc_acc, k, y, x, wt, scale, rq_per_px, nq):
     return quantise_radius(r, rq_per_px, nq)
 
 
-@parallel_kernel
-def count_sources_level(acc, coc_acc, scale, rq_per_px, nq, lut_reach, cnt):
+@row_parallel(rows_of(0, 1))  # rows of acc
+def count_sources_level(y0, y1, acc, coc_acc, scale, rq_per_px, nq, lut_reach, cnt):
     nk, h, w, nc = acc.shape
-    for y in prange(h):
+    for y in range(y0, y1):
         for k in range(nk):
             for x in range(w):
                 wt = acc[k, y, x, nc - 1]
@@ -271,11 +271,11 @@ def count_sources_level(acc, coc_acc, scale, rq_per_px, nq, lut_reach, cnt):
                 cnt[y, lut_reach[1 if k == NEAR_LAYER else 0, q]] += 1
 
 
-@parallel_kernel
-def fill_sources_level(acc, coc_acc, scale, rmax, rq_per_px, nq, lut_reach, lut_area,
+@row_parallel(rows_of(0, 1))  # rows of acc
+def fill_sources_level(y0, y1, acc, coc_acc, scale, rmax, rq_per_px, nq, lut_reach, lut_area,
                        row_start, reach_ge, src_x, src_k, src_q, src_v):
     nk, h, w, nc = acc.shape
-    for y in prange(h):
+    for y in range(y0, y1):
         pos = np.empty(rmax + 1, dtype=np.int64)
         for j in range(rmax + 1):
             pos[j] = row_start[y] + (reach_ge[y, j + 1] if j + 1 <= rmax else 0)
@@ -373,7 +373,7 @@ def spread_source_row(yq, dy, row_start, reach_ge, rmax, src_x, src_k, src_q, sr
     s0 = row_start[yq]
     col = dy + rmax
     for i in range(s0, s0 + n):
-        k = src_k[i]
+        k = np.int64(src_k[i])
         shape = 1 if k == NEAR_LAYER else 0
         q = src_q[i]
         length = lut_len[shape, q, col]
@@ -412,7 +412,7 @@ def spread_row(y, nrows, row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, 
         s0 = row_start[yq]
         col = dy + rmax
         for i in range(s0, s0 + n):
-            k = src_k[i]
+            k = np.int64(src_k[i])
             shape = 1 if k == NEAR_LAYER else 0
             q = src_q[i]
             length = lut_len[shape, q, col]
@@ -463,15 +463,15 @@ def prefix_row(diff, used, width):
                 diff[k, x, ch] += diff[k, x - 1, ch]
 
 
-@parallel_kernel
-def spread_level(row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, lut_off, lut_len,
+@row_parallel(rows_of(9, 1))  # rows of out
+def spread_level(y0, y1, row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, lut_off, lut_len,
                  out, row_flag):
     """Scatter a coarse level: out (K, h, w, C + 1) float32, row_flag (K, h) 1 where non-zero."""
     nk, h, w, nc = out.shape
-    for y in prange(h):
+    for y in range(y0, y1):
         diff = np.empty((nk, w + 2, nc))
         used = np.zeros(nk, dtype=np.int8)
-        spread_row(y, h, row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, lut_off, lut_len,
+        spread_row(np.int64(y), h, row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, lut_off, lut_len,
                    diff, used)
         prefix_row(diff, used, w)
         for k in range(nk):
@@ -481,12 +481,12 @@ def spread_level(row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, lut_off,
                     out[k, y, x, ch] = diff[k, x, ch] if used[k] else 0.0
 
 
-@parallel_kernel
-def upsample_add(coarse, coarse_flag, fine, fine_flag):
+@row_parallel(rows_of(2, 1))  # rows of fine
+def upsample_add(y0, y1, coarse, coarse_flag, fine, fine_flag):
     """fine += bilinear 2x upsampling of coarse, per layer (K, h, w, C + 1); flags are ORed."""
     nk, hc, wc, nc = coarse.shape
     hf, wf = fine.shape[1], fine.shape[2]
-    for y in prange(hf):
+    for y in range(y0, y1):
         v = (y + 0.5) * 0.5 - 0.5
         y0f = math.floor(v)
         fy = v - y0f
@@ -513,8 +513,8 @@ def upsample_add(coarse, coarse_flag, fine, fine_flag):
 # Full-resolution pass: level-0 scatter, in-focus copy, coarse levels, layer composite
 # --------------------------------------------------------------------------------------------
 
-@parallel_kernel
-def composite_full(color, coc, row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, lut_off,
+@row_parallel(rows_of(1, 0))  # rows of coc
+def composite_full(y0, y1, color, coc, row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, lut_off,
                    lut_len, nlayers, up_data, up_off, up_h, up_w, up_flag, up_flag_off, nlev, fill_tau,
                    out_near, out_tn, out_bgp, out_bgw):
     """Per row: layers = level-0 spans + in-focus pixels + upsampled coarse levels; composite.
@@ -526,20 +526,20 @@ def composite_full(color, coc, row_start, reach_ge, rmax, src_x, src_k, src_q, s
     h, w = coc.shape
     nchan = out_near.shape[2]
     nc = nchan + 1
-    for y in prange(h):
+    for y in range(y0, y1):
         acc = np.empty((nlayers, w + 2, nc))
         used = np.zeros(nlayers, dtype=np.int8)
         tmp = np.empty((w // 2 + 2) * nc)
         fxs = np.empty(w)
         x0s = np.empty(w, dtype=np.int64)
         x1s = np.empty(w, dtype=np.int64)
-        spread_row(y, h, row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, lut_off, lut_len,
+        spread_row(np.int64(y), h, row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, lut_off, lut_len,
                    acc, used)
         prefix_row(acc, used, w)
         for x in range(w):
             if abs(coc[y, x]) < 0.5:
                 if used[FOCUS_LAYER] == 0:
-                    clear_layer(acc, FOCUS_LAYER)
+                    clear_layer(acc, np.int64(FOCUS_LAYER))
                     used[FOCUS_LAYER] = 1
                 for ch in range(nchan):
                     acc[FOCUS_LAYER, x, ch] += color[y, x, ch]
@@ -624,12 +624,12 @@ def composite_full(color, coc, row_start, reach_ge, rmax, src_x, src_k, src_q, s
 # Push-pull hole filling of the background and the final composite
 # --------------------------------------------------------------------------------------------
 
-@parallel_kernel
-def pull_first(p0, w0, p1, w1):
+@row_parallel(rows_of(3, 0))  # rows of w1
+def pull_first(y0, y1, p0, w0, p1, w1):
     """First push-pull level: 2x2 sums of (premultiplied, weight), renormalised to weight <= 1."""
     hf, wf, nchan = p0.shape
     hc, wc = w1.shape
-    for yc in prange(hc):
+    for yc in range(y0, y1):
         for xc in range(wc):
             ws = 0.0
             for ch in range(nchan):
@@ -730,8 +730,8 @@ def push_level(p, wt, filled_coarse, out):
                     out[y, x, ch] += rest * bilinear_half(filled_coarse, y, x, ch)
 
 
-@parallel_kernel
-def final_composite(near, tn, bgp, bgw, filled_half, has_background, const_alpha, out):
+@row_parallel(rows_of(0, 0))  # rows of near
+def final_composite(y0, y1, near, tn, bgp, bgw, filled_half, has_background, const_alpha, out):
     """out = near + T_near * background, the background push-pull filled where bgw < 1.
 
     Without any background the near field is normalised by its coverage instead. Channels of
@@ -739,7 +739,7 @@ def final_composite(near, tn, bgp, bgw, filled_half, has_background, const_alpha
     """
     h, w, nchan = near.shape
     nout = out.shape[2]
-    for y in prange(h):
+    for y in range(y0, y1):
         for x in range(w):
             t = tn[y, x]
             if has_background:
@@ -747,7 +747,7 @@ def final_composite(near, tn, bgp, bgw, filled_half, has_background, const_alpha
                 for ch in range(nchan):
                     bg = bgp[y, x, ch]
                     if rest > 0.0:
-                        bg += rest * bilinear_half(filled_half, y, x, ch)
+                        bg += rest * bilinear_half(filled_half, np.int64(y), x, ch)
                     out[y, x, ch] = near[y, x, ch] + t * bg
             else:
                 cov = 1.0 - t
@@ -758,14 +758,14 @@ def final_composite(near, tn, bgp, bgw, filled_half, has_background, const_alpha
                 out[y, x, ch] = const_alpha
 
 
-@parallel_kernel
-def scan_inputs(color, coc, stats):
+@row_parallel(rows_of(0, 0))  # rows of color
+def scan_inputs(y0, y1, color, coc, stats):
     """Per row: max |c|, max c, alpha min, alpha max (last channel), non-finite colour count.
 
     stats (H, 5) float64.
     """
     h, w, nchan = color.shape
-    for y in prange(h):
+    for y in range(y0, y1):
         amax = 0.0
         cmax = -np.inf
         lo = np.inf

@@ -15,17 +15,17 @@ import math
 
 import numpy as np
 
-from ._jit import parallel_kernel, prange
+from ._jit import row_parallel, rows_of
 
 
-@parallel_kernel
-def gather_dof(color, depth_view, coc_px, stride, out):
+@row_parallel(rows_of(0, 0))  # rows of color
+def gather_dof(y0, y1, color, depth_view, coc_px, stride, out):
     """color (H, W, C) float32; depth_view (H, W) float32 (+inf sky); coc_px (H, W) float32
     signed diameter in pixels; stride: take every stride-th offset of the square (1 = all, the
     paper; larger is the cheaper quality level used by the benchmark); out (H, W, C) float32."""
     h, w, nc = color.shape
-    for yp in prange(h):
-        y = np.int64(yp)  # prange indices can be unsigned; keep signed arithmetic
+    for yp in range(y0, y1):
+        y = np.int64(yp)
         acc = np.empty(nc, np.float64)  # float64 sums, one buffer per row
         for x in range(w):
             c0 = abs(coc_px[y, x])

@@ -11,7 +11,7 @@ Target quantity (the Cycles AO pass): ``AO(P) = 1/pi * integral over the normal 
 V(w) (n . w) dw`` where V(w) = 1 when the ray from P along w hits nothing within the AO distance
 R (hard cut-off).
 
-Passes (each ``prange`` over rows, each iteration writes only its own row):
+Passes (each a row kernel: a band of rows writes only its own rows, bands run in parallel):
 
 1. :func:`prepare_normals` - (H, W, 3) camera-space unit normals: the given normal where it is a
    finite non-zero vector, else one rebuilt from depth using, per axis, the neighbour with the
@@ -36,10 +36,9 @@ Passes (each ``prange`` over rows, each iteration writes only its own row):
    end of the search; a side that saw no surface marks the directions whose end point P + R w
    projects past the border as unknown (directions already seen blocked stay known). Unknown
    directions are left out of numerator and denominator, or with ``slice_prior`` given the
-   visibility of the known part of their own slice. With ``down_prior`` < 1, the free
-   directions of an extended side that point down (camera -Y) and end past the border count
-   with visibility ``down_prior``, only for a pixel whose search saw an occluder and no sky
-   (the frame bottom usually cuts a wall just above a floor).
+   visibility of the known part of their own slice. (A "down" prior - free directions of an
+   extended side pointing to camera -Y count as partly blocked - was measured and dropped: see
+   ``ssaopost.gtao``.)
 5. :func:`denoise` on the grid, then :func:`upsample` (joint bilateral, 2x2 taps) when div > 1.
 
 Departure: the old midpoint test for arcs wrapping behind P is replaced by "the two ends are
@@ -55,7 +54,7 @@ import math
 
 import numpy as np
 
-from ._jit import kernel, parallel_kernel, prange
+from ._jit import kernel, row_parallel, rows_of
 from .noise import interleaved_gradient, pixel_random
 from .normals import depth_normal
 
@@ -99,11 +98,11 @@ def _popcount32(v):
     return ((v * 0x01010101) & 0xFFFFFFFF) >> 24
 
 
-@parallel_kernel
-def prepare_normals(depth_view, normal_in, has_normals, f_px, cx, cy, out):
+@row_parallel(rows_of(0, 0))  # rows of depth_view
+def prepare_normals(y0, y1, depth_view, normal_in, has_normals, f_px, cx, cy, out):
     """Unit camera-space normals facing the camera; depth-derived where the input is unusable."""
     h, w = depth_view.shape
-    for y in prange(h):
+    for y in range(y0, y1):
         for x in range(w):
             z = depth_view[y, x]
             if not (z < np.inf):
@@ -129,7 +128,7 @@ def prepare_normals(depth_view, normal_in, has_normals, f_px, cx, cy, out):
                     out[y, x, 1] = ny * inv
                     out[y, x, 2] = nz * inv
                     continue
-            nx, ny, nz = depth_normal(depth_view, x, y, f_px, cx, cy)
+            nx, ny, nz = depth_normal(depth_view, x, np.int64(y), f_px, cx, cy)
             if nx == 0.0 and ny == 0.0 and nz == 0.0:
                 nx = vx   # no plane through the neighbours: face the camera
                 ny = vy
@@ -143,12 +142,12 @@ def prepare_normals(depth_view, normal_in, has_normals, f_px, cx, cy, out):
             out[y, x, 2] = nz
 
 
-@parallel_kernel
-def _pyramid_level_from_depth(depth_view, out_index):
+@row_parallel(rows_of(1, 0))  # rows of out_index
+def _pyramid_level_from_depth(y0, y1, depth_view, out_index):
     """Level 1: per 2x2 block, the flat index of the pixel nearest the camera (-1: all sky)."""
     h, w = depth_view.shape
     hl, wl = out_index.shape
-    for by in prange(hl):
+    for by in range(y0, y1):
         for bx in range(wl):
             best = np.inf
             best_i = -1
@@ -161,12 +160,12 @@ def _pyramid_level_from_depth(depth_view, out_index):
             out_index[by, bx] = best_i
 
 
-@parallel_kernel
-def _pyramid_level_from_level(depth_view, prev_index, out_index):
+@row_parallel(rows_of(2, 0))  # rows of out_index
+def _pyramid_level_from_level(y0, y1, depth_view, prev_index, out_index):
     h, w = depth_view.shape
     hp, wp = prev_index.shape
     hl, wl = out_index.shape
-    for by in prange(hl):
+    for by in range(y0, y1):
         for bx in range(wl):
             best = np.inf
             best_i = -1
@@ -421,13 +420,13 @@ def _beyond_border(x, y, w, h, sgn, dsx, dsy, cx, cy, f_px, px, py, pz, ax, ay, 
                 kap = 1.0
             ph = math.atan2(mo, mv) - gamma
             ac = math.acos(kap)
-            out = _mark_angles(0, ph + ac, ph + 2.0 * math.pi - ac, gamma, sg, cg, f_mid, g_lo,
+            out = _mark_angles(np.int64(0), ph + ac, ph + 2.0 * math.pi - ac, gamma, sg, cg, f_mid, g_lo,
                                g_mid, inv_total)
     return out
 
 
-@parallel_kernel
-def thickness_map(depth_view, normals, f_px, cx, cy, thickness_world, curv_scale, out):
+@row_parallel(rows_of(0, 0))  # rows of depth_view
+def thickness_map(y0, y1, depth_view, normals, f_px, cx, cy, thickness_world, curv_scale, out):
     """Per-pixel slab depth: min(T, curv_scale * 2 r |n . u|), r the local radius of curvature.
 
     A convex body of curvature radius r is 2 r |n . u| deep along the view ray at a point facing
@@ -436,7 +435,7 @@ def thickness_map(depth_view, normals, f_px, cx, cy, thickness_world, curv_scale
     r comes from the normal change to the 4-neighbours on the same surface.
     """
     h, w = depth_view.shape
-    for y in prange(h):
+    for y in range(y0, y1):
         for x in range(w):
             z = depth_view[y, x]
             if not (z < np.inf) or curv_scale <= 0.0:
@@ -476,317 +475,317 @@ def thickness_map(depth_view, normals, f_px, cx, cy, thickness_world, curv_scale
             out[y, x] = th
 
 
-@parallel_kernel
-def gtao_main(depth_view, normals, thick, pyramid, n_levels, f_px, cx, cy, radius_world,
-              thickness_world, slices, steps, div, max_search_px, min_known_fraction, seed,
-              want_bent, ao_out, bent_out, slice_prior=False, down_prior=1.0,
-              need_occluder=True):
-    """Raw (noisy) AO on the grid of every ``div``-th pixel; see the module docstring, pass 3."""
+@kernel
+def _gtao_pixel(xo, yo, depth_view, normals, depth_thick, lev_off, lev_w, lev_idx, lev_dt,
+                n_levels, f_px, cx, cy, radius_world, thickness_world, slices, steps, div,
+                max_search_px, min_known_fraction, seed, seed_shift, want_bent, ao_out, bent_out,
+                slice_prior):
+    """AO of grid pixel (xo, yo) into ao_out (and bent_out): the body of :func:`gtao_main`.
+
+    Compile time: a numba helper is compiled once per argument signature, and this is the
+    largest function of the package. Callers pass int64 indices and the helpers below get
+    float64 scalars and int64 masks, never float32 reads or literals (each mix was a full extra
+    compile of the helper).
+    """
     h, w = depth_view.shape
-    ho, wo = ao_out.shape
-    seed_shift = pixel_random(0, 0, 7, seed)
     r2 = radius_world * radius_world
-    # depth and slab depth side by side: a sample reads both, so one cache line serves it
-    # (the samples of a pixel scatter over hundreds of pixels; two arrays meant two misses)
-    depth_thick = np.empty((h, w, 2), np.float32)
-    for y in prange(h):
+    x = min(xo * div, w - 1)
+    y = min(yo * div, h - 1)
+    z = np.float64(depth_view[y, x])
+    if want_bent:
+        bent_out[yo, xo, 0] = normals[y, x, 0]
+        bent_out[yo, xo, 1] = normals[y, x, 1]
+        bent_out[yo, xo, 2] = normals[y, x, 2]
+    if not (z < np.inf):
+        ao_out[yo, xo] = 1.0
+        return
+    if radius_world * f_px < z:        # radius under one pixel here: nothing resolvable
+        ao_out[yo, xo] = 1.0
+        return
+    search_px = radius_world * f_px / max(z - radius_world, NEAR_DEPTH_FRACTION * z)
+    search_px = min(search_px, max_search_px)
+    min_h = DEPTH_NOISE_REL * z
+    px = (x + 0.5 - cx) / f_px * z
+    py = -(y + 0.5 - cy) / f_px * z
+    pz = -z
+    plen = math.sqrt(px * px + py * py + pz * pz)
+    vx = -px / plen
+    vy = -py / plen
+    vz = -pz / plen
+    nx = np.float64(normals[y, x, 0])
+    ny = np.float64(normals[y, x, 1])
+    nz = np.float64(normals[y, x, 2])
+    noise_slice = (interleaved_gradient(xo, yo) + seed_shift) % 1.0
+    noise_step = pixel_random(xo, yo, np.int64(1), seed)
+    num_known = 0.0
+    den_known = 0.0
+    num_all = 0.0
+    den_all = 0.0
+    num_slice = 0.0
+    bx = 0.0
+    by = 0.0
+    bz = 0.0
+    for s in range(slices):
+        phi = (s + noise_slice) * math.pi / slices
+        dsx = math.cos(phi)          # screen direction, +x right, +y down (pixels)
+        dsy = math.sin(phi)
+        # the same direction in view space (+y up); samples along it lie in the slice
+        # plane spanned by V and the component of (dsx, -dsy, 0) orthogonal to V
+        d0 = dsx
+        d1 = -dsy
+        dv = d0 * vx + d1 * vy
+        ox = d0 - dv * vx
+        oy = d1 - dv * vy
+        oz = -dv * vz
+        ol = math.sqrt(ox * ox + oy * oy + oz * oz)
+        ox /= ol
+        oy /= ol
+        oz /= ol
+        # projected normal: drop the component along the slice axis (O x V)
+        ax = oy * vz - oz * vy
+        ay = oz * vx - ox * vz
+        az = ox * vy - oy * vx
+        na = nx * ax + ny * ay + nz * az
+        pnx = nx - na * ax
+        pny = ny - na * ay
+        pnz = nz - na * az
+        pn_len = math.sqrt(pnx * pnx + pny * pny + pnz * pnz)
+        if not (pn_len > 1e-6):
+            continue
+        gamma = math.atan2(pnx * ox + pny * oy + pnz * oz, pnx * vx + pny * vy + pnz * vz)
+        gamma = min(max(gamma, -_HALF_PI), _HALF_PI)
+        cg = math.cos(gamma)
+        sg = math.sin(gamma)
+        f_total = cg + gamma * sg
+        if not (f_total > 1e-9):
+            continue
+        f_mid = 0.5 * cg + (0.5 * gamma - 0.25 * math.pi) * sg
+        g_lo = 0.25 * cg - 0.25 * math.pi * sg          # G(-pi/2)
+        g_mid = -0.25 * cg - 0.5 * gamma * sg           # G(-gamma)
+        inv_pn = 1.0 / pn_len
+        inv_total = 1.0 / f_total
+        # W: the slice direction at gamma + pi/2 (the +a side)
+        wx = -sg * vx + cg * ox
+        wy = -sg * vy + cg * oy
+        wz = -sg * vz + cg * oz
+        mask = np.int64(0)
+        unknown = np.int64(0)
+        step_jit = (noise_step + 0.6180339887498949 * s) % 1.0
+        for side in range(2):
+            sgn = 1.0 if side == 0 else -1.0
+            last_i = y * w + x
+            have_prev = False
+            pfx = 0.0
+            pfy = 0.0
+            pfz = 0.0
+            pzs = 0.0
+            pj = 0
+            for k in range(steps):
+                t = (k + step_jit) / steps
+                # quadratic step distribution (power 2, as XeGTAO): dense near P
+                off = t * t * search_px
+                if off < 1.0:
+                    off = 1.0
+                sx = x + 0.5 + sgn * dsx * off
+                sy = y + 0.5 + sgn * dsy * off
+                if sx < 0.0 or sy < 0.0 or sx >= w or sy >= h:
+                    extended = False
+                    if have_prev:
+                        # continue the last surface's tangent plane to the search end
+                        pjy = pj // w
+                        pjx = pj - pjy * w
+                        pnx_ = np.float64(normals[pjy, pjx, 0])
+                        pny_ = np.float64(normals[pjy, pjx, 1])
+                        pnz_ = np.float64(normals[pjy, pjx, 2])
+                        ex_sx = x + 0.5 + sgn * dsx * search_px
+                        ex_sy = y + 0.5 + sgn * dsy * search_px
+                        rx = (ex_sx - cx) / f_px
+                        ry = -(ex_sy - cy) / f_px
+                        den_r = pnx_ * rx + pny_ * ry - pnz_
+                        num_r = pnx_ * (pfx + px) + pny_ * (pfy + py) + pnz_ * (pfz + pz)
+                        if den_r != 0.0:
+                            tr = num_r / den_r
+                            if tr > 0.0 and tr < np.inf:
+                                mask = _mark_segment(
+                                    mask, pfx, pfy, pfz, tr * rx - px, tr * ry - py,
+                                    -tr - pz, r2, min_h, nx, ny, nz, wx, wy, wz, inv_pn,
+                                    gamma, sg, cg, f_mid, g_lo, g_mid, inv_total)
+                                extended = True
+                    if not extended:
+                        # directions whose end point P + R w projects beyond the border
+                        # are unknown
+                        unknown |= _beyond_border(
+                            x, y, w, h, sgn, dsx, dsy, cx, cy, f_px, px, py, pz, ax, ay,
+                            az, vx, vy, vz, ox, oy, oz, radius_world, gamma, sg, cg,
+                            f_mid, g_lo, g_mid, inv_total)
+                    break
+                ix = int(sx)
+                iy = int(sy)
+                # local spacing of the steps decides the pyramid level
+                spacing = 2.0 * t * search_px / steps
+                lvl = 0
+                thr = 2.0 * MIP_SPACING_PX
+                while lvl < n_levels and spacing >= thr:
+                    lvl += 1
+                    thr *= 2.0
+                if lvl == 0:
+                    si = iy * w + ix
+                    if si == last_i or si == y * w + x:
+                        continue
+                    jy = iy
+                    jx = ix
+                    zs = np.float64(depth_thick[jy, jx, 0])
+                    th_s = np.float64(depth_thick[jy, jx, 1])
+                else:
+                    e = lev_off[lvl - 1] + (iy >> lvl) * lev_w[lvl - 1] + (ix >> lvl)
+                    si = lev_idx[e]
+                    if si < 0:
+                        continue
+                    if si == last_i or si == y * w + x:
+                        continue
+                    jy = si // w
+                    jx = si - jy * w
+                    zs = np.float64(lev_dt[e, 0])
+                    th_s = np.float64(lev_dt[e, 1])
+                last_i = si
+                if not (zs < np.inf):
+                    have_prev = False
+                    continue
+                rjx = (jx + 0.5 - cx) / f_px
+                rjy = -(jy + 0.5 - cy) / f_px
+                # front point F = Q - P, back point = F + thickness * Q / Z (along the ray)
+                fx = rjx * zs - px
+                fy = rjy * zs - py
+                fz = -zs - pz
+                mask = _mark_segment(mask, fx, fy, fz, fx + th_s * rjx, fy + th_s * rjy,
+                                     fz - th_s, r2, min_h, nx, ny, nz, wx, wy, wz,
+                                     inv_pn, gamma, sg, cg, f_mid, g_lo, g_mid,
+                                     inv_total)
+                # the depth-buffer surface between this sample and the previous one,
+                # when their depths differ by less than the thickness: sparse steps
+                # otherwise leave gaps between slabs (walls seen edge-on stop occluding)
+                if have_prev and abs(zs - pzs) <= thickness_world:
+                    mask = _mark_segment(mask, pfx, pfy, pfz, fx, fy, fz, r2, min_h,
+                                         nx, ny, nz, wx, wy, wz, inv_pn, gamma, sg, cg,
+                                         f_mid, g_lo, g_mid, inv_total)
+                have_prev = True
+                pfx = fx
+                pfy = fy
+                pfz = fz
+                pzs = zs
+                pj = si       # its normal is read only if the border extension needs it
+        weight = pn_len * f_total
+        # a direction already seen blocked is known, whatever lies beyond the border
+        n_unk = _popcount32(unknown & ~mask)
+        num_all += weight * (NBITS - _popcount32(mask)) / NBITS
+        den_all += weight
+        n_free_known = NBITS - _popcount32(mask | unknown)
+        num_known += weight * n_free_known / NBITS
+        den_known += weight * (NBITS - n_unk) / NBITS
+        if slice_prior:
+            # unknown directions: the visibility of the known part of the same slice
+            v_unk = 1.0
+            if NBITS - n_unk > 0:
+                v_unk = n_free_known / (NBITS - n_unk)
+            num_slice += weight * (n_free_known + v_unk * n_unk) / NBITS
+        if want_bent:
+            # mid-direction of the free arc around the view vector (debug quality)
+            u_mid = f_mid * inv_total
+            k_mid = min(max(int(math.ceil(u_mid * NBITS - 0.5)), 0), NBITS)
+            k_lo = k_mid
+            while k_lo > 0 and (mask >> (k_lo - 1)) & 1 == 0:
+                k_lo -= 1
+            k_hi = k_mid
+            while k_hi < NBITS and (mask >> k_hi) & 1 == 0:
+                k_hi += 1
+            if k_hi > k_lo:
+                t_lo = _inverse_cdf(k_lo / NBITS * f_total, gamma, cg, sg, f_mid)
+                t_hi = _inverse_cdf(k_hi / NBITS * f_total, gamma, cg, sg, f_mid)
+                tm = 0.5 * (t_lo + t_hi)
+                wgt = weight * (k_hi - k_lo) / NBITS
+                bx += wgt * (math.cos(tm) * vx + math.sin(tm) * ox)
+                by += wgt * (math.cos(tm) * vy + math.sin(tm) * oy)
+                bz += wgt * (math.cos(tm) * vz + math.sin(tm) * oz)
+    if slice_prior and den_all > 0.0:
+        ao = num_slice / den_all
+    elif den_known > min_known_fraction * den_all and den_known > 0.0:
+        ao = num_known / den_known
+    elif den_all > 0.0:
+        ao = num_all / den_all
+    else:
+        ao = 1.0
+    if not (ao >= 0.0):      # also catches NaN
+        ao = 0.0
+    if ao > 1.0:
+        ao = 1.0
+    ao_out[yo, xo] = ao
+    if want_bent:
+        bl = math.sqrt(bx * bx + by * by + bz * bz)
+        if bl > 0.0 and bl < np.inf:
+            bent_out[yo, xo, 0] = bx / bl
+            bent_out[yo, xo, 1] = by / bl
+            bent_out[yo, xo, 2] = bz / bl
+
+
+@row_parallel(rows_of(2, 0))  # rows of depth_view
+def _pack_depth_thick(y0, y1, depth_view, thick, depth_thick):
+    w = depth_view.shape[1]
+    for y in range(y0, y1):
         for x in range(w):
             depth_thick[y, x, 0] = depth_view[y, x]
             depth_thick[y, x, 1] = thick[y, x]
+
+
+@row_parallel(rows_of(16, 0))  # rows of ao_out
+def _gtao_rows(y0, y1, depth_view, normals, depth_thick, lev_off, lev_w, lev_idx, lev_dt,
+               n_levels, f_px, cx, cy, radius_world, thickness_world, slices, steps, div, ao_out,
+               max_search_px, min_known_fraction, seed, seed_shift, want_bent, bent_out,
+               slice_prior):
+    wo = ao_out.shape[1]
+    for yo in range(y0, y1):
+        for xo in range(wo):
+            _gtao_pixel(xo, yo, depth_view, normals, depth_thick, lev_off, lev_w, lev_idx, lev_dt,
+                        n_levels, f_px, cx, cy, radius_world, thickness_world, slices, steps, div,
+                        max_search_px, min_known_fraction, seed, seed_shift, want_bent, ao_out,
+                        bent_out, slice_prior)
+
+
+def gtao_main(depth_view, normals, thick, pyramid, n_levels, f_px, cx, cy, radius_world,
+              thickness_world, slices, steps, div, max_search_px, min_known_fraction, seed,
+              want_bent, ao_out, bent_out, slice_prior=False):
+    """Raw (noisy) AO on the grid of every ``div``-th pixel; see the module docstring, pass 4.
+
+    Packs the inputs for the sample loop, then runs :func:`_gtao_pixel` over the grid rows.
+    """
+    h, w = depth_view.shape
+    seed_shift = float(pixel_random(np.int64(0), np.int64(0), np.int64(7), np.int64(seed)))
+    # depth and slab depth side by side: a sample reads both, so one cache line serves it
+    # (the samples of a pixel scatter over hundreds of pixels; two arrays meant two misses)
+    depth_thick = np.empty((h, w, 2), np.float32)
+    _pack_depth_thick(depth_view, thick, depth_thick)
     # the pyramid levels packed without padding, each entry's depth and slab depth beside
     # it: a far sample then costs two independent reads instead of two dependent misses
     nl = max(n_levels, 1)
     lev_off = np.zeros(nl, np.int64)
     lev_w = np.zeros(nl, np.int64)
-    lev_h = np.zeros(nl, np.int64)
-    hl = h
-    wl = w
-    total = 0
+    idx_parts = []
+    hl, wl, total = h, w, 0
     for lv in range(n_levels):
-        hl = (hl + 1) // 2
-        wl = (wl + 1) // 2
+        hl, wl = (hl + 1) // 2, (wl + 1) // 2
         lev_off[lv] = total
-        lev_h[lv] = hl
         lev_w[lv] = wl
         total += hl * wl
-    lev_idx = np.empty(max(total, 1), np.int32)
-    lev_dt = np.empty((max(total, 1), 2), np.float32)
-    for lv in range(n_levels):
-        for r in prange(lev_h[lv]):
-            for c in range(lev_w[lv]):
-                e = lev_off[lv] + r * lev_w[lv] + c
-                i = pyramid[lv, r, c]
-                lev_idx[e] = i
-                if i >= 0:
-                    lev_dt[e, 0] = depth_view[i // w, i % w]
-                    lev_dt[e, 1] = thick[i // w, i % w]
-                else:
-                    lev_dt[e, 0] = np.inf
-                    lev_dt[e, 1] = 0.0
-    for yo in prange(ho):
-        for xo in range(wo):
-            x = min(xo * div, w - 1)
-            y = min(yo * div, h - 1)
-            z = depth_view[y, x]
-            if want_bent:
-                bent_out[yo, xo, 0] = normals[y, x, 0]
-                bent_out[yo, xo, 1] = normals[y, x, 1]
-                bent_out[yo, xo, 2] = normals[y, x, 2]
-            if not (z < np.inf):
-                ao_out[yo, xo] = 1.0
-                continue
-            if radius_world * f_px < z:        # radius under one pixel here: nothing resolvable
-                ao_out[yo, xo] = 1.0
-                continue
-            search_px = radius_world * f_px / max(z - radius_world, NEAR_DEPTH_FRACTION * z)
-            search_px = min(search_px, max_search_px)
-            min_h = DEPTH_NOISE_REL * z
-            px = (x + 0.5 - cx) / f_px * z
-            py = -(y + 0.5 - cy) / f_px * z
-            pz = -z
-            plen = math.sqrt(px * px + py * py + pz * pz)
-            vx = -px / plen
-            vy = -py / plen
-            vz = -pz / plen
-            nx = float(normals[y, x, 0])
-            ny = float(normals[y, x, 1])
-            nz = float(normals[y, x, 2])
-            noise_slice = (interleaved_gradient(xo, yo) + seed_shift) % 1.0
-            noise_step = pixel_random(xo, yo, 1, seed)
-            num_known = 0.0
-            den_known = 0.0
-            num_all = 0.0
-            den_all = 0.0
-            num_slice = 0.0
-            down_w = 0.0
-            saw_sky = False
-            saw_occluder = False
-            bx = 0.0
-            by = 0.0
-            bz = 0.0
-            for s in range(slices):
-                phi = (s + noise_slice) * math.pi / slices
-                dsx = math.cos(phi)          # screen direction, +x right, +y down (pixels)
-                dsy = math.sin(phi)
-                # the same direction in view space (+y up); samples along it lie in the slice
-                # plane spanned by V and the component of (dsx, -dsy, 0) orthogonal to V
-                d0 = dsx
-                d1 = -dsy
-                dv = d0 * vx + d1 * vy
-                ox = d0 - dv * vx
-                oy = d1 - dv * vy
-                oz = -dv * vz
-                ol = math.sqrt(ox * ox + oy * oy + oz * oz)
-                ox /= ol
-                oy /= ol
-                oz /= ol
-                # projected normal: drop the component along the slice axis (O x V)
-                ax = oy * vz - oz * vy
-                ay = oz * vx - ox * vz
-                az = ox * vy - oy * vx
-                na = nx * ax + ny * ay + nz * az
-                pnx = nx - na * ax
-                pny = ny - na * ay
-                pnz = nz - na * az
-                pn_len = math.sqrt(pnx * pnx + pny * pny + pnz * pnz)
-                if not (pn_len > 1e-6):
-                    continue
-                gamma = math.atan2(pnx * ox + pny * oy + pnz * oz, pnx * vx + pny * vy + pnz * vz)
-                gamma = min(max(gamma, -_HALF_PI), _HALF_PI)
-                cg = math.cos(gamma)
-                sg = math.sin(gamma)
-                f_total = cg + gamma * sg
-                if not (f_total > 1e-9):
-                    continue
-                f_mid = 0.5 * cg + (0.5 * gamma - 0.25 * math.pi) * sg
-                g_lo = 0.25 * cg - 0.25 * math.pi * sg          # G(-pi/2)
-                g_mid = -0.25 * cg - 0.5 * gamma * sg           # G(-gamma)
-                inv_pn = 1.0 / pn_len
-                inv_total = 1.0 / f_total
-                # W: the slice direction at gamma + pi/2 (the +a side)
-                wx = -sg * vx + cg * ox
-                wy = -sg * vy + cg * oy
-                wz = -sg * vz + cg * oz
-                mask = 0
-                unknown = 0
-                offdown = 0
-                # slice angle (a = theta - gamma) of camera +Y: w . Y = cos(gamma + a) vy + sin(gamma + a) oy
-                gdown = math.atan2(oy, vy) - gamma
-                step_jit = (noise_step + 0.6180339887498949 * s) % 1.0
-                for side in range(2):
-                    sgn = 1.0 if side == 0 else -1.0
-                    last_i = y * w + x
-                    have_prev = False
-                    pfx = 0.0
-                    pfy = 0.0
-                    pfz = 0.0
-                    pzs = 0.0
-                    pj = 0
-                    for k in range(steps):
-                        t = (k + step_jit) / steps
-                        # quadratic step distribution (power 2, as XeGTAO): dense near P
-                        off = t * t * search_px
-                        if off < 1.0:
-                            off = 1.0
-                        sx = x + 0.5 + sgn * dsx * off
-                        sy = y + 0.5 + sgn * dsy * off
-                        if sx < 0.0 or sy < 0.0 or sx >= w or sy >= h:
-                            extended = False
-                            if have_prev and down_prior < 1.0:
-                                # the free directions of this side whose end point projects
-                                # beyond the border and that point down (camera -Y) are only
-                                # probably free: see OFFSCREEN_DOWN_VISIBILITY
-                                down = _mark_angles(0, gdown + _HALF_PI, gdown + 1.5 * math.pi,
-                                                    gamma, sg, cg, f_mid, g_lo, g_mid,
-                                                    inv_total)
-                                offdown |= down & _beyond_border(
-                                    x, y, w, h, sgn, dsx, dsy, cx, cy, f_px, px, py, pz, ax, ay,
-                                    az, vx, vy, vz, ox, oy, oz, radius_world, gamma, sg, cg,
-                                    f_mid, g_lo, g_mid, inv_total)
-                            if have_prev:
-                                # continue the last surface's tangent plane to the search end
-                                pjy = pj // w
-                                pjx = pj - pjy * w
-                                pnx_ = normals[pjy, pjx, 0]
-                                pny_ = normals[pjy, pjx, 1]
-                                pnz_ = normals[pjy, pjx, 2]
-                                ex_sx = x + 0.5 + sgn * dsx * search_px
-                                ex_sy = y + 0.5 + sgn * dsy * search_px
-                                rx = (ex_sx - cx) / f_px
-                                ry = -(ex_sy - cy) / f_px
-                                den_r = pnx_ * rx + pny_ * ry - pnz_
-                                num_r = pnx_ * (pfx + px) + pny_ * (pfy + py) + pnz_ * (pfz + pz)
-                                if den_r != 0.0:
-                                    tr = num_r / den_r
-                                    if tr > 0.0 and tr < np.inf:
-                                        mask = _mark_segment(
-                                            mask, pfx, pfy, pfz, tr * rx - px, tr * ry - py,
-                                            -tr - pz, r2, min_h, nx, ny, nz, wx, wy, wz, inv_pn,
-                                            gamma, sg, cg, f_mid, g_lo, g_mid, inv_total)
-                                        extended = True
-                            if not extended:
-                                # directions whose end point P + R w projects beyond the border
-                                # are unknown
-                                unknown |= _beyond_border(
-                                    x, y, w, h, sgn, dsx, dsy, cx, cy, f_px, px, py, pz, ax, ay,
-                                    az, vx, vy, vz, ox, oy, oz, radius_world, gamma, sg, cg,
-                                    f_mid, g_lo, g_mid, inv_total)
-                            break
-                        ix = int(sx)
-                        iy = int(sy)
-                        # local spacing of the steps decides the pyramid level
-                        spacing = 2.0 * t * search_px / steps
-                        lvl = 0
-                        thr = 2.0 * MIP_SPACING_PX
-                        while lvl < n_levels and spacing >= thr:
-                            lvl += 1
-                            thr *= 2.0
-                        if lvl == 0:
-                            si = iy * w + ix
-                            if si == last_i or si == y * w + x:
-                                continue
-                            jy = iy
-                            jx = ix
-                            zs = depth_thick[jy, jx, 0]
-                            th_s = depth_thick[jy, jx, 1]
-                        else:
-                            e = lev_off[lvl - 1] + (iy >> lvl) * lev_w[lvl - 1] + (ix >> lvl)
-                            si = lev_idx[e]
-                            if si < 0:
-                                continue
-                            if si == last_i or si == y * w + x:
-                                continue
-                            jy = si // w
-                            jx = si - jy * w
-                            zs = lev_dt[e, 0]
-                            th_s = lev_dt[e, 1]
-                        last_i = si
-                        if not (zs < np.inf):
-                            saw_sky = True
-                            have_prev = False
-                            continue
-                        rjx = (jx + 0.5 - cx) / f_px
-                        rjy = -(jy + 0.5 - cy) / f_px
-                        # front point F = Q - P, back point = F + thickness * Q / Z (along the ray)
-                        fx = rjx * zs - px
-                        fy = rjy * zs - py
-                        fz = -zs - pz
-                        mask = _mark_segment(mask, fx, fy, fz, fx + th_s * rjx, fy + th_s * rjy,
-                                             fz - th_s, r2, min_h, nx, ny, nz, wx, wy, wz,
-                                             inv_pn, gamma, sg, cg, f_mid, g_lo, g_mid,
-                                             inv_total)
-                        # the depth-buffer surface between this sample and the previous one,
-                        # when their depths differ by less than the thickness: sparse steps
-                        # otherwise leave gaps between slabs (walls seen edge-on stop occluding)
-                        if have_prev and abs(zs - pzs) <= thickness_world:
-                            mask = _mark_segment(mask, pfx, pfy, pfz, fx, fy, fz, r2, min_h,
-                                                 nx, ny, nz, wx, wy, wz, inv_pn, gamma, sg, cg,
-                                                 f_mid, g_lo, g_mid, inv_total)
-                        have_prev = True
-                        pfx = fx
-                        pfy = fy
-                        pfz = fz
-                        pzs = zs
-                        pj = si       # its normal is read only if the border extension needs it
-                weight = pn_len * f_total
-                # a direction already seen blocked is known, whatever lies beyond the border
-                n_unk = _popcount32(unknown & ~mask)
-                num_all += weight * (NBITS - _popcount32(mask)) / NBITS
-                den_all += weight
-                n_free_known = NBITS - _popcount32(mask | unknown)
-                n_down = _popcount32(offdown & ~(mask | unknown))
-                num_known += weight * n_free_known / NBITS
-                down_w += weight * n_down / NBITS
-                if mask != 0:
-                    saw_occluder = True
-                den_known += weight * (NBITS - n_unk) / NBITS
-                if slice_prior:
-                    # unknown directions: the visibility of the known part of the same slice
-                    v_unk = 1.0
-                    if NBITS - n_unk > 0:
-                        v_unk = n_free_known / (NBITS - n_unk)
-                    num_slice += weight * (n_free_known + v_unk * n_unk) / NBITS
-                if want_bent:
-                    # mid-direction of the free arc around the view vector (debug quality)
-                    u_mid = f_mid * inv_total
-                    k_mid = min(max(int(math.ceil(u_mid * NBITS - 0.5)), 0), NBITS)
-                    k_lo = k_mid
-                    while k_lo > 0 and (mask >> (k_lo - 1)) & 1 == 0:
-                        k_lo -= 1
-                    k_hi = k_mid
-                    while k_hi < NBITS and (mask >> k_hi) & 1 == 0:
-                        k_hi += 1
-                    if k_hi > k_lo:
-                        t_lo = _inverse_cdf(k_lo / NBITS * f_total, gamma, cg, sg, f_mid)
-                        t_hi = _inverse_cdf(k_hi / NBITS * f_total, gamma, cg, sg, f_mid)
-                        tm = 0.5 * (t_lo + t_hi)
-                        wgt = weight * (k_hi - k_lo) / NBITS
-                        bx += wgt * (math.cos(tm) * vx + math.sin(tm) * ox)
-                        by += wgt * (math.cos(tm) * vy + math.sin(tm) * oy)
-                        bz += wgt * (math.cos(tm) * vz + math.sin(tm) * oz)
-            if not saw_sky and (saw_occluder or not need_occluder):
-                # a pixel whose search saw no sky is taken to stand in a closed scene
-                num_known -= (1.0 - down_prior) * down_w
-                num_slice -= (1.0 - down_prior) * down_w
-            if slice_prior and den_all > 0.0:
-                ao = num_slice / den_all
-            elif den_known > min_known_fraction * den_all and den_known > 0.0:
-                ao = num_known / den_known
-            elif den_all > 0.0:
-                ao = num_all / den_all
-            else:
-                ao = 1.0
-            if not (ao >= 0.0):      # also catches NaN
-                ao = 0.0
-            if ao > 1.0:
-                ao = 1.0
-            ao_out[yo, xo] = ao
-            if want_bent:
-                bl = math.sqrt(bx * bx + by * by + bz * bz)
-                if bl > 0.0 and bl < np.inf:
-                    bent_out[yo, xo, 0] = bx / bl
-                    bent_out[yo, xo, 1] = by / bl
-                    bent_out[yo, xo, 2] = bz / bl
+        idx_parts.append(pyramid[lv, :hl, :wl].ravel())
+    lev_idx = np.concatenate(idx_parts).astype(np.int32) if idx_parts else np.full(1, -1, np.int32)
+    lev_dt = np.empty((lev_idx.size, 2), np.float32)
+    known = lev_idx >= 0
+    lev_dt[:, 0] = np.where(known, depth_view.ravel()[np.maximum(lev_idx, 0)], np.inf)
+    lev_dt[:, 1] = np.where(known, thick.ravel()[np.maximum(lev_idx, 0)], 0.0)
+    _gtao_rows(depth_view, normals, depth_thick, lev_off, lev_w, lev_idx, lev_dt, int(n_levels),
+               float(f_px), float(cx), float(cy), float(radius_world), float(thickness_world),
+               int(slices), int(steps), int(div), ao_out, float(max_search_px),
+               float(min_known_fraction), int(seed), seed_shift, bool(want_bent), bent_out,
+               bool(slice_prior))
 
 
 @kernel
@@ -807,8 +806,8 @@ def _edge_weight(px, py, pz, nx, ny, nz, inv_tol, depth_view, normals, xx, yy, f
     return dn / (1.0 + d * d)
 
 
-@parallel_kernel
-def denoise(ao_in, depth_view, normals, f_px, cx, cy, div, half, plane_tol_rel, ao_out):
+@row_parallel(rows_of(0, 0))  # rows of ao_in
+def denoise(y0, y1, ao_in, depth_view, normals, f_px, cx, cy, div, half, plane_tol_rel, ao_out):
     """Cross-bilateral blur of the AO grid (every ``div``-th pixel) over (2 half + 1)^2 taps.
 
     Weight of neighbour q for centre p: (n_p . n_q)^8 / (1 + (d / (plane_tol_rel Z_p))^2), d the
@@ -816,7 +815,7 @@ def denoise(ao_in, depth_view, normals, f_px, cx, cy, div, half, plane_tol_rel, 
     """
     h, w = depth_view.shape
     ho, wo = ao_in.shape
-    for yo in prange(ho):
+    for yo in range(y0, y1):
         for xo in range(wo):
             x = min(xo * div, w - 1)
             y = min(yo * div, h - 1)
@@ -847,8 +846,8 @@ def denoise(ao_in, depth_view, normals, f_px, cx, cy, div, half, plane_tol_rel, 
                 ao_out[yo, xo] = ao_in[yo, xo]
 
 
-@parallel_kernel
-def upsample(ao_grid, depth_view, normals, f_px, cx, cy, div, plane_tol_rel, ao_out):
+@row_parallel(rows_of(1, 0))  # rows of depth_view
+def upsample(y0, y1, ao_grid, depth_view, normals, f_px, cx, cy, div, plane_tol_rel, ao_out):
     """Joint bilateral upsampling of the AO grid (sample (i, j) sits at pixel (div i, div j)).
 
     Each pixel blends the 2x2 grid samples around it: bilinear weight times the edge weight of
@@ -857,7 +856,7 @@ def upsample(ao_grid, depth_view, normals, f_px, cx, cy, div, plane_tol_rel, ao_
     h, w = depth_view.shape
     ho, wo = ao_grid.shape
     inv_div = 1.0 / div
-    for y in prange(h):
+    for y in range(y0, y1):
         for x in range(w):
             z = depth_view[y, x]
             if not (z < np.inf):

@@ -14,11 +14,11 @@ from __future__ import annotations
 
 import math
 
-from ._jit import parallel_kernel, prange
+from ._jit import row_parallel, rows_of
 
 
-@parallel_kernel
-def hemisphere_ao(depth_view, normal_view, kernel_tangent, noise_tangent, f_px, cx, cy,
+@row_parallel(rows_of(0, 0))  # rows of depth_view
+def hemisphere_ao(y0, y1, depth_view, normal_view, kernel_tangent, noise_tangent, f_px, cx, cy,
                   radius_world, bias_world, out):
     """Raw hemisphere AO (1 = unoccluded).
 
@@ -30,7 +30,7 @@ def hemisphere_ao(depth_view, normal_view, kernel_tangent, noise_tangent, f_px, 
     h, w = depth_view.shape
     n_samples = kernel_tangent.shape[0]
     inf = math.inf
-    for y in prange(h):
+    for y in range(y0, y1):
         for x in range(w):
             z = depth_view[y, x]
             if not z < inf:
@@ -93,13 +93,13 @@ def hemisphere_ao(depth_view, normal_view, kernel_tangent, noise_tangent, f_px, 
             out[y, x] = 1.0 - occlusion / n_samples
 
 
-@parallel_kernel
-def depth_aware_box_blur(ao, depth_view, half_size, rel_depth_tolerance, out):
+@row_parallel(rows_of(0, 0))  # rows of ao
+def depth_aware_box_blur(y0, y1, ao, depth_view, half_size, rel_depth_tolerance, out):
     """Box blur of the AO buffer over a (2*half_size)^2 window (the paper's 4x4 for 2), taking
     only neighbours whose depth is within ``rel_depth_tolerance`` of the centre's."""
     h, w = ao.shape
     inf = math.inf
-    for y in prange(h):
+    for y in range(y0, y1):
         for x in range(w):
             z = depth_view[y, x]
             if not z < inf:

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import math
 
-from ._jit import kernel, parallel_kernel, prange
+import numpy as np
+
+from ._jit import kernel, row_parallel, rows_of
 
 
 @kernel
@@ -73,12 +75,12 @@ def depth_normal(depth_view, x, y, f_px, cx, cy):
     return nx / length, ny / length, nz / length
 
 
-@parallel_kernel
-def normals_from_depth(depth_view, f_px, cx, cy, out):
+@row_parallel(rows_of(0, 0))  # rows of depth_view
+def normals_from_depth(y0, y1, depth_view, f_px, cx, cy, out):
     """depth_view (H, W) float32 planar, +inf sky; out (H, W, 3) float32 camera-space unit normals."""
     h, w = depth_view.shape
     inf = math.inf
-    for y in prange(h):
+    for y in range(y0, y1):
         for x in range(w):
             z = depth_view[y, x]
             if not z < inf:
@@ -86,7 +88,7 @@ def normals_from_depth(depth_view, f_px, cx, cy, out):
                 out[y, x, 1] = 0.0
                 out[y, x, 2] = 0.0
                 continue
-            nx, ny, nz = depth_normal(depth_view, x, y, f_px, cx, cy)
+            nx, ny, nz = depth_normal(depth_view, x, np.int64(y), f_px, cx, cy)
             if nx == 0.0 and ny == 0.0 and nz == 0.0:
                 # isolated pixel: face the camera
                 nx = -(x + 0.5 - cx) / f_px * z

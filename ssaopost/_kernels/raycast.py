@@ -32,7 +32,7 @@ import math
 
 import numpy as np
 
-from ._jit import kernel, parallel_kernel, prange
+from ._jit import kernel, row_parallel, rows_of
 from .noise import hash_u32, pixel_random
 
 PLANE = 0
@@ -366,14 +366,14 @@ def shade(prims, materials, env, k, face, px, py, pz, dx, dy, dz, dist):
     return ar * er, ag * eg, ab * eb
 
 
-@parallel_kernel
-def render_gbuffer(prims, cam_to_world, f_px, cx, cy, depth_view, normal_view, position_view,
+@row_parallel(rows_of(5, 0))  # rows of depth_view
+def render_gbuffer(y0, y1, prims, cam_to_world, f_px, cx, cy, depth_view, normal_view, position_view,
                    point_world, normal_world, prim_index):
     """Pixel-centre ray per pixel: planar depth (inf = sky), camera-space normal and position,
     world point and outward (viewer-facing) normal, and the hit primitive (-1 = sky)."""
     height, width = depth_view.shape
     m = cam_to_world
-    for j in prange(height):
+    for j in range(y0, y1):
         for i in range(width):
             cdx = (i + 0.5 - cx) / f_px
             cdy = -(j + 0.5 - cy) / f_px
@@ -419,8 +419,8 @@ def render_gbuffer(prims, cam_to_world, f_px, cx, cy, depth_view, normal_view, p
             normal_view[j, i, 2] = m[0, 2] * nx + m[1, 2] * ny + m[2, 2] * nz
 
 
-@parallel_kernel
-def render_colour(prims, materials, env, cam_to_world, f_px, cx, cy, lens_radius,
+@row_parallel(rows_of(11, 0))  # rows of out_rgb
+def render_colour(y0, y1, prims, materials, env, cam_to_world, f_px, cx, cy, lens_radius,
                   focus_distance, strata, seed, out_rgb):
     """Colour through a thin lens: ``strata**2`` samples per pixel, box pixel filter.
 
@@ -433,7 +433,7 @@ def render_colour(prims, materials, env, cam_to_world, f_px, cx, cy, lens_radius
     m = cam_to_world
     n = strata * strata
     inv_n = 1.0 / n
-    for j in prange(height):
+    for j in range(y0, y1):
         for i in range(width):
             shift_u = pixel_random(i, j, _STREAM_SUBPIXEL, seed)
             shift_v = pixel_random(i, j, _STREAM_SUBPIXEL + 1, seed)
@@ -477,8 +477,8 @@ def render_colour(prims, materials, env, cam_to_world, f_px, cx, cy, lens_radius
             out_rgb[j, i, 2] = acc_b * inv_n
 
 
-@parallel_kernel
-def ambient_occlusion(prims, point_world, normal_world, prim_index, eye, ao_distance, strata,
+@row_parallel(rows_of(8, 0))  # rows of out_ao
+def ambient_occlusion(y0, y1, prims, point_world, normal_world, prim_index, eye, ao_distance, strata,
                       seed, out_ao):
     """Cosine-weighted hemisphere visibility within ``ao_distance`` at given surface points.
 
@@ -490,7 +490,7 @@ def ambient_occlusion(prims, point_world, normal_world, prim_index, eye, ao_dist
     height, width = out_ao.shape
     n = strata * strata
     inv_n = 1.0 / n
-    for j in prange(height):
+    for j in range(y0, y1):
         for i in range(width):
             k = prim_index[j, i]
             if k < 0:

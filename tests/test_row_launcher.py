@@ -1,0 +1,67 @@
+"""The row-parallel launcher of ssaopost._kernels._jit: bands cover every row once, results do
+not depend on the thread count, errors propagate, the thread setting is per calling thread."""
+
+import threading
+
+import numpy as np
+import pytest
+
+from ssaopost._kernels._jit import get_num_threads, launch_rows, row_parallel, rows_of, threads
+
+
+@row_parallel(rows_of(0, 0))
+def _mark_rows(y0, y1, out):
+    for y in range(y0, y1):
+        for x in range(out.shape[1]):
+            out[y, x] += y * 1000 + x
+
+
+def _expected(h, w):
+    return (np.arange(h)[:, None] * 1000 + np.arange(w)[None, :]).astype(np.float64)
+
+
+@pytest.mark.parametrize("h", [0, 1, 2, 3, 7, 64, 1001])
+@pytest.mark.parametrize("n", [1, 2, 3])
+def test_every_row_exactly_once(h, n):
+    out = np.zeros((h, 5))
+    with threads(n):
+        _mark_rows(out)
+    np.testing.assert_array_equal(out, _expected(h, 5))
+
+
+def test_a_band_error_reaches_the_caller():
+    def bad(y0, y1, out):
+        if y0 <= 5 < y1:
+            raise ValueError("band failed")
+    with threads(2), pytest.raises(ValueError, match="band failed"):
+        launch_rows(bad, 40, (None,))
+
+
+def test_thread_setting_is_per_calling_thread_and_restored():
+    base = get_num_threads()
+    seen = {}
+
+    def other():
+        seen["other"] = get_num_threads()
+    with threads(1):
+        t = threading.Thread(target=other)
+        t.start()
+        t.join()
+        seen["inside"] = get_num_threads()
+    assert seen == {"other": base, "inside": 1}
+    assert get_num_threads() == base
+
+
+def test_concurrent_callers_share_the_pool():
+    outs = [np.zeros((300, 7)) for _ in range(4)]
+
+    def run(o):
+        with threads(2):
+            _mark_rows(o)
+    ts = [threading.Thread(target=run, args=(o,)) for o in outs]
+    for t in ts:
+        t.start()
+    for t in ts:
+        t.join()
+    for o in outs:
+        np.testing.assert_array_equal(o, _expected(300, 7))
