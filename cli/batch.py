@@ -43,8 +43,12 @@ def _library_parser(name):
 @click.option("--chunk", callback=_library_parser("parse_chunk"), metavar="K/N",
               help="Only the K-th of N equal, contiguous parts of the frames (one farm task).")
 @click.option("-j", "--jobs", type=click.IntRange(1, None), metavar="N",
-              help="Frames in parallel, in worker processes (default: one per core); the cores "
-                   "are shared among them for the kernels.")
+              help="Frames in parallel (default: one per core), in threads of this process; "
+                   "the cores are shared among them for the kernels.")
+@click.option("--isolate", is_flag=True, default=None,
+              help="Run the parallel frames in separate worker processes instead: a crash in "
+                   "native code (a library reading a broken file) then fails only that frame. "
+                   "Each worker costs about a second of start-up.")
 @click.option("--fail-fast", is_flag=True, default=None,
               help="Stop at the first failed frame (frames already running finish).")
 @click.option("--focus-smoothing", callback=_library_parser("parse_focus_smoothing"),
@@ -60,7 +64,7 @@ def _library_parser(name):
 @pass_effect_options
 @config_option
 @click.pass_context
-def batch_cmd(ctx, inputs, output_dir, frames, chunk, jobs, fail_fast, focus_smoothing,
+def batch_cmd(ctx, inputs, output_dir, frames, chunk, jobs, isolate, fail_fast, focus_smoothing,
               focus_curve, quiet, effect_kw):
     """Add AO and DOF to many frames: INPUT is a file, a folder (its *.exr), a glob or a
     sequence pattern (shot.####.exr, shot.%04d.exr with --frames). Outputs keep the input
@@ -88,7 +92,7 @@ def batch_cmd(ctx, inputs, output_dir, frames, chunk, jobs, fail_fast, focus_smo
     report = Report(total=len(jobs_list))
     try:
         _run(jobs_list, all_jobs, settings, curve, focus_smoothing, jobs_n, threads,
-             fail_fast, quiet, verbose, report)
+             bool(isolate), fail_fast, quiet, verbose, report)
     except KeyboardInterrupt:
         report.interrupted = True
     report.elapsed_s = time.perf_counter() - started
@@ -97,8 +101,8 @@ def batch_cmd(ctx, inputs, output_dir, frames, chunk, jobs, fail_fast, focus_smo
     ctx.exit(report.return_code)
 
 
-def _run(jobs_list, all_jobs, settings, curve, smoothing, jobs_n, threads, fail_fast, quiet,
-         verbose, report):
+def _run(jobs_list, all_jobs, settings, curve, smoothing, jobs_n, threads, isolate, fail_fast,
+         quiet, verbose, report):
     from tqdm import tqdm
     from tqdm.contrib.logging import logging_redirect_tqdm
 
@@ -110,11 +114,12 @@ def _run(jobs_list, all_jobs, settings, curve, smoothing, jobs_n, threads, fail_
         tqdm.write(line, file=sys.stderr)
 
     if not quiet:
-        say(f"{len(jobs_list)} frames, {jobs_n} job{'s' if jobs_n > 1 else ''} x {threads} "
-            f"kernel thread{'s' if threads > 1 else ''}")
+        where = " (worker processes)" if isolate and jobs_n > 1 else ""
+        say(f"{len(jobs_list)} frames, {jobs_n} job{'s' if jobs_n > 1 else ''}{where} x "
+            f"{threads} kernel thread{'s' if threads > 1 else ''}")
         if jobs_list and not cache_is_warm():
             say("compiling numba kernels (first run only; cached for later runs)...")
-    pool = batch.WorkerPool(jobs_n, threads) if jobs_n > 1 else None
+    pool = batch.make_workers(jobs_n, threads, isolate=isolate) if jobs_n > 1 else None
     with logging_redirect_tqdm(), (pool if pool is not None else _Null()):
         if (smoothing is not None or curve is not None) and jobs_list:
             with tqdm(total=None, desc="focus pass", unit="frame", file=sys.stderr,

@@ -9,12 +9,15 @@ The CLI's ``batch`` is a thin layer over this module:
 2. :func:`assign_focus` fixes each frame's focus distance for ``--focus-smoothing`` (a cheap
    first pass reads every needed frame's autofocus distance, then a temporal filter) or a
    ``--focus-curve`` (keyed distances, interpolated).
-3. :func:`process_frames` runs :func:`ssaopost.pipeline.process_file` per frame, serially or
-   in spawned worker processes, and yields one :class:`~ssaopost.pipeline.FrameResult` per
-   frame: written, skipped (the output exists) or failed (``error`` set). An
-   :class:`~ssaopost.errors.SsaoPostError` fails only its frame; a dead worker process fails
-   only the frame it was running (:class:`~ssaopost.errors.WorkerCrashError`); any other
-   exception is a bug and propagates.
+3. :func:`process_frames` runs :func:`ssaopost.pipeline.process_file` per frame, serially,
+   in threads of this process (:class:`ThreadWorkers`, the default for several jobs: no
+   start-up per worker, one kernel cache, and one frame's reading or writing overlaps another
+   frame's kernels) or in spawned worker processes (:class:`WorkerPool`, ``--isolate``: a
+   crash in native code then fails only its frame), and yields one
+   :class:`~ssaopost.pipeline.FrameResult` per frame: written, skipped (the output exists) or
+   failed (``error`` set). An :class:`~ssaopost.errors.SsaoPostError` fails only its frame; a
+   dead worker process fails only the frame it was running
+   (:class:`~ssaopost.errors.WorkerCrashError`); any other exception is a bug and propagates.
 
 Outputs are written to hidden temporaries (``.<stem>.XXXXXXXX.tmp.exr``) and renamed, so a
 killed batch leaves only complete frames. A temporary last modified before the current batch
@@ -362,8 +365,47 @@ def _run_frame(job: FrameJob, settings: Settings, threads_per_job: int | None,
     return result
 
 
+class ThreadWorkers:
+    """Frames in ``jobs_n`` threads of this process, each running its kernels on
+    ``threads_per_job`` threads of the shared kernel pool. The kernels and OpenImageIO's reads
+    and writes release the GIL, so frames overlap (one frame's I/O beside another's kernels)
+    without the start-up of a worker process. Same interface as :class:`WorkerPool`."""
+
+    def __init__(self, jobs_n: int, threads_per_job: int):
+        self.jobs_n = jobs_n
+        self.threads_per_job = threads_per_job
+        self._executor = None
+
+    @property
+    def executor(self) -> cf.ThreadPoolExecutor:
+        if self._executor is None:
+            self._executor = cf.ThreadPoolExecutor(max_workers=self.jobs_n,
+                                                   thread_name_prefix="ssaopost-frame")
+        return self._executor
+
+    def restart(self) -> None:   # threads do not break; kept for the shared interface
+        self.close()
+
+    def close(self) -> None:
+        if self._executor is not None:
+            self._executor.shutdown(wait=True, cancel_futures=True)
+            self._executor = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def make_workers(jobs_n: int, threads_per_job: int, *, isolate: bool = False):
+    """The frame workers for ``jobs_n`` > 1: threads, or worker processes with ``isolate``."""
+    return (WorkerPool if isolate else ThreadWorkers)(jobs_n, threads_per_job)
+
+
 class WorkerPool:
-    """Spawned worker processes (numba's threading layers are not fork-safe), restartable."""
+    """Spawned worker processes (crash isolation: a native crash fails only its frame),
+    restartable. Spawned, not forked: numba and OpenImageIO hold threads and locks."""
 
     def __init__(self, jobs_n: int, threads_per_job: int):
         self.jobs_n = jobs_n
@@ -508,13 +550,14 @@ def _remove_stale(paths: Iterable[str], started: float) -> list[str]:
 
 def process_frames(jobs: Sequence[FrameJob], settings: Settings, *, jobs_n: int = 1,
                    threads_per_job: int | None = None, fail_fast: bool = False,
-                   pool: WorkerPool | None = None) -> Iterator[FrameResult]:
+                   pool: WorkerPool | ThreadWorkers | None = None,
+                   isolate: bool = False) -> Iterator[FrameResult]:
     """Process ``jobs``; yield one FrameResult per frame (skipped ones first).
 
     A frame is skipped when all its outputs exist and ``settings.output.overwrite`` is off; a
     frame with its output but a missing debug image is redone. ``jobs_n`` > 1 runs frames in
-    spawned worker processes (``pool``, or one made here), each running its kernels on
-    ``threads_per_job`` threads; ``jobs_n`` == 1 runs them here. With ``fail_fast`` no frame
+    ``pool`` (or one made here: threads, or worker processes with ``isolate``), each running
+    its kernels on ``threads_per_job`` threads; ``jobs_n`` == 1 runs them one at a time here. With ``fail_fast`` no frame
     starts after the first failure (frames already running finish), so fewer results than
     jobs may come. Temporaries of a frame left by an earlier, killed batch (modified before
     this call) are deleted when the frame is skipped or started.
@@ -560,7 +603,7 @@ def process_frames(jobs: Sequence[FrameJob], settings: Settings, *, jobs_n: int 
 
     own_pool = pool is None
     if own_pool:
-        pool = WorkerPool(min(jobs_n, len(todo)), threads_per_job or 1)
+        pool = make_workers(min(jobs_n, len(todo)), threads_per_job or 1, isolate=isolate)
     task = functools.partial(_pool_task, settings=settings, threads_per_job=pool.threads_per_job)
 
     class _Lazy(Sequence):  # clean a frame's stale temporaries just before it is submitted
@@ -688,7 +731,7 @@ def _focus_task(job: FrameJob, *, settings: Settings) -> FocusSample:
 
 
 def focus_first_pass(jobs: Sequence[FrameJob], settings: Settings, *, jobs_n: int = 1,
-                     pool: WorkerPool | None = None,
+                     pool: WorkerPool | ThreadWorkers | None = None,
                      progress: Callable[[int], None] | None = None) -> list[FocusSample]:
     """Each frame's unsmoothed focus, reading its depth (in workers when ``jobs_n`` > 1)."""
     samples: list[FocusSample | None] = [None] * len(jobs)
@@ -700,7 +743,7 @@ def focus_first_pass(jobs: Sequence[FrameJob], settings: Settings, *, jobs_n: in
         return samples  # type: ignore[return-value]
     own_pool = pool is None
     if own_pool:
-        pool = WorkerPool(min(jobs_n, len(jobs)), 1)
+        pool = ThreadWorkers(min(jobs_n, len(jobs)), 1)
     task = functools.partial(_focus_task, settings=settings)
     try:
         for k, sample in _pool_map(pool, task, list(jobs),
@@ -781,7 +824,7 @@ def check_focus_options(settings: Settings, smoothing: FocusSmoothing | None, cu
 def assign_focus(jobs: Sequence[FrameJob], settings: Settings, *,
                  smoothing: FocusSmoothing | None = None, curve=None,
                  all_jobs: Sequence[FrameJob] | None = None, jobs_n: int = 1,
-                 pool: WorkerPool | None = None,
+                 pool: WorkerPool | ThreadWorkers | None = None,
                  progress: Callable[[int], None] | None = None) -> list[FrameJob]:
     """``jobs`` with their focus fixed by ``curve`` (keys from :func:`read_focus_curve`) or by
     ``smoothing`` over the sequence ``all_jobs`` (default ``jobs``; a farm chunk passes the
@@ -828,7 +871,8 @@ def assign_focus(jobs: Sequence[FrameJob], settings: Settings, *,
     return out
 
 
-__all__ = ["FrameJob", "FocusSample", "FocusSmoothing", "SequencePattern", "WorkerPool",
+__all__ = ["FrameJob", "FocusSample", "FocusSmoothing", "SequencePattern", "ThreadWorkers",
+           "WorkerPool", "make_workers",
            "assign_focus", "check_focus_options", "expand_inputs", "expected_outputs",
            "focus_first_pass", "focus_from_curve", "frame_focus", "frame_number", "job_settings",
            "machine_cores", "parse_chunk", "parse_focus_smoothing", "parse_frames",

@@ -35,7 +35,7 @@ FIT_MAX_PIXELS = 40000
 #: The detections work on a decimated grid of at most this many pixels: both tests (flat
 #: surfaces in depth; agreement of normals on flat surfaces) are unchanged by decimation, and
 #: full resolution cost 1-3 s per 1080p frame for no better decision.
-DETECT_MAX_PIXELS = 250_000
+DETECT_MAX_PIXELS = 60_000
 #: IRLS: Cauchy scale annealed from START to END degrees over ITERATIONS steps.
 FIT_SCALE_START_DEG = 45.0
 FIT_SCALE_END_DEG = 3.0

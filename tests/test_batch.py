@@ -400,11 +400,12 @@ def test_sigkill_mid_batch_leaves_only_complete_frames_and_rerun_finishes(tmp_pa
 
 # --------------------------------------------------------------------------- workers
 
-def test_two_jobs_give_the_same_pixels_as_one(tmp_path):
+@pytest.mark.parametrize("workers", [[], ["--isolate"]], ids=["threads", "processes"])
+def test_two_jobs_give_the_same_pixels_as_one(tmp_path, workers):
     _sequence(tmp_path / "in", 3)
     (tmp_path / "in" / "shot.0002.exr").write_text("broken")
     r1 = _run([tmp_path / "in", "-o", tmp_path / "j1", "-j", "1"])
-    r2 = _run([tmp_path / "in", "-o", tmp_path / "j2", "-j", "2"])
+    r2 = _run([tmp_path / "in", "-o", tmp_path / "j2", "-j", "2"] + workers)
     assert r1.exit_code == r2.exit_code == 3, r2.output
     assert "shot.0002.exr" in r2.output and "not an OpenEXR file" in r2.output
     assert _visible(tmp_path / "j1") == _visible(tmp_path / "j2") == ["shot.0001.exr", "shot.0003.exr"]
