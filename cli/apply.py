@@ -23,14 +23,19 @@ def apply_cmd(ctx, input_path, output_path, effect_kw):
 
     obj = ctx.find_root().obj or {}
     from ssaopost._kernels import cache_is_warm
+    from ssaopost import warmup
 
     if not obj.get("quiet") and not cache_is_warm():
         click.echo("compiling numba kernels (first run only; cached for later runs)...", err=True)
+    helper = warmup.start_background_compile() if settings.dof is not None else None
     try:
         with threads(obj.get("threads")):
-            result = process_file(input_path, output_path, settings)
+            result = process_file(input_path, output_path, settings,
+                                  before_dof=lambda: warmup.finish(helper))
     except SsaoPostError as exc:
         raise click.ClickException(str(exc)) from None
+    finally:
+        warmup.finish(helper)
     if not obj.get("quiet"):
         for w in result.warnings:
             click.echo(f"warning: {input_path}: {w}", err=True)

@@ -119,7 +119,25 @@ def _run(jobs_list, all_jobs, settings, curve, smoothing, jobs_n, threads, isola
             f"{threads} kernel thread{'s' if threads > 1 else ''}")
         if jobs_list and not cache_is_warm():
             say("compiling numba kernels (first run only; cached for later runs)...")
+    from ssaopost import warmup
+
     pool = batch.make_workers(jobs_n, threads, isolate=isolate) if jobs_n > 1 else None
+    helper = warmup.start_background_compile() if jobs_list and settings.dof is not None else None
+    try:
+        _frames(jobs_list, all_jobs, settings, curve, smoothing, jobs_n, threads, fail_fast, quiet,
+                verbose, report, pool, say)
+    finally:
+        warmup.finish(helper)
+
+
+def _frames(jobs_list, all_jobs, settings, curve, smoothing, jobs_n, threads, fail_fast, quiet,
+            verbose, report, pool, say):
+    from tqdm import tqdm
+    from tqdm.contrib.logging import logging_redirect_tqdm
+
+    from ssaopost import batch
+    from ssaopost.errors import SsaoPostError
+
     with logging_redirect_tqdm(), (pool if pool is not None else _Null()):
         if (smoothing is not None or curve is not None) and jobs_list:
             with tqdm(total=None, desc="focus pass", unit="frame", file=sys.stderr,

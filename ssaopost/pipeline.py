@@ -300,8 +300,12 @@ def display_centre(frame: Frame) -> tuple[int, int]:
     return (x0 + x1) // 2, (y0 + y1) // 2
 
 
-def process_file(input_path, output_path, settings: Settings) -> FrameResult:
-    """Process one EXR file into ``output_path`` (and debug files). Raises SsaoPostError."""
+def process_file(input_path, output_path, settings: Settings, *,
+                 before_dof=None) -> FrameResult:
+    """Process one EXR file into ``output_path`` (and debug files). Raises SsaoPostError.
+
+    ``before_dof``: called (no arguments) just before the depth of field runs; the CLI waits
+    there for the helper process that compiles the DOF kernels on a cold start."""
     from .dof import apply_dof
     from .normals import prepare_normals
     from .ssao import compute_ao, shape_ao
@@ -355,6 +359,8 @@ def process_file(input_path, output_path, settings: Settings) -> FrameResult:
                 ao = None   # only the debug outputs report it
             result.timings["ao"] = time.perf_counter() - t
         if settings.dof is not None:
+            if before_dof is not None:
+                before_dof()
             t = time.perf_counter()
             dof_res = apply_dof(composite, frame.depth_view, camera, settings.dof,
                                 header_focus=header.get("focus_distance"),

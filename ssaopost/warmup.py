@@ -1,0 +1,88 @@
+"""Cold start: compile the depth-of-field kernels in a helper process.
+
+numba compiles one kernel at a time per process (a global compiler lock), and a first run
+compiles two independent sets: the AO kernels and the DOF kernels. :func:`start_background_compile`
+starts ``python -m ssaopost.warmup``, which runs the DOF on a small synthetic frame built to take
+every code path of the lens method (near and far field, coarse pyramid levels, hidden background
+for the push-pull fill) with the array types the pipeline uses; its compiled kernels land in
+numba's on-disk cache, where the main process finds them when it gets to its own DOF (a kernel
+compiled meanwhile by both is harmless: numba writes cache entries atomically). On a machine
+with two or more cores a cold run then costs about the longer of the two compiles instead of
+their sum.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+
+#: Side of the synthetic frame (pixels): small, but its blur reaches 3 pyramid levels.
+WARM_SIZE = 48
+
+
+def synthetic_dof_inputs():
+    """(colour (H, W, 4) float32, depth_view (H, W) float32, camera, DOFSettings): a tilted
+    floor from 0.3 to 40 units with a near bar, focused at 2 units, f/1.4."""
+    from .camera import Camera
+    from .settings import DOFSettings
+
+    n = WARM_SIZE
+    yy, xx = np.mgrid[0:n, 0:n].astype(np.float32)
+    depth = (0.3 * (40.0 / 0.3) ** (yy / (n - 1))).astype(np.float32)[::-1].copy()
+    depth[:, n // 3:n // 3 + 3] = 0.4          # a near bar over the floor
+    depth[:4, :] = np.inf                      # a strip of sky
+    colour = np.empty((n, n, 4), np.float32)
+    colour[..., 0] = (xx % 7) / 7.0
+    colour[..., 1] = (yy % 5) / 5.0
+    colour[..., 2] = 0.5
+    colour[..., 3] = 1.0
+    colour[n // 2, n // 2, :3] = 50.0          # an HDR highlight
+    camera = Camera(n, n, 400.0, n / 2, n / 2, 35.0, 36.0)
+    settings = DOFSettings(method="lens", focus_distance=2.0, fstop=1.4, max_coc_px=30.0)
+    return colour, depth, camera, settings
+
+
+def warm_up_dof() -> None:
+    """Compile (or load) every DOF kernel the pipeline uses."""
+    from .dof import apply_dof
+
+    colour, depth, camera, settings = synthetic_dof_inputs()
+    apply_dof(colour, depth, camera, settings, overwrite_input=True)
+
+
+def start_background_compile():
+    """Start the DOF warm-up in a helper process when numba's cache is cold and there is a
+    spare core; returns the process (``wait()`` on it before exiting) or None."""
+    import os
+
+    from ._kernels import cache_is_warm
+
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cores = os.cpu_count() or 1
+    if cores < 2 or cache_is_warm():
+        return None
+    try:
+        return subprocess.Popen([sys.executable, "-m", "ssaopost.warmup"],
+                                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL)
+    except OSError:
+        return None
+
+
+def finish(helper, timeout: float = 120.0) -> None:
+    """Wait for a helper from :func:`start_background_compile` (None: nothing to do)."""
+    if helper is None:
+        return
+    try:
+        helper.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        helper.kill()
+        helper.wait()
+
+
+if __name__ == "__main__":
+    warm_up_dof()
