@@ -6,7 +6,7 @@ import warnings
 
 import numpy as np
 
-from ._kernels.normals import normals_from_depth
+from ._kernels.normals import normals_from_depth, repair_normals
 from .camera import Camera
 from .errors import SsaoPostWarning
 
@@ -40,31 +40,13 @@ def prepare_normals(normal_view: np.ndarray | None, depth_view: np.ndarray,
         n = normal_view
     else:
         n = np.array(normal_view, dtype=np.float32)  # a copy: the caller's array is not modified
-    with np.errstate(invalid="ignore", over="ignore"):
-        # float32 is exact enough for a unit vector; huge components overflow to inf -> "bad"
-        length = np.sqrt(n[..., 0] * n[..., 0] + n[..., 1] * n[..., 1] + n[..., 2] * n[..., 2])
-        bad = ~np.isfinite(length) | (length < 1e-6)
-        geometry = np.isfinite(depth_view)
-        length[bad] = 1.0
-        n /= length[..., None]
-        n[bad] = 0.0
-    del length
-    need = bad & geometry
-    if need.any():
-        rebuilt = reconstruct_normals(depth_view, camera)
-        n[need] = rebuilt[need]
-        del rebuilt
-        if need.mean() > 0.01:
-            warnings.warn(f"{need.mean():.1%} of geometry pixels had zero or invalid normals; "
-                          "rebuilt those from depth", SsaoPostWarning, stacklevel=2)
-    # Back-facing normals (n . view_dir > 0, with view_dir from the camera to the point) flipped.
-    h, w = depth_view.shape
-    vx = (np.arange(w, dtype=np.float32) + 0.5 - camera.cx) / camera.f_px
-    vy = -(np.arange(h, dtype=np.float32) + 0.5 - camera.cy) / camera.f_px
-    facing = n[..., 0] * vx[None, :] + n[..., 1] * vy[:, None] - n[..., 2]
-    flip = facing > 0
-    del facing
-    n[flip] = -n[flip]
-    del flip
-    n[~geometry] = 0.0
+    depth = np.ascontiguousarray(depth_view, dtype=np.float32)
+    if n.shape != depth.shape + (3,):
+        raise ValueError(f"normal_view must be {depth.shape + (3,)}, got {n.shape}")
+    counts = np.zeros((depth.shape[0], 2), np.int64)
+    repair_normals(n, depth, float(camera.f_px), float(camera.cx), float(camera.cy), counts)
+    repaired, geometry = (int(v) for v in counts.sum(axis=0))
+    if geometry and repaired > 0.01 * geometry:
+        warnings.warn(f"{repaired / geometry:.1%} of geometry pixels had zero or invalid normals; "
+                      "rebuilt those from depth", SsaoPostWarning, stacklevel=2)
     return n

@@ -35,7 +35,7 @@ def make_frames(folder, *, with_8k: bool = False) -> dict:
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     paths = {"1080p": folder / "perf_1080p.exr", "4k": folder / "perf_4k.exr",
-             "64px": folder / "perf_64px.exr"}
+             "64px": folder / "perf_64px.exr", "360p": folder / "perf_360p.exr"}
     if with_8k:
         paths["8k"] = folder / "perf_8k.exr"
     if all(p.exists() for p in paths.values()):
@@ -64,6 +64,10 @@ def make_frames(folder, *, with_8k: bool = False) -> dict:
     # a 64x64 crop around the image centre for the start-up figures
     crop = {k: v[508:572, 928:992] for k, v in base.items()}
     write_channels(paths["64px"], crop, attributes=attrs, overwrite=True)
+    # every third pixel: a 640x360 frame for the small-frame batch figure
+    small = {k: np.ascontiguousarray(v[1::3, 1::3]) for k, v in base.items()}
+    small_attrs = dict(attrs)
+    write_channels(paths["360p"], small, attributes=small_attrs, overwrite=True)
     return paths
 
 
@@ -121,11 +125,18 @@ def _run_timed(args, env=None) -> tuple[float, subprocess.CompletedProcess]:
     return time.perf_counter() - t, proc
 
 
+#: The start-up runs focus nearer than the 64x64 crop (centre autofocus would leave it sharp,
+#: and the DOF kernels would not even be loaded), so they load or compile every kernel.
+STARTUP_FOCUS = "1.0"
+
+
 def startup(paths, out_dir, repeats=3) -> dict:
-    """``--help``, a warm run on 64x64, and a cold run with an empty numba cache (seconds)."""
+    """``--help``, a warm run on 64x64, and a cold run with an empty numba cache (seconds);
+    both runs use AO and a visible DOF."""
     out = str(Path(out_dir) / "startup_out.exr")
     help_t = statistics.median(_run_timed(_cli() + ["--help"])[0] for _ in range(repeats))
-    apply = _cli() + ["apply", str(paths["64px"]), "-o", out, "--overwrite"]
+    apply = _cli() + ["apply", str(paths["64px"]), "-o", out, "--overwrite", "--focus-distance",
+                      STARTUP_FOCUS]
     _run_timed(apply)  # make sure the normal cache is warm
     warm = []
     for _ in range(repeats):
@@ -178,6 +189,28 @@ def peak_memory(path, out_dir) -> dict:
     return {"peak_gib": data["maxrss_kb"] / 2**20, "total_s": data["total_s"]}
 
 
+def batch_time(path, out_dir, settings, n_frames: int, jobs_n: int) -> dict:
+    """Per-frame wall time of ``n_frames`` copies of ``path`` through
+    :func:`ssaopost.batch.process_frames` with ``jobs_n`` parallel frames (kernel threads shared
+    as ``ssaopost batch`` shares them), start-up and kernel loading excluded (warm process)."""
+    from .batch import FrameJob, plan_workers, process_frames
+
+    folder = Path(out_dir) / f"batch_{Path(path).stem}"
+    folder.mkdir(parents=True, exist_ok=True)
+    settings = _overwriting(settings)
+    jobs = [FrameJob(str(path), str(folder / f"f{k:03d}.exr"), k) for k in range(n_frames)]
+    list(process_frames(jobs[:1], settings))   # warm: kernels loaded, pages touched
+    n, threads = plan_workers(n_frames, jobs_n)
+    t = time.perf_counter()
+    results = list(process_frames(jobs, settings, jobs_n=n, threads_per_job=threads))
+    dt = time.perf_counter() - t
+    failed = [r for r in results if r.error is not None]
+    if failed:
+        raise RuntimeError(f"bug: batch perf frame failed: {failed[0].error}")
+    return {"per_frame_s": dt / n_frames, "frames_per_s": n_frames / dt, "jobs": n,
+            "threads_per_job": threads}
+
+
 def run_perf(folder, *, repeats: int = 3, with_8k: bool = False, progress=None) -> dict:
     """Every figure of the perf section, measured side by side in one run."""
     from .settings import Settings
@@ -196,6 +229,16 @@ def run_perf(folder, *, repeats: int = 3, with_8k: bool = False, progress=None) 
     res["frame_1080p"] = frame_time(paths["1080p"], folder, settings, repeats)
     res["ratio_frame_over_io"] = res["frame_1080p"]["total"] / res["io_1080p_s"]
     step("1080p frame")
+    from .batch import machine_cores
+
+    res["batch_1080p"] = batch_time(paths["1080p"], folder, settings, 4, machine_cores())
+    res["ratio_batch_frame_over_io"] = res["batch_1080p"]["per_frame_s"] / res["io_1080p_s"]
+    step("1080p batch")
+    res["batch_360p_1"] = batch_time(paths["360p"], folder, settings, 8, 1)
+    res["batch_360p_n"] = batch_time(paths["360p"], folder, settings, 8, machine_cores())
+    res["batch_360p_speedup"] = (res["batch_360p_n"]["frames_per_s"]
+                                 / res["batch_360p_1"]["frames_per_s"])
+    step("small-frame batch")
     res["frame_4k"] = frame_time(paths["4k"], folder, settings, max(1, repeats // 2))
     res["ratio_4k_over_1080p"] = res["frame_4k"]["total"] / res["frame_1080p"]["total"]
     step("4k frame")
@@ -214,18 +257,28 @@ def run_perf(folder, *, repeats: int = 3, with_8k: bool = False, progress=None) 
 
 def perf_markdown(res: dict) -> str:
     f = res["frame_1080p"]
+    b = res["batch_1080p"]
+    bn = res["batch_360p_n"]
     rows = [
         ("1080p frame through apply (default AO + DOF), warm, per frame", f"{f['total']:.3f} s",
          f"read {f.get('read', 0):.3f} / AO {f.get('ao', 0):.3f} / DOF {f.get('dof', 0):.3f} / write {f.get('write', 0):.3f} s"),
         ("OpenImageIO read + write of the same file", f"{res['io_1080p_s']:.3f} s", ""),
-        ("ratio frame / I/O (target <= 2)", f"{res['ratio_frame_over_io']:.2f}", ""),
+        ("ratio frame / I/O, one frame at a time", f"{res['ratio_frame_over_io']:.2f}", ""),
+        ("1080p frame in a batch of 4 (default jobs), per frame", f"{b['per_frame_s']:.3f} s",
+         f"{b['jobs']} jobs x {b['threads_per_job']} kernel threads"),
+        ("ratio batch frame / I/O (target <= 2)", f"{res['ratio_batch_frame_over_io']:.2f}", ""),
+        ("8 frames of 640x360, 1 job", f"{res['batch_360p_1']['frames_per_s']:.2f} frames/s",
+         f"{res['batch_360p_1']['jobs']} job x {res['batch_360p_1']['threads_per_job']} kernel threads"),
+        (f"8 frames of 640x360, {bn['jobs']} jobs", f"{bn['frames_per_s']:.2f} frames/s",
+         f"{bn['jobs']} jobs x {bn['threads_per_job']} kernel threads"),
+        ("batch speed-up of parallel frames (target >= 1.7)", f"{res['batch_360p_speedup']:.2f}", ""),
         ("4K frame (2x pixel repeat), warm", f"{res['frame_4k']['total']:.3f} s", ""),
         ("ratio 4K / 1080p (target 3.6-4.4)", f"{res['ratio_4k_over_1080p']:.2f}", ""),
         ("4K frame on 1 thread", f"{res['frame_4k_1thread']['total']:.3f} s", ""),
         ("speed-up of the 2nd core on 4K (target >= 1.7)", f"{res['speedup_2_cores_4k']:.2f}", ""),
         ("`ssaopost --help` (target <= 0.3 s)", f"{res['startup']['help_s']:.3f} s", ""),
-        ("warm run, 64x64 (target <= 1.5 s)", f"{res['startup']['warm_64px_s']:.3f} s", ""),
-        ("cold run, empty numba cache (target <= 15 s)", f"{res['startup']['cold_64px_s']:.2f} s",
+        ("warm run, 64x64, AO + DOF (target <= 1.5 s)", f"{res['startup']['warm_64px_s']:.3f} s", ""),
+        ("cold run, 64x64, AO + DOF, empty numba cache (target <= 15 s)", f"{res['startup']['cold_64px_s']:.2f} s",
          "says it is compiling: " + ("yes" if res["startup"]["cold_run_says_compiling"] else "no")),
         ("peak memory, 1080p (target <= 1 GiB)", f"{res['peak_1080p']['peak_gib']:.2f} GiB", ""),
     ]

@@ -76,14 +76,19 @@ def _stacked(image: ExrImage, refs, target: ExrPart, fill: float) -> np.ndarray:
     """Channels ``refs`` as a fresh (H, W, len(refs)) float32 array in ``target``'s window.
 
     When they all live in one part with target's window this is one gather of the channel
-    axis (np.take: a single pass over the pixels), else a stack of :func:`_aligned` planes.
+    axis (a single parallel pass over the pixels), else a stack of :func:`_aligned` planes.
     """
     parts = {r.part for r in refs}
     if len(parts) == 1:
         src = image.parts[next(iter(parts))]
-        if _window(src) == _window(target) and src.pixels.dtype == np.float32:
-            idx = [src.channel_names.index(r.name) for r in refs]
-            return np.take(src.pixels, idx, axis=2)
+        if _window(src) == _window(target) and src.pixels.dtype == np.float32 \
+                and src.pixels.flags.c_contiguous:
+            from ._kernels.image import take_channels
+
+            idx = np.asarray([src.channel_names.index(r.name) for r in refs], np.int64)
+            out = np.empty(src.pixels.shape[:2] + (idx.size,), np.float32)
+            take_channels(src.pixels, idx, out)
+            return out
     return np.ascontiguousarray(np.stack([_aligned(image, r, target, fill) for r in refs],
                                          axis=-1), dtype=np.float32)
 

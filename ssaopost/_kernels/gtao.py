@@ -181,23 +181,21 @@ def _pyramid_level_from_level(y0, y1, depth_view, prev_index, out_index):
 
 
 def build_min_pyramid(depth_view, n_levels):
-    """(L, ceil(H/2), ceil(W/2)) int32: level l+1's nearest-pixel index per block; -1 padding."""
+    """Levels 1..L as a list of int32 arrays (ceil(H/2^l), ceil(W/2^l)): per block, the flat
+    index of its nearest-to-camera pixel (-1: all sky)."""
     h, w = depth_view.shape
-    hl = (h + 1) // 2
-    wl = (w + 1) // 2
-    pyr = np.full((max(n_levels, 1), hl, wl), -1, np.int32)
+    levels = []
     if n_levels <= 0:
-        return pyr
-    level = np.empty((hl, wl), np.int32)
+        return levels
+    level = np.empty(((h + 1) // 2, (w + 1) // 2), np.int32)
     _pyramid_level_from_depth(depth_view, level)
-    pyr[0, :hl, :wl] = level
-    for lv in range(1, n_levels):
+    levels.append(level)
+    for _lv in range(1, n_levels):
         hp, wp = level.shape
-        nxt = np.empty(((hp + 1) // 2, (wp + 1) // 2), np.int32)
-        _pyramid_level_from_level(depth_view, level, nxt)
-        pyr[lv, :nxt.shape[0], :nxt.shape[1]] = nxt
-        level = nxt
-    return pyr
+        level = np.empty(((hp + 1) // 2, (wp + 1) // 2), np.int32)
+        _pyramid_level_from_level(depth_view, levels[-1], level)
+        levels.append(level)
+    return levels
 
 
 @kernel
@@ -769,13 +767,13 @@ def gtao_main(depth_view, normals, thick, pyramid, n_levels, f_px, cx, cy, radiu
     lev_off = np.zeros(nl, np.int64)
     lev_w = np.zeros(nl, np.int64)
     idx_parts = []
-    hl, wl, total = h, w, 0
+    total = 0
     for lv in range(n_levels):
-        hl, wl = (hl + 1) // 2, (wl + 1) // 2
+        hl, wl = pyramid[lv].shape
         lev_off[lv] = total
         lev_w[lv] = wl
         total += hl * wl
-        idx_parts.append(pyramid[lv, :hl, :wl].ravel())
+        idx_parts.append(pyramid[lv].ravel())
     lev_idx = np.concatenate(idx_parts).astype(np.int32) if idx_parts else np.full(1, -1, np.int32)
     lev_dt = np.empty((lev_idx.size, 2), np.float32)
     known = lev_idx >= 0

@@ -101,3 +101,65 @@ def normals_from_depth(y0, y1, depth_view, f_px, cx, cy, out):
             out[y, x, 0] = nx
             out[y, x, 1] = ny
             out[y, x, 2] = nz
+
+
+@kernel
+def _depth_normal_or_facing(depth_view, x, y, f_px, cx, cy):
+    """:func:`normals_from_depth`'s value at one geometry pixel."""
+    z = depth_view[y, x]
+    nx, ny, nz = depth_normal(depth_view, x, y, f_px, cx, cy)
+    if nx == 0.0 and ny == 0.0 and nz == 0.0:
+        nx = -(x + 0.5 - cx) / f_px * z
+        ny = (y + 0.5 - cy) / f_px * z
+        nz = z
+        length = math.sqrt(nx * nx + ny * ny + nz * nz)
+        nx /= length
+        ny /= length
+        nz /= length
+    return nx, ny, nz
+
+
+@row_parallel(rows_of(0, 0))  # rows of normals
+def repair_normals(y0, y1, normals, depth_view, f_px, cx, cy, counts):
+    """In place: unit camera-space normals facing the camera, zero on sky.
+
+    normals (H, W, 3) float32; a zero, NaN or infinite vector (length < 1e-6 or not finite) on a
+    geometry pixel is replaced by the depth-derived normal of :func:`normals_from_depth`; a
+    normal facing away from the camera is flipped. counts (H, 2) int64 per row: repaired
+    pixels, geometry pixels.
+    """
+    h, w = depth_view.shape
+    inf = math.inf
+    for y in range(y0, y1):
+        vy = -(y + 0.5 - cy) / f_px
+        repaired = 0
+        geometry = 0
+        for x in range(w):
+            z = depth_view[y, x]
+            if not (abs(z) < inf):      # sky (and NaN): no normal
+                normals[y, x, 0] = 0.0
+                normals[y, x, 1] = 0.0
+                normals[y, x, 2] = 0.0
+                continue
+            geometry += 1
+            nx = np.float64(normals[y, x, 0])
+            ny = np.float64(normals[y, x, 1])
+            nz = np.float64(normals[y, x, 2])
+            length = math.sqrt(nx * nx + ny * ny + nz * nz)
+            if not (length >= 1e-6 and length < inf):
+                repaired += 1
+                nx, ny, nz = _depth_normal_or_facing(depth_view, x, y, f_px, cx, cy)
+            else:
+                nx /= length
+                ny /= length
+                nz /= length
+            vx = (x + 0.5 - cx) / f_px
+            if nx * vx + ny * vy - nz > 0.0:
+                nx = -nx
+                ny = -ny
+                nz = -nz
+            normals[y, x, 0] = nx
+            normals[y, x, 1] = ny
+            normals[y, x, 2] = nz
+        counts[y, 0] = repaired
+        counts[y, 1] = geometry
