@@ -365,6 +365,11 @@ def set_io_threads(n: int) -> None:
     oiio.attribute("exr_threads", n)
 
 
+def get_io_threads() -> int:
+    """OpenImageIO's current thread count (0: its default, every core)."""
+    return int(oiio.get_int_attribute("threads"))
+
+
 def oiio_version() -> str:
     """The OpenImageIO version in use (for bug reports)."""
     return str(oiio.__version__)

@@ -92,18 +92,31 @@ def io_floor(path, out_dir, repeats=3) -> float:
 
 
 def frame_time(path, out_dir, settings, repeats=3, threads=None) -> dict:
-    """Warm per-frame wall time of ``process_file`` (start-up shared, as in a batch)."""
+    """Warm per-frame wall time of ``process_file`` (start-up shared, as in a batch).
+
+    ``threads``: run the kernels and OpenImageIO's EXR coding on that many threads (the
+    "one core" figure limits both)."""
     from ._kernels._jit import threads as use_threads
+    from .exr import get_io_threads, set_io_threads
     from .pipeline import process_file
 
     out = Path(out_dir) / ("frame_" + Path(path).name)
     settings = _overwriting(settings)
-    with use_threads(threads):
-        process_file(path, out, settings)  # warm-up: JIT cache load, first-touch
-        results = []
-        for _ in range(max(1, repeats)):
-            r = process_file(path, out, settings)
-            results.append(r.timings)
+    io_before = get_io_threads()
+    if threads is not None:
+        set_io_threads(threads)
+    try:
+        with use_threads(threads):
+            process_file(path, out, settings)  # warm-up: JIT cache load, first-touch
+            results = []
+            for _ in range(max(1, repeats)):
+                r = process_file(path, out, settings)
+                results.append(r.timings)
+    finally:
+        if threads is not None:
+            from .batch import machine_cores
+
+            set_io_threads(io_before if io_before > 0 else machine_cores())
     best = sorted(results, key=lambda t: t["total"])[len(results) // 2]
     return {k: float(v) for k, v in best.items()}
 
@@ -274,7 +287,7 @@ def perf_markdown(res: dict) -> str:
         ("batch speed-up of parallel frames (target >= 1.7)", f"{res['batch_360p_speedup']:.2f}", ""),
         ("4K frame (2x pixel repeat), warm", f"{res['frame_4k']['total']:.3f} s", ""),
         ("ratio 4K / 1080p (target 3.6-4.4)", f"{res['ratio_4k_over_1080p']:.2f}", ""),
-        ("4K frame on 1 thread", f"{res['frame_4k_1thread']['total']:.3f} s", ""),
+        ("4K frame on 1 thread (kernels and EXR coding)", f"{res['frame_4k_1thread']['total']:.3f} s", ""),
         ("speed-up of the 2nd core on 4K (target >= 1.7)", f"{res['speedup_2_cores_4k']:.2f}", ""),
         ("`ssaopost --help` (target <= 0.3 s)", f"{res['startup']['help_s']:.3f} s", ""),
         ("warm run, 64x64, AO + DOF (target <= 1.5 s)", f"{res['startup']['warm_64px_s']:.3f} s", ""),

@@ -5,7 +5,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from ssaopost._kernels import _jit
 from ssaopost.camera import Camera
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _parallel_even_on_small_images():
+    """Test images are small: let every launch run in parallel bands anyway, so the 1-thread vs
+    2-thread determinism tests compare serial with truly banded runs."""
+    saved = _jit.MIN_PARALLEL_ELEMENTS
+    _jit.MIN_PARALLEL_ELEMENTS = 0
+    yield
+    _jit.MIN_PARALLEL_ELEMENTS = saved
 
 
 def make_camera(w=48, h=32, fov_deg=60.0) -> Camera:

@@ -65,3 +65,18 @@ def test_concurrent_callers_share_the_pool():
         t.join()
     for o in outs:
         np.testing.assert_array_equal(o, _expected(300, 7))
+
+
+def test_small_launches_stay_on_the_calling_thread(monkeypatch):
+    from ssaopost._kernels import _jit
+
+    seen = set()
+
+    def record(y0, y1, out):
+        seen.add(threading.get_ident())
+        out[y0:y1] += 1.0
+    monkeypatch.setattr(_jit, "MIN_PARALLEL_ELEMENTS", 1000)
+    out = np.zeros(200)
+    with threads(2):
+        launch_rows(record, 200, (out,), elements=out.size)
+    assert seen == {threading.get_ident()} and (out == 1.0).all()

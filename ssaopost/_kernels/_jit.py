@@ -31,9 +31,15 @@ FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
 _COMMON = dict(cache=True, fastmath=set(FASTMATH), error_model="numpy", nogil=True)
 
-#: Bands per thread of one launch: more bands balance uneven rows (sky, in-focus regions) at
-#: the cost of one dispatcher call per band (~tens of microseconds).
-BANDS_PER_THREAD = 4
+#: Bands per thread of one launch: more bands balance uneven rows (sky, in-focus regions) and
+#: a pool thread that wakes late (the calling thread takes the bands meanwhile), at the cost
+#: of one dispatcher call per band (microseconds). 4 -> 16: lens DOF on 640x360 -20 %.
+BANDS_PER_THREAD = 16
+
+#: A launch over fewer array elements than this runs on the calling thread alone: waking a
+#: pool thread and waiting for it costs 0.1-1 ms on a busy 2-core VM, more than such a pass
+#: (coarse pyramid levels, small frames' side passes) gains from a second core.
+MIN_PARALLEL_ELEMENTS = 150_000
 
 
 def kernel(fn):
@@ -78,11 +84,14 @@ def _get_pool() -> ThreadPoolExecutor:
         return _pool
 
 
-def launch_rows(fn, n_rows: int, args: tuple) -> None:
+def launch_rows(fn, n_rows: int, args: tuple, elements: int | None = None) -> None:
     """Run ``fn(y0, y1, *args)`` over the rows 0..n_rows in bands on up to
-    :func:`get_num_threads` threads (the calling thread is one of them)."""
+    :func:`get_num_threads` threads (the calling thread is one of them); serially when the
+    swept array has fewer than :data:`MIN_PARALLEL_ELEMENTS` ``elements``."""
     n_rows = int(n_rows)
     n_threads = min(get_num_threads(), n_rows)
+    if elements is not None and elements < MIN_PARALLEL_ELEMENTS:
+        n_threads = 1
     if n_threads <= 1:
         if n_rows > 0:
             fn(0, n_rows, *args)
@@ -117,7 +126,8 @@ def row_parallel(rows):
 
         @functools.wraps(fn)
         def launch(*args):
-            launch_rows(compiled, rows(*args), args)
+            n_rows, elements = rows(*args)
+            launch_rows(compiled, n_rows, args, elements)
 
         launch.rows = compiled
         return launch
@@ -126,9 +136,10 @@ def row_parallel(rows):
 
 def rows_of(arg_index: int, axis: int = 0):
     """``rows`` for :func:`row_parallel`: the launch covers ``args[arg_index].shape[axis]``
-    rows (the array the kernel's row loop sweeps)."""
+    rows of that array (the one the kernel's row loop sweeps); returns (rows, its size)."""
     def rows(*args):
-        return args[arg_index].shape[axis]
+        a = args[arg_index]
+        return a.shape[axis], a.size
     return rows
 
 
