@@ -36,7 +36,8 @@ _COMMON = dict(cache=True, fastmath=set(FASTMATH), error_model="numpy", nogil=Tr
 #: of one dispatcher call per band (microseconds). 4 -> 16: lens DOF on 640x360 -20 %.
 BANDS_PER_THREAD = 16
 
-#: A launch over fewer array elements than this runs on the calling thread alone: waking a
+#: A launch whose work (swept elements times the kernel's weight, see rows_of) is below this
+#: runs on the calling thread alone: waking a
 #: pool thread and waiting for it costs 0.1-1 ms on a busy 2-core VM, more than such a pass
 #: (coarse pyramid levels, small frames' side passes) gains from a second core.
 MIN_PARALLEL_ELEMENTS = 150_000
@@ -134,12 +135,14 @@ def row_parallel(rows):
     return decorate
 
 
-def rows_of(arg_index: int, axis: int = 0):
+def rows_of(arg_index: int, axis: int = 0, weight: int = 1):
     """``rows`` for :func:`row_parallel`: the launch covers ``args[arg_index].shape[axis]``
-    rows of that array (the one the kernel's row loop sweeps); returns (rows, its size)."""
+    rows of that array (the one the kernel's row loop sweeps); returns (rows, work) with work
+    = its size times ``weight`` (the kernel's relative cost per element: many samples per
+    pixel count for many elements in the serial-launch threshold)."""
     def rows(*args):
         a = args[arg_index]
-        return a.shape[axis], a.size
+        return a.shape[axis], a.size * weight
     return rows
 
 

@@ -463,7 +463,7 @@ def prefix_row(diff, used, width):
                 diff[k, x, ch] += diff[k, x - 1, ch]
 
 
-@row_parallel(rows_of(9, 1))  # rows of out
+@row_parallel(rows_of(9, 1, weight=64))  # rows of out
 def spread_level(y0, y1, row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, lut_off, lut_len,
                  out, row_flag):
     """Scatter a coarse level: out (K, h, w, C + 1) float32, row_flag (K, h) 1 where non-zero."""
@@ -513,7 +513,7 @@ def upsample_add(y0, y1, coarse, coarse_flag, fine, fine_flag):
 # Full-resolution pass: level-0 scatter, in-focus copy, coarse levels, layer composite
 # --------------------------------------------------------------------------------------------
 
-@row_parallel(rows_of(1, 0))  # rows of coc
+@row_parallel(rows_of(1, 0, weight=64))  # rows of coc
 def composite_full(y0, y1, color, coc, row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, lut_off,
                    lut_len, nlayers, up_data, up_off, up_h, up_w, up_flag, up_flag_off, nlev, fill_tau,
                    out_near, out_tn, out_bgp, out_bgw):

@@ -18,7 +18,7 @@ import numpy as np
 from ._jit import row_parallel, rows_of
 
 
-@row_parallel(rows_of(0, 0))  # rows of color
+@row_parallel(rows_of(0, 0, weight=64))  # rows of color
 def gather_dof(y0, y1, color, depth_view, coc_px, stride, out):
     """color (H, W, C) float32; depth_view (H, W) float32 (+inf sky); coc_px (H, W) float32
     signed diameter in pixels; stride: take every stride-th offset of the square (1 = all, the

@@ -734,7 +734,7 @@ def _pack_depth_thick(y0, y1, depth_view, thick, depth_thick):
             depth_thick[y, x, 1] = thick[y, x]
 
 
-@row_parallel(rows_of(16, 0))  # rows of ao_out
+@row_parallel(rows_of(16, 0, weight=64))  # rows of ao_out
 def _gtao_rows(y0, y1, depth_view, normals, depth_thick, lev_off, lev_w, lev_idx, lev_dt,
                n_levels, f_px, cx, cy, radius_world, thickness_world, slices, steps, div, ao_out,
                max_search_px, min_known_fraction, seed, seed_shift, want_bent, bent_out,
@@ -804,7 +804,7 @@ def _edge_weight(px, py, pz, nx, ny, nz, inv_tol, depth_view, normals, xx, yy, f
     return dn / (1.0 + d * d)
 
 
-@row_parallel(rows_of(0, 0))  # rows of ao_in
+@row_parallel(rows_of(0, 0, weight=64))  # rows of ao_in
 def denoise(y0, y1, ao_in, depth_view, normals, f_px, cx, cy, div, half, plane_tol_rel, ao_out):
     """Cross-bilateral blur of the AO grid (every ``div``-th pixel) over (2 half + 1)^2 taps.
 

@@ -17,7 +17,7 @@ import math
 from ._jit import row_parallel, rows_of
 
 
-@row_parallel(rows_of(0, 0))  # rows of depth_view
+@row_parallel(rows_of(0, 0, weight=64))  # rows of depth_view
 def hemisphere_ao(y0, y1, depth_view, normal_view, kernel_tangent, noise_tangent, f_px, cx, cy,
                   radius_world, bias_world, out):
     """Raw hemisphere AO (1 = unoccluded).
@@ -93,7 +93,7 @@ def hemisphere_ao(y0, y1, depth_view, normal_view, kernel_tangent, noise_tangent
             out[y, x] = 1.0 - occlusion / n_samples
 
 
-@row_parallel(rows_of(0, 0))  # rows of ao
+@row_parallel(rows_of(0, 0, weight=64))  # rows of ao
 def depth_aware_box_blur(y0, y1, ao, depth_view, half_size, rel_depth_tolerance, out):
     """Box blur of the AO buffer over a (2*half_size)^2 window (the paper's 4x4 for 2), taking
     only neighbours whose depth is within ``rel_depth_tolerance`` of the centre's."""

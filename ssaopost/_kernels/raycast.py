@@ -366,7 +366,7 @@ def shade(prims, materials, env, k, face, px, py, pz, dx, dy, dz, dist):
     return ar * er, ag * eg, ab * eb
 
 
-@row_parallel(rows_of(5, 0))  # rows of depth_view
+@row_parallel(rows_of(5, 0, weight=64))  # rows of depth_view
 def render_gbuffer(y0, y1, prims, cam_to_world, f_px, cx, cy, depth_view, normal_view, position_view,
                    point_world, normal_world, prim_index):
     """Pixel-centre ray per pixel: planar depth (inf = sky), camera-space normal and position,
@@ -419,7 +419,7 @@ def render_gbuffer(y0, y1, prims, cam_to_world, f_px, cx, cy, depth_view, normal
             normal_view[j, i, 2] = m[0, 2] * nx + m[1, 2] * ny + m[2, 2] * nz
 
 
-@row_parallel(rows_of(11, 0))  # rows of out_rgb
+@row_parallel(rows_of(11, 0, weight=64))  # rows of out_rgb
 def render_colour(y0, y1, prims, materials, env, cam_to_world, f_px, cx, cy, lens_radius,
                   focus_distance, strata, seed, out_rgb):
     """Colour through a thin lens: ``strata**2`` samples per pixel, box pixel filter.
@@ -477,7 +477,7 @@ def render_colour(y0, y1, prims, materials, env, cam_to_world, f_px, cx, cy, len
             out_rgb[j, i, 2] = acc_b * inv_n
 
 
-@row_parallel(rows_of(8, 0))  # rows of out_ao
+@row_parallel(rows_of(8, 0, weight=64))  # rows of out_ao
 def ambient_occlusion(y0, y1, prims, point_world, normal_world, prim_index, eye, ao_distance, strata,
                       seed, out_ao):
     """Cosine-weighted hemisphere visibility within ``ao_distance`` at given surface points.
