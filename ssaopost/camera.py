@@ -105,6 +105,11 @@ def resolve_camera(settings: CameraSettings, width: int, height: int, *,
                   float(sensor), sources)
 
 
+def _rows2d(a: np.ndarray) -> np.ndarray:
+    """A C-contiguous array of any shape as a 2-D view for the row kernels (an image as is)."""
+    return a if a.ndim == 2 else a.reshape(1, -1)
+
+
 def sky_mask(depth_raw: np.ndarray) -> np.ndarray:
     """True where a raw depth value means "no geometry": inf, NaN, <= 0 or >= SKY_DEPTH."""
     with np.errstate(invalid="ignore"):
@@ -131,8 +136,10 @@ def linearize_depth(depth_raw: np.ndarray, kind: str, camera: Camera,
             planar = 2.0 * near * far / (far + near - z_ndc * (far - near))
         out = np.where(valid, planar, np.inf).astype(np.float32)
         return out
-    out = raw.copy()
-    out[sky_mask(raw)] = np.inf
+    from ._kernels.image import planar_depth
+
+    out = np.empty(raw.shape, np.float32)
+    planar_depth(_rows2d(np.ascontiguousarray(raw)), float(SKY_DEPTH), _rows2d(out))  # sky -> inf
     if kind == "radial":
         h, w = raw.shape
         i = (np.arange(w, dtype=np.float64) + 0.5 - camera.cx) / camera.f_px
@@ -189,12 +196,16 @@ def coc_px(depth_planar: np.ndarray, lens: LensConstants) -> np.ndarray:
     S / (S - f), which Blender's Defocus node uses. Sky (Z = inf) gets the far limit A f_px / S.
     Values are clamped to +-max_coc_px.
     """
-    z = np.asarray(depth_planar, dtype=np.float64)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        inv_z = np.where(z > 0, 1.0 / z, np.inf)
-    c = lens.aperture_world * lens.f_px * (1.0 / lens.focus_distance - inv_z)
-    c = np.nan_to_num(c, nan=0.0, posinf=lens.max_coc_px, neginf=-lens.max_coc_px)
-    return np.clip(c, -lens.max_coc_px, lens.max_coc_px).astype(np.float32)
+    from ._kernels.image import signed_coc
+
+    z = np.ascontiguousarray(depth_planar)
+    if z.dtype not in (np.float32, np.float64):
+        z = z.astype(np.float64)    # (images are float32; a float64 depth keeps its precision)
+    out = np.empty(z.shape, np.float32)
+    # per pixel in float64: clamp(A f_px (1/S - 1/Z)), Z <= 0 or NaN as 1/Z = inf
+    signed_coc(_rows2d(z), float(lens.aperture_world * lens.f_px),
+               float(1.0 / lens.focus_distance), float(lens.max_coc_px), _rows2d(out))
+    return out
 
 
 def autofocus_distance(depth_planar: np.ndarray, pixel: tuple[int, int] | None = None,

@@ -148,13 +148,16 @@ def compute_gtao(depth_view: np.ndarray, normal_view: np.ndarray | None, camera:
         raise ValueError(f"depth_view must be (H, W), got shape {depth.shape}")
     h, w = depth.shape
     _check_rect(valid_rect, w, h)
-    depth = depth.astype(np.float32, copy=True)
-    with np.errstate(invalid="ignore"):
-        depth[~(np.isfinite(depth) & (depth > 0))] = np.inf
+    from ._kernels.image import finish_ao, sanitize_depth
+
+    clean = np.empty((h, w), np.float32)
+    row_min = np.empty(h, np.float64)
+    # a copy with NaN, <= 0 and infinite depths as +inf, and the nearest depth per row
+    sanitize_depth(np.ascontiguousarray(depth, dtype=np.float32), clean, row_min)
+    depth = clean
     want_bent = bool(getattr(settings, "bent_normals", False))
-    ones = np.ones((h, w), np.float32)
     radius_world = float(radius_world)
-    nearest = float(np.min(depth, where=np.isfinite(depth), initial=np.inf))
+    nearest = float(row_min.min()) if h else math.inf
     if (not math.isfinite(nearest) or not (radius_world > 0 and math.isfinite(radius_world))
             or radius_world * camera.f_px < nearest):
         # no geometry, or the radius is under one pixel everywhere: nothing to resolve
@@ -164,7 +167,7 @@ def compute_gtao(depth_view: np.ndarray, normal_view: np.ndarray | None, camera:
             bent[..., 2] = 1.0
             if normal_view is not None:
                 bent = _normals(depth, normal_view, camera)
-        return GTAOResult(ones, bent)
+        return GTAOResult(np.ones((h, w), np.float32), bent)
 
     normals = _normals(depth, normal_view, camera)
     slices, steps, div = QUALITY_PRESETS[settings.quality]
@@ -196,8 +199,8 @@ def compute_gtao(depth_view: np.ndarray, normal_view: np.ndarray | None, camera:
             bent = np.repeat(np.repeat(bent, div, 0), div, 1)[:h, :w]
     if albedo is not None and getattr(settings, "multibounce", False):
         ao = multibounce(ao, albedo)
-    ao = np.clip(np.nan_to_num(ao, nan=1.0, posinf=1.0, neginf=0.0), 0.0, 1.0)
-    return GTAOResult(ao.astype(np.float32, copy=False), bent if want_bent else None)
+    finish_ao(ao, depth)    # ours (H, W) float32: NaN -> 1, clamped to [0, 1], sky 1
+    return GTAOResult(ao, bent if want_bent else None)
 
 
 def _normals(depth, normal_view, camera):

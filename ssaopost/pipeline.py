@@ -350,13 +350,18 @@ def process_file(input_path, output_path, settings: Settings, *,
 
                 # Jimenez et al.'s multi-bounce: bright surfaces receive interreflected light
                 shaded = multibounce(ao, frame.albedo)
-            factor = shape_ao(shaded, settings.ao.strength, settings.ao.power)
             if frame.ao_pass is not None:
                 # Rebuild the colour as the paper does: only the ambient/diffuse pass is shaded.
+                factor = shape_ao(shaded, settings.ao.strength, settings.ao.power)
                 composite[:, :, :3] -= frame.ao_pass * (1.0 - factor)[:, :, None]
+                del factor
             else:
-                composite[:, :, :3] *= factor[:, :, None]
-            del factor, shaded
+                from ._kernels.image import multiply_ao
+
+                # composite[..., :3] *= shape_ao(shaded), in one parallel pass
+                multiply_ao(composite, np.ascontiguousarray(shaded, np.float32),
+                            float(settings.ao.strength), float(settings.ao.power))
+            del shaded
             frame.ao_pass = frame.albedo = None
             result.info["ao_radius"] = ao_res.radius_world
             del ao_res

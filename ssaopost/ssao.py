@@ -107,8 +107,12 @@ def compute_ao(depth_view: np.ndarray, normal_view: np.ndarray, camera: Camera,
         res = compute_gtao(depth_view, normal_view, camera, settings, radius,
                            valid_rect=valid_rect)
         ao, bent = res.ao, res.bent_normals
-    ao = np.nan_to_num(np.clip(ao, 0.0, 1.0), nan=1.0).astype(np.float32, copy=False)
-    ao[~np.isfinite(depth_view)] = 1.0
+    from ._kernels.image import finish_ao
+
+    ao = np.array(ao, dtype=np.float32, order="C", copy=not (
+        isinstance(ao, np.ndarray) and ao.dtype == np.float32 and ao.flags.c_contiguous
+        and ao.flags.writeable))
+    finish_ao(ao, np.ascontiguousarray(depth_view, dtype=np.float32))  # NaN->1, [0,1], sky 1
     return AOResult(ao, radius, bent)
 
 

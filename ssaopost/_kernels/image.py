@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from ._jit import row_parallel, rows_of
 
 
@@ -14,3 +16,80 @@ def take_channels(y0, y1, src, index, out):
         for x in range(w):
             for k in range(nk):
                 out[y, x, k] = src[y, x, index[k]]
+
+
+@row_parallel(rows_of(0, 0))  # rows of raw
+def planar_depth(y0, y1, raw, sky_depth, out):
+    """out = raw where it is a real depth (finite, > 0, < sky_depth), else +inf (sky)."""
+    w = raw.shape[1]
+    inf = np.inf
+    for y in range(y0, y1):
+        for x in range(w):
+            z = raw[y, x]
+            out[y, x] = z if (z > 0.0 and z < sky_depth and z < inf) else inf
+
+
+@row_parallel(rows_of(0, 0))  # rows of depth
+def signed_coc(y0, y1, depth, gain, inv_focus, max_coc, out):
+    """out = clamp(gain * (inv_focus - 1/Z), -max_coc, max_coc) in float64, stored float32;
+    Z <= 0 or NaN count as infinitely far (1/Z = inf: the near limit, as the numpy form)."""
+    w = depth.shape[1]
+    inf = np.inf
+    for y in range(y0, y1):
+        for x in range(w):
+            z = np.float64(depth[y, x])
+            inv_z = 1.0 / z if z > 0.0 else inf
+            c = gain * (inv_focus - inv_z)
+            if c != c:          # NaN
+                c = 0.0
+            if c > max_coc:
+                c = max_coc
+            elif c < -max_coc:
+                c = -max_coc
+            out[y, x] = c
+
+
+@row_parallel(rows_of(0, 0))  # rows of ao
+def finish_ao(y0, y1, ao, depth):
+    """In place: NaN -> 1, clamp to [0, 1], 1 where the depth is not finite (sky)."""
+    w = ao.shape[1]
+    inf = np.inf
+    for y in range(y0, y1):
+        for x in range(w):
+            v = ao[y, x]
+            if not (abs(depth[y, x]) < inf) or v != v:
+                ao[y, x] = 1.0
+            elif v < 0.0:
+                ao[y, x] = 0.0
+            elif v > 1.0:
+                ao[y, x] = 1.0
+
+
+@row_parallel(rows_of(0, 0))  # rows of color
+def multiply_ao(y0, y1, color, ao, strength, power):
+    """In place: colour channels 0..2 times 1 - strength (1 - ao^power)."""
+    w = color.shape[1]
+    for y in range(y0, y1):
+        for x in range(w):
+            a = np.float32(ao[y, x])
+            f = np.float32(1.0) - np.float32(strength) * (np.float32(1.0) - a ** np.float32(power))
+            for c in range(3):
+                color[y, x, c] *= f
+
+
+@row_parallel(rows_of(0, 0))  # rows of depth_in
+def sanitize_depth(y0, y1, depth_in, out, row_min):
+    """out = depth_in where finite and > 0, else +inf; row_min[y] = the row's nearest depth."""
+    w = depth_in.shape[1]
+    inf = np.inf
+    for y in range(y0, y1):
+        m = inf
+        for x in range(w):
+            z = depth_in[y, x]
+            if z > 0.0 and z < inf:
+                out[y, x] = z
+                if z < m:
+                    m = z
+            else:
+                out[y, x] = inf
+        row_min[y] = m
