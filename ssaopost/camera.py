@@ -139,7 +139,8 @@ def linearize_depth(depth_raw: np.ndarray, kind: str, camera: Camera,
     from ._kernels.image import planar_depth
 
     out = np.empty(raw.shape, np.float32)
-    planar_depth(_rows2d(np.ascontiguousarray(raw)), float(SKY_DEPTH), _rows2d(out))  # sky -> inf
+    raw2 = _rows2d(np.ascontiguousarray(raw))
+    planar_depth(raw2, float(SKY_DEPTH), _rows2d(out), np.empty(raw2.shape[0]))  # sky -> inf
     if kind == "radial":
         h, w = raw.shape
         i = (np.arange(w, dtype=np.float64) + 0.5 - camera.cx) / camera.f_px

@@ -148,12 +148,12 @@ def compute_gtao(depth_view: np.ndarray, normal_view: np.ndarray | None, camera:
         raise ValueError(f"depth_view must be (H, W), got shape {depth.shape}")
     h, w = depth.shape
     _check_rect(valid_rect, w, h)
-    from ._kernels.image import finish_ao, sanitize_depth
+    from ._kernels.image import finish_ao, planar_depth
 
     clean = np.empty((h, w), np.float32)
     row_min = np.empty(h, np.float64)
     # a copy with NaN, <= 0 and infinite depths as +inf, and the nearest depth per row
-    sanitize_depth(np.ascontiguousarray(depth, dtype=np.float32), clean, row_min)
+    planar_depth(np.ascontiguousarray(depth, dtype=np.float32), np.inf, clean, row_min)
     depth = clean
     want_bent = bool(getattr(settings, "bent_normals", False))
     radius_world = float(radius_world)

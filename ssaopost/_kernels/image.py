@@ -19,14 +19,22 @@ def take_channels(y0, y1, src, index, out):
 
 
 @row_parallel(rows_of(0, 0))  # rows of raw
-def planar_depth(y0, y1, raw, sky_depth, out):
-    """out = raw where it is a real depth (finite, > 0, < sky_depth), else +inf (sky)."""
+def planar_depth(y0, y1, raw, sky_depth, out, row_min):
+    """out = raw where it is a real depth (finite, > 0, < sky_depth), else +inf (sky);
+    row_min[y] = the row's nearest real depth (+inf: none)."""
     w = raw.shape[1]
     inf = np.inf
     for y in range(y0, y1):
+        m = inf
         for x in range(w):
             z = raw[y, x]
-            out[y, x] = z if (z > 0.0 and z < sky_depth and z < inf) else inf
+            if z > 0.0 and z < sky_depth and z < inf:
+                out[y, x] = z
+                if z < m:
+                    m = z
+            else:
+                out[y, x] = inf
+        row_min[y] = m
 
 
 @row_parallel(rows_of(0, 0))  # rows of depth
@@ -76,20 +84,3 @@ def multiply_ao(y0, y1, color, ao, strength, power):
             for c in range(3):
                 color[y, x, c] *= f
 
-
-@row_parallel(rows_of(0, 0))  # rows of depth_in
-def sanitize_depth(y0, y1, depth_in, out, row_min):
-    """out = depth_in where finite and > 0, else +inf; row_min[y] = the row's nearest depth."""
-    w = depth_in.shape[1]
-    inf = np.inf
-    for y in range(y0, y1):
-        m = inf
-        for x in range(w):
-            z = depth_in[y, x]
-            if z > 0.0 and z < inf:
-                out[y, x] = z
-                if z < m:
-                    m = z
-            else:
-                out[y, x] = inf
-        row_min[y] = m
