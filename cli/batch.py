@@ -104,11 +104,9 @@ def batch_cmd(ctx, inputs, output_dir, frames, chunk, jobs, isolate, fail_fast, 
 def _run(jobs_list, all_jobs, settings, curve, smoothing, jobs_n, threads, isolate, fail_fast,
          quiet, verbose, report):
     from tqdm import tqdm
-    from tqdm.contrib.logging import logging_redirect_tqdm
 
-    from ssaopost import batch
+    from ssaopost import batch, warmup
     from ssaopost._kernels import cache_is_warm
-    from ssaopost.errors import SsaoPostError
 
     def say(line):
         tqdm.write(line, file=sys.stderr)
@@ -119,8 +117,6 @@ def _run(jobs_list, all_jobs, settings, curve, smoothing, jobs_n, threads, isola
             f"{threads} kernel thread{'s' if threads > 1 else ''}")
         if jobs_list and not cache_is_warm():
             say("compiling numba kernels (first run only; cached for later runs)...")
-    from ssaopost import warmup
-
     pool = batch.make_workers(jobs_n, threads, isolate=isolate) if jobs_n > 1 else None
     helper = warmup.start_background_compile() if jobs_list and settings.dof is not None else None
     try:
