@@ -53,8 +53,8 @@ def warm_up_dof() -> None:
 
 
 def start_background_compile():
-    """Start the DOF warm-up in a helper process when numba's cache is cold and there is a
-    spare core; returns the process (``wait()`` on it before exiting) or None."""
+    """Start the DOF warm-up in a helper process when numba's cache is cold, there is a spare
+    core and the JIT is on; returns the process (``wait()`` on it before exiting) or None."""
     import os
 
     from ._kernels import cache_is_warm
@@ -63,7 +63,7 @@ def start_background_compile():
         cores = len(os.sched_getaffinity(0))
     except (AttributeError, OSError):
         cores = os.cpu_count() or 1
-    if cores < 2 or cache_is_warm():
+    if cores < 2 or cache_is_warm() or os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0"):
         return None
     try:
         return subprocess.Popen([sys.executable, "-m", "ssaopost.warmup"],
