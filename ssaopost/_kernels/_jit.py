@@ -91,8 +91,8 @@ def launch_rows(fn, n_rows: int, args: tuple, elements: int | None = None) -> No
     swept array has fewer than :data:`MIN_PARALLEL_ELEMENTS` ``elements``."""
     n_rows = int(n_rows)
     n_threads = min(get_num_threads(), n_rows)
-    if elements is not None and elements < MIN_PARALLEL_ELEMENTS:
-        n_threads = 1
+    if (elements is not None and elements < MIN_PARALLEL_ELEMENTS) or numba.config.DISABLE_JIT:
+        n_threads = 1   # (with the JIT off the kernels are Python: threads only fight for the GIL)
     if n_threads <= 1:
         if n_rows > 0:
             fn(0, n_rows, *args)
