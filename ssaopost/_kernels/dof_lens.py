@@ -311,37 +311,14 @@ def clear_layer(diff, k):
 @kernel
 def splat_span(diff, k, ia0, ia1, ib0, ib1, wa0, fa, wb0, fb, src_v, i):
     """The four difference-array updates of one anti-aliased span (indices already in range):
-    +wa0 at ia0, +fa at ia1, +wb0 at ib0, -fb at ib1, times source i's value."""
-    nc = diff.shape[2]
-    if nc == 4:
-        # unrolled: RGB + coverage, the common case
-        v0 = src_v[i, 0]
-        v1 = src_v[i, 1]
-        v2 = src_v[i, 2]
-        v3 = src_v[i, 3]
-        diff[k, ia0, 0] += v0 * wa0
-        diff[k, ia0, 1] += v1 * wa0
-        diff[k, ia0, 2] += v2 * wa0
-        diff[k, ia0, 3] += v3 * wa0
-        diff[k, ia1, 0] += v0 * fa
-        diff[k, ia1, 1] += v1 * fa
-        diff[k, ia1, 2] += v2 * fa
-        diff[k, ia1, 3] += v3 * fa
-        diff[k, ib0, 0] += v0 * wb0
-        diff[k, ib0, 1] += v1 * wb0
-        diff[k, ib0, 2] += v2 * wb0
-        diff[k, ib0, 3] += v3 * wb0
-        diff[k, ib1, 0] -= v0 * fb
-        diff[k, ib1, 1] -= v1 * fb
-        diff[k, ib1, 2] -= v2 * fb
-        diff[k, ib1, 3] -= v3 * fb
-    else:
-        for ch in range(nc):
-            v = src_v[i, ch]
-            diff[k, ia0, ch] += v * wa0
-            diff[k, ia1, ch] += v * fa
-            diff[k, ib0, ch] += v * wb0
-            diff[k, ib1, ch] -= v * fb
+    +wa0 at ia0, +fa at ia1, +wb0 at ib0, -fb at ib1, times source i's value. (The hot loop of
+    :func:`spread_row` writes the RGB + coverage case out; this serves the rest.)"""
+    for ch in range(diff.shape[2]):
+        v = src_v[i, ch]
+        diff[k, ia0, ch] += v * wa0
+        diff[k, ia1, ch] += v * fa
+        diff[k, ib0, ch] += v * wb0
+        diff[k, ib1, ch] -= v * fb
 
 
 @kernel
@@ -440,7 +417,32 @@ def spread_row(y, nrows, row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, 
             ib1 = min(ib0 + 1, width2 - 1)
             wa0 = 1.0 - fa
             wb0 = fb - 1.0
-            splat_span(diff, k, ia0, ia1, ib0, ib1, wa0, fa, wb0, fb, src_v, i)
+            if nc != 4:
+                splat_span(diff, k, ia0, ia1, ib0, ib1, wa0, fa, wb0, fb, src_v, i)
+                continue
+            # splat_span's RGB + coverage case written out: LLVM does not inline the helper
+            # (its array arguments travel as structs), and this is the hottest loop of the
+            # lens DOF (composite_full on stairs: 65 -> 39 ms on one thread, same values)
+            v0 = src_v[i, 0]
+            v1 = src_v[i, 1]
+            v2 = src_v[i, 2]
+            v3 = src_v[i, 3]
+            diff[k, ia0, 0] += v0 * wa0
+            diff[k, ia0, 1] += v1 * wa0
+            diff[k, ia0, 2] += v2 * wa0
+            diff[k, ia0, 3] += v3 * wa0
+            diff[k, ia1, 0] += v0 * fa
+            diff[k, ia1, 1] += v1 * fa
+            diff[k, ia1, 2] += v2 * fa
+            diff[k, ia1, 3] += v3 * fa
+            diff[k, ib0, 0] += v0 * wb0
+            diff[k, ib0, 1] += v1 * wb0
+            diff[k, ib0, 2] += v2 * wb0
+            diff[k, ib0, 3] += v3 * wb0
+            diff[k, ib1, 0] -= v0 * fb
+            diff[k, ib1, 1] -= v1 * fb
+            diff[k, ib1, 2] -= v2 * fb
+            diff[k, ib1, 3] -= v3 * fb
     # mirrored rows: virtual row -1 - y above the top, 2 nrows - 1 - y below the bottom
     for yq in range(0, min(nrows, rmax - y)):
         spread_source_row(yq, -1 - y - yq, row_start, reach_ge, rmax, src_x, src_k, src_q,
