@@ -626,7 +626,7 @@ def composite_full(y0, y1, color, coc, row_start, reach_ge, rmax, src_x, src_k, 
 # Push-pull hole filling of the background and the final composite
 # --------------------------------------------------------------------------------------------
 
-@row_parallel(rows_of(3, 0))  # rows of w1
+@row_parallel(rows_of(3, 0, weight=16))  # rows of w1 (4 inputs x channels each)
 def pull_first(y0, y1, p0, w0, p1, w1):
     """First push-pull level: 2x2 sums of (premultiplied, weight), renormalised to weight <= 1."""
     hf, wf, nchan = p0.shape

@@ -142,7 +142,7 @@ def prepare_normals(y0, y1, depth_view, normal_in, has_normals, f_px, cx, cy, ou
             out[y, x, 2] = nz
 
 
-@row_parallel(rows_of(1, 0))  # rows of out_index
+@row_parallel(rows_of(1, 0, weight=4))  # rows of out_index (4 depths each)
 def _pyramid_level_from_depth(y0, y1, depth_view, out_index):
     """Level 1: per 2x2 block, the flat index of the pixel nearest the camera (-1: all sky)."""
     h, w = depth_view.shape
@@ -160,7 +160,7 @@ def _pyramid_level_from_depth(y0, y1, depth_view, out_index):
             out_index[by, bx] = best_i
 
 
-@row_parallel(rows_of(2, 0))  # rows of out_index
+@row_parallel(rows_of(2, 0, weight=4))  # rows of out_index (4 entries each)
 def _pyramid_level_from_level(y0, y1, depth_view, prev_index, out_index):
     h, w = depth_view.shape
     hp, wp = prev_index.shape
@@ -787,15 +787,16 @@ def gtao_main(depth_view, normals, thick, pyramid, n_levels, f_px, cx, cy, radiu
 
 
 @kernel
-def _edge_weight(px, py, pz, nx, ny, nz, inv_tol, depth_view, normals, xx, yy, f_px, cx, cy):
-    """Cross-bilateral weight of pixel (xx, yy) for a centre P with normal n (0: reject)."""
-    zq = depth_view[yy, xx]
+def _edge_weight(px, py, pz, nx, ny, nz, inv_tol, zq, mx, my, mz, xx, yy, f_px, cx, cy):
+    """Cross-bilateral weight of pixel (xx, yy), depth zq and normal (mx, my, mz), for a
+    centre P with normal n (0: reject). Scalars only: a helper taking arrays is not inlined
+    and its call costs more than the weight (this runs 25 times per grid pixel)."""
     if not (zq < np.inf):
         return 0.0
     qx = (xx + 0.5 - cx) / f_px * zq
     qy = -(yy + 0.5 - cy) / f_px * zq
     d = ((qx - px) * nx + (qy - py) * ny + (-zq - pz) * nz) * inv_tol
-    dn = nx * normals[yy, xx, 0] + ny * normals[yy, xx, 1] + nz * normals[yy, xx, 2]
+    dn = nx * mx + ny * my + nz * mz
     if dn <= 0.0:
         return 0.0
     dn *= dn
@@ -834,7 +835,8 @@ def denoise(y0, y1, ao_in, depth_view, normals, f_px, cx, cy, div, half, plane_t
                 yy = min(j * div, h - 1)
                 for i in range(max(xo - half, 0), min(xo + half + 1, wo)):
                     xx = min(i * div, w - 1)
-                    wgt = _edge_weight(px, py, pz, nx, ny, nz, inv_tol, depth_view, normals,
+                    wgt = _edge_weight(px, py, pz, nx, ny, nz, inv_tol, depth_view[yy, xx],
+                                       normals[yy, xx, 0], normals[yy, xx, 1], normals[yy, xx, 2],
                                        xx, yy, f_px, cx, cy)
                     acc += wgt * ao_in[j, i]
                     wsum += wgt
@@ -883,7 +885,8 @@ def upsample(y0, y1, ao_grid, depth_view, normals, f_px, cx, cy, div, plane_tol_
                     i = min(i0 + di, wo - 1)
                     xx = min(i * div, w - 1)
                     wx_ = fx if di == 1 else 1.0 - fx
-                    e = _edge_weight(px, py, pz, nx, ny, nz, inv_tol, depth_view, normals,
+                    e = _edge_weight(px, py, pz, nx, ny, nz, inv_tol, depth_view[yy, xx],
+                                     normals[yy, xx, 0], normals[yy, xx, 1], normals[yy, xx, 2],
                                      xx, yy, f_px, cx, cy)
                     if e > best:
                         best = e
