@@ -365,62 +365,26 @@ def _run_frame(job: FrameJob, settings: Settings, threads_per_job: int | None,
     return result
 
 
-class ThreadWorkers:
-    """Frames in ``jobs_n`` threads of this process, each running its kernels on
-    ``threads_per_job`` threads of the shared kernel pool. The kernels and OpenImageIO's reads
-    and writes release the GIL, so frames overlap (one frame's I/O beside another's kernels)
-    without the start-up of a worker process. Same interface as :class:`WorkerPool`."""
+class _Workers:
+    """A lazily created executor of ``jobs_n`` frame workers, each running its kernels on
+    ``threads_per_job`` threads; subclasses say which executor. Restartable, a context manager."""
 
     def __init__(self, jobs_n: int, threads_per_job: int):
         self.jobs_n = jobs_n
         self.threads_per_job = threads_per_job
         self._executor = None
 
-    @property
-    def executor(self) -> cf.ThreadPoolExecutor:
-        if self._executor is None:
-            self._executor = cf.ThreadPoolExecutor(max_workers=self.jobs_n,
-                                                   thread_name_prefix="ssaopost-frame")
-        return self._executor
-
-    def restart(self) -> None:   # threads do not break; kept for the shared interface
-        self.close()
-
-    def close(self) -> None:
-        if self._executor is not None:
-            self._executor.shutdown(wait=True, cancel_futures=True)
-            self._executor = None
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
-
-
-def make_workers(jobs_n: int, threads_per_job: int, *, isolate: bool = False):
-    """The frame workers for ``jobs_n`` > 1: threads, or worker processes with ``isolate``."""
-    return (WorkerPool if isolate else ThreadWorkers)(jobs_n, threads_per_job)
-
-
-class WorkerPool:
-    """Spawned worker processes (crash isolation: a native crash fails only its frame),
-    restartable. Spawned, not forked: numba and OpenImageIO hold threads and locks."""
-
-    def __init__(self, jobs_n: int, threads_per_job: int):
-        self.jobs_n = jobs_n
-        self.threads_per_job = threads_per_job
-        self._executor = None
+    def _create(self) -> cf.Executor:
+        raise NotImplementedError
 
     @property
-    def executor(self) -> cf.ProcessPoolExecutor:
+    def executor(self) -> cf.Executor:
         if self._executor is None:
-            self._executor = cf.ProcessPoolExecutor(
-                max_workers=self.jobs_n, mp_context=multiprocessing.get_context("spawn"),
-                initializer=_init_worker, initargs=(self.threads_per_job,))
+            self._executor = self._create()
         return self._executor
 
     def restart(self) -> None:
+        """Drop a broken executor without waiting for it (the next use makes a fresh one)."""
         if self._executor is not None:
             self._executor.shutdown(wait=False, cancel_futures=True)
             self._executor = None
@@ -435,6 +399,30 @@ class WorkerPool:
 
     def __exit__(self, *exc):
         self.close()
+
+
+class ThreadWorkers(_Workers):
+    """Frames in threads of this process. The kernels and OpenImageIO's reads and writes
+    release the GIL, so frames overlap (one frame's I/O beside another's kernels) without the
+    start-up of a worker process."""
+
+    def _create(self) -> cf.ThreadPoolExecutor:
+        return cf.ThreadPoolExecutor(max_workers=self.jobs_n, thread_name_prefix="ssaopost-frame")
+
+
+class WorkerPool(_Workers):
+    """Spawned worker processes (crash isolation: a native crash fails only its frame).
+    Spawned, not forked: numba and OpenImageIO hold threads and locks."""
+
+    def _create(self) -> cf.ProcessPoolExecutor:
+        return cf.ProcessPoolExecutor(
+            max_workers=self.jobs_n, mp_context=multiprocessing.get_context("spawn"),
+            initializer=_init_worker, initargs=(self.threads_per_job,))
+
+
+def make_workers(jobs_n: int, threads_per_job: int, *, isolate: bool = False) -> _Workers:
+    """The frame workers for ``jobs_n`` > 1: threads, or worker processes with ``isolate``."""
+    return (WorkerPool if isolate else ThreadWorkers)(jobs_n, threads_per_job)
 
 
 def _pool_map(pool: WorkerPool, task: Callable, items: Sequence, on_crash: Callable,

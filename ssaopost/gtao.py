@@ -204,15 +204,18 @@ def compute_gtao(depth_view: np.ndarray, normal_view: np.ndarray | None, camera:
 
 
 def _normals(depth, normal_view, camera):
+    """Unit camera-space normals facing the camera, zero on sky: a copy of ``normal_view``
+    repaired as the pipeline repairs it (rebuilt from depth where unusable; everywhere when
+    None)."""
+    from ._kernels.normals import repair_normals
+
     h, w = depth.shape
-    out = np.empty((h, w, 3), np.float32)
     if normal_view is None:
-        _k.prepare_normals(depth, np.zeros((1, 1, 3), np.float32), False, float(camera.f_px),
-                           float(camera.cx), float(camera.cy), out)
+        out = np.zeros((h, w, 3), np.float32)
     else:
-        nv = np.ascontiguousarray(normal_view, dtype=np.float32)
-        if nv.shape != (h, w, 3):
-            raise ValueError(f"normal_view must be {(h, w, 3)}, got {nv.shape}")
-        _k.prepare_normals(depth, nv, True, float(camera.f_px), float(camera.cx),
-                           float(camera.cy), out)
+        out = np.array(normal_view, dtype=np.float32, order="C")
+        if out.shape != (h, w, 3):
+            raise ValueError(f"normal_view must be {(h, w, 3)}, got {out.shape}")
+    repair_normals(out, depth, float(camera.f_px), float(camera.cx), float(camera.cy),
+                   np.empty((h, 2), np.int64))
     return out

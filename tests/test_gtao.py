@@ -10,6 +10,7 @@ import pytest
 from ssaopost._kernels import gtao as K
 from ssaopost._kernels._jit import threads
 from ssaopost._kernels.noise import interleaved_gradient, pixel_random
+from ssaopost._kernels.normals import repair_normals
 from ssaopost.camera import Camera
 from ssaopost.gtao import QUALITY_PRESETS, compute_gtao
 from ssaopost.settings import AOSettings
@@ -369,8 +370,8 @@ def test_kernel_matches_slow_reference():
     z, n, _, _ = _crease(w, h, f, 0.3)
     z[0, 5] = np.inf                        # a sky hole
     cam = _camera(w, h, f)
-    normals = np.empty((h, w, 3), np.float32)
-    K.prepare_normals(z, n, True, f, cam.cx, cam.cy, normals)
+    normals = np.array(n, np.float32)
+    repair_normals(normals, z, f, cam.cx, cam.cy, np.empty((h, 2), np.int64))
     radius, thickness, slices, steps, seed = 0.6, 0.3, 3, 5, 11
     got = np.empty((h, w), np.float32)
     pyr = np.full((1, 8, 8), -1, np.int32)

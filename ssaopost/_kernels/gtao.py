@@ -13,9 +13,10 @@ R (hard cut-off).
 
 Passes (each a row kernel: a band of rows writes only its own rows, bands run in parallel):
 
-1. :func:`prepare_normals` - (H, W, 3) camera-space unit normals: the given normal where it is a
-   finite non-zero vector, else one rebuilt from depth using, per axis, the neighbour with the
-   smaller depth difference (so silhouettes do not bend the normal).
+1. :func:`ssaopost._kernels.normals.repair_normals` (the pipeline's normal repair) - (H, W, 3)
+   camera-space unit normals facing the camera: the given normal where it is a finite non-zero
+   vector, else one rebuilt from depth using, per axis, the neighbour with the smaller depth
+   difference (so silhouettes do not bend the normal).
 2. :func:`build_min_pyramid` - for levels 1..L, the flat index of the nearest-to-camera pixel
    of each 2^l x 2^l block. Far samples read a level so sparse steps still see thin occluders;
    because the level stores the *index* of a real pixel, the sample's position is exact (a
@@ -56,7 +57,6 @@ import numpy as np
 
 from ._jit import kernel, row_parallel, rows_of
 from .noise import interleaved_gradient, pixel_random
-from .normals import depth_normal
 
 #: Sectors per slice. 32 keeps the mask in one machine word with plain int64 arithmetic; the
 #: per-slice quantisation (1/32 of the slice measure, unbiased with the centre rule) is far
@@ -96,50 +96,6 @@ def _popcount32(v):
     v = (v & 0x33333333) + ((v >> 2) & 0x33333333)
     v = (v + (v >> 4)) & 0x0F0F0F0F
     return ((v * 0x01010101) & 0xFFFFFFFF) >> 24
-
-
-@row_parallel(rows_of(0, 0))  # rows of depth_view
-def prepare_normals(y0, y1, depth_view, normal_in, has_normals, f_px, cx, cy, out):
-    """Unit camera-space normals facing the camera; depth-derived where the input is unusable."""
-    h, w = depth_view.shape
-    for y in range(y0, y1):
-        for x in range(w):
-            z = depth_view[y, x]
-            if not (z < np.inf):
-                out[y, x, 0] = 0.0
-                out[y, x, 1] = 0.0
-                out[y, x, 2] = 1.0
-                continue
-            px = (x + 0.5 - cx) / f_px * z
-            py = -(y + 0.5 - cy) / f_px * z
-            pz = -z
-            plen = math.sqrt(px * px + py * py + pz * pz)
-            vx = -px / plen
-            vy = -py / plen
-            vz = -pz / plen
-            if has_normals:
-                nx = float(normal_in[y, x, 0])
-                ny = float(normal_in[y, x, 1])
-                nz = float(normal_in[y, x, 2])
-                nl = nx * nx + ny * ny + nz * nz
-                if nl > 1e-12 and nl < 1e30:   # false for NaN and inf
-                    inv = 1.0 / math.sqrt(nl)
-                    out[y, x, 0] = nx * inv
-                    out[y, x, 1] = ny * inv
-                    out[y, x, 2] = nz * inv
-                    continue
-            nx, ny, nz = depth_normal(depth_view, x, np.int64(y), f_px, cx, cy)
-            if nx == 0.0 and ny == 0.0 and nz == 0.0:
-                nx = vx   # no plane through the neighbours: face the camera
-                ny = vy
-                nz = vz
-            elif nx * vx + ny * vy + nz * vz < 0.0:
-                nx = -nx
-                ny = -ny
-                nz = -nz
-            out[y, x, 0] = nx
-            out[y, x, 1] = ny
-            out[y, x, 2] = nz
 
 
 @row_parallel(rows_of(1, 0, weight=4))  # rows of out_index (4 depths each)

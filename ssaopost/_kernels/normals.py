@@ -75,6 +75,23 @@ def depth_normal(depth_view, x, y, f_px, cx, cy):
     return nx / length, ny / length, nz / length
 
 
+@kernel
+def _depth_normal_or_facing(depth_view, x, y, f_px, cx, cy):
+    """Unit normal of geometry pixel (x, y) from depth (:func:`depth_normal`), or facing the
+    camera when no neighbour pair spans a plane (an isolated pixel)."""
+    z = depth_view[y, x]
+    nx, ny, nz = depth_normal(depth_view, x, y, f_px, cx, cy)
+    if nx == 0.0 and ny == 0.0 and nz == 0.0:
+        nx = -(x + 0.5 - cx) / f_px * z
+        ny = (y + 0.5 - cy) / f_px * z
+        nz = z
+        length = math.sqrt(nx * nx + ny * ny + nz * nz)
+        nx /= length
+        ny /= length
+        nz /= length
+    return nx, ny, nz
+
+
 @row_parallel(rows_of(0, 0))  # rows of depth_view
 def normals_from_depth(y0, y1, depth_view, f_px, cx, cy, out):
     """depth_view (H, W) float32 planar, +inf sky; out (H, W, 3) float32 camera-space unit normals."""
@@ -88,35 +105,10 @@ def normals_from_depth(y0, y1, depth_view, f_px, cx, cy, out):
                 out[y, x, 1] = 0.0
                 out[y, x, 2] = 0.0
                 continue
-            nx, ny, nz = depth_normal(depth_view, x, np.int64(y), f_px, cx, cy)
-            if nx == 0.0 and ny == 0.0 and nz == 0.0:
-                # isolated pixel: face the camera
-                nx = -(x + 0.5 - cx) / f_px * z
-                ny = (y + 0.5 - cy) / f_px * z
-                nz = z
-                length = math.sqrt(nx * nx + ny * ny + nz * nz)
-                nx /= length
-                ny /= length
-                nz /= length
+            nx, ny, nz = _depth_normal_or_facing(depth_view, x, np.int64(y), f_px, cx, cy)
             out[y, x, 0] = nx
             out[y, x, 1] = ny
             out[y, x, 2] = nz
-
-
-@kernel
-def _depth_normal_or_facing(depth_view, x, y, f_px, cx, cy):
-    """:func:`normals_from_depth`'s value at one geometry pixel."""
-    z = depth_view[y, x]
-    nx, ny, nz = depth_normal(depth_view, x, y, f_px, cx, cy)
-    if nx == 0.0 and ny == 0.0 and nz == 0.0:
-        nx = -(x + 0.5 - cx) / f_px * z
-        ny = (y + 0.5 - cy) / f_px * z
-        nz = z
-        length = math.sqrt(nx * nx + ny * ny + nz * nz)
-        nx /= length
-        ny /= length
-        nz /= length
-    return nx, ny, nz
 
 
 @row_parallel(rows_of(0, 0))  # rows of normals
