@@ -48,6 +48,25 @@ QUALITY_PRESETS = {
     "ultra": (4, 12, 2),
 }
 
+#: Frames of at least this many pixels (1200^2, e.g. 1920x1080 or 1920x800) compute AO on a grid
+#: one step coarser than the preset's (divisor 2 -> 3): the same scene has three times the
+#: pixels per feature at 1080p than at 640x360, and the edge-aware upsampling keeps silhouettes.
+#: Measured with ``scratch/s3/divexp.py`` on the five generated bench scenes rendered at
+#: 1920x1080 (144 AO rays): 'high' divisor 3 against 2 changes xPSNR by -0.07..+0.05 dB and
+#: takes 0.51-0.66 of the time ('low' -0.16..+0.03 dB, 'ultra' -0.05..+0.01 dB); at 640x360 the
+#: same step costs up to 1.1 dB (fence), so smaller frames keep the preset's grid. Divisor 4 at
+#: 1080p cost up to 0.22 dB and is not used.
+HD_GRID_MIN_PIXELS = 1200 * 1200
+
+
+def grid_divisor(quality: str, height: int, width: int) -> int:
+    """Grid divisor of a preset for a frame of height x width pixels (see HD_GRID_MIN_PIXELS)."""
+    div = QUALITY_PRESETS[quality][2]
+    if height * width >= HD_GRID_MIN_PIXELS:
+        div += 1
+    return div
+
+
 #: The screen-space search never goes beyond this many pixels (bounded cost for huge radii;
 #: far steps read the min-depth pyramid instead of skipping thin occluders).
 MAX_SEARCH_PX = 512.0
@@ -170,7 +189,8 @@ def compute_gtao(depth_view: np.ndarray, normal_view: np.ndarray | None, camera:
         return GTAOResult(np.ones((h, w), np.float32), bent)
 
     normals = _normals(depth, normal_view, camera)
-    slices, steps, div = QUALITY_PRESETS[settings.quality]
+    slices, steps, _ = QUALITY_PRESETS[settings.quality]
+    div = grid_divisor(settings.quality, h, w)
     n_levels = int(min(MAX_PYRAMID_LEVELS, max(0, math.floor(math.log2(max(min(h, w), 1))) - 1)))
     pyramid = _k.build_min_pyramid(depth, n_levels)
     thickness_world = float(settings.thickness) * radius_world

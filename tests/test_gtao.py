@@ -12,7 +12,8 @@ from ssaopost._kernels._jit import threads
 from ssaopost._kernels.noise import interleaved_gradient, pixel_random
 from ssaopost._kernels.normals import repair_normals
 from ssaopost.camera import Camera
-from ssaopost.gtao import QUALITY_PRESETS, compute_gtao
+from ssaopost import gtao as gtao_mod
+from ssaopost.gtao import QUALITY_PRESETS, compute_gtao, grid_divisor
 from ssaopost.settings import AOSettings
 
 
@@ -107,9 +108,13 @@ def _analytic_crease(d, radius):
     return 1.0 - (np.arccos(a) - a * np.sqrt(1.0 - a * a)) / math.pi
 
 
-def test_floor_next_to_wall_matches_analytic():
+@pytest.mark.parametrize("hd_grid", [False, True])
+def test_floor_next_to_wall_matches_analytic(hd_grid, monkeypatch):
     # Cosine-weighted fraction of the floor's hemisphere that hits an infinite wall within R at
-    # distance d: the disc segment beyond a = d / R (Nusselt analogue).
+    # distance d: the disc segment beyond a = d / R (Nusselt analogue). hd_grid: the coarser
+    # grid of large frames (divisor 3), forced on this small frame.
+    if hd_grid:
+        monkeypatch.setattr(gtao_mod, "HD_GRID_MIN_PIXELS", 0)
     w = h = 96
     radius = 0.5
     z, n, dist, floor = _crease(w, h, 60.0, 0.3)
@@ -117,7 +122,8 @@ def test_floor_next_to_wall_matches_analytic():
     m = floor & (dist > 0.02) & (dist < 0.6)
     m[int(0.6 * h):] = False        # lower rows: the wall near P runs off the frame
     err = ao[m] - _analytic_crease(dist[m], radius)
-    # Tolerance: measured RMSE 0.080 / bias +0.041 at ultra (0.098 / +0.064 at high). The
+    # Tolerance: measured RMSE 0.074 / bias +0.024 at ultra (0.083 / +0.043 at high); on the
+    # divisor-3 grid 0.087 / +0.026 (0.103 / +0.049 at high: 96 px is small for it). The
     # residual is the screen-space limit (wall parts behind the floor point are seen edge-on,
     # the slabs are 0.5 R deep) rather than noise; the bound guards against regressions.
     assert math.sqrt(float(np.mean(err ** 2))) < 0.11
@@ -126,6 +132,14 @@ def test_floor_next_to_wall_matches_analytic():
     near = ao[m & (dist < 0.1)].mean()
     far = ao[m & (dist > 0.5)].mean()
     assert near < 0.8 and far > 0.95
+
+
+def test_grid_divisor_coarser_only_on_large_frames():
+    for q, (_, _, div) in QUALITY_PRESETS.items():
+        assert grid_divisor(q, 360, 640) == div
+        assert grid_divisor(q, 720, 1280) == div
+        assert grid_divisor(q, 1080, 1920) == div + 1
+        assert grid_divisor(q, 2160, 3840) == div + 1
 
 
 def test_sky_is_one_and_radius_under_a_pixel_is_exactly_one():

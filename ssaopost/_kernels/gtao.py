@@ -407,15 +407,17 @@ def thickness_map(y0, y1, depth_view, normals, f_px, cx, cy, thickness_world, cu
                 yy = y + (1 if k == 2 else (-1 if k == 3 else 0))
                 if xx < 0 or yy < 0 or xx >= w or yy >= h:
                     continue
+                dn0 = normals[yy, xx, 0] - nx
+                dn1 = normals[yy, xx, 1] - ny
+                dn2 = normals[yy, xx, 2] - nz
+                if dn0 == 0.0 and dn1 == 0.0 and dn2 == 0.0:
+                    continue      # same normal (a plane): no curvature, whatever the depth
                 zq = depth_view[yy, xx]
                 if not (abs(zq - z) < SURFACE_JUMP_REL * z):
                     continue
                 qx = (xx + 0.5 - cx) / f_px * zq - px
                 qy = -(yy + 0.5 - cy) / f_px * zq - py
                 qz = -zq - pz
-                dn0 = normals[yy, xx, 0] - nx
-                dn1 = normals[yy, xx, 1] - ny
-                dn2 = normals[yy, xx, 2] - nz
                 dl = math.sqrt(qx * qx + qy * qy + qz * qz)
                 if dl > 0.0:
                     kk = math.sqrt(dn0 * dn0 + dn1 * dn1 + dn2 * dn2) / dl
@@ -784,6 +786,19 @@ def denoise(y0, y1, ao_in, depth_view, normals, f_px, cx, cy, div, half, plane_t
             nx = normals[y, x, 0]
             ny = normals[y, x, 1]
             nz = normals[y, x, 2]
+            # a window of one value (open ground: AO exactly 1) is its own weighted mean
+            v = ao_in[yo, xo]
+            uniform = True
+            for j in range(max(yo - half, 0), min(yo + half + 1, ho)):
+                for i in range(max(xo - half, 0), min(xo + half + 1, wo)):
+                    if ao_in[j, i] != v:
+                        uniform = False
+                        break
+                if not uniform:
+                    break
+            if uniform:
+                ao_out[yo, xo] = v
+                continue
             inv_tol = 1.0 / (plane_tol_rel * z)
             acc = 0.0
             wsum = 0.0
@@ -818,6 +833,15 @@ def upsample(y0, y1, ao_grid, depth_view, normals, f_px, cx, cy, div, plane_tol_
             if not (z < np.inf):
                 ao_out[y, x] = 1.0
                 continue
+            i0 = x // div
+            j0 = y // div
+            # the four samples agree (open ground: AO exactly 1): any weighting gives that value
+            i1 = min(i0 + 1, wo - 1)
+            j1 = min(j0 + 1, ho - 1)
+            v = ao_grid[j0, i0]
+            if ao_grid[j0, i1] == v and ao_grid[j1, i0] == v and ao_grid[j1, i1] == v:
+                ao_out[y, x] = v
+                continue
             px = (x + 0.5 - cx) / f_px * z
             py = -(y + 0.5 - cy) / f_px * z
             pz = -z
@@ -825,8 +849,6 @@ def upsample(y0, y1, ao_grid, depth_view, normals, f_px, cx, cy, div, plane_tol_
             ny = normals[y, x, 1]
             nz = normals[y, x, 2]
             inv_tol = 1.0 / (plane_tol_rel * z)
-            i0 = x // div
-            j0 = y // div
             fx = (x - i0 * div) * inv_div
             fy = (y - j0 * div) * inv_div
             acc = 0.0
