@@ -202,10 +202,13 @@ def peak_memory(path, out_dir) -> dict:
     return {"peak_gib": data["maxrss_kb"] / 2**20, "total_s": data["total_s"]}
 
 
-def batch_time(path, out_dir, settings, n_frames: int, jobs_n: int) -> dict:
+def batch_time(path, out_dir, settings, n_frames: int, jobs_n: int,
+               threads: int | None = None) -> dict:
     """Per-frame wall time of ``n_frames`` copies of ``path`` through
     :func:`ssaopost.batch.process_frames` with ``jobs_n`` parallel frames (kernel threads shared
-    as ``ssaopost batch`` shares them), start-up and kernel loading excluded (warm process)."""
+    as ``ssaopost batch`` shares them, or ``threads`` per frame as ``--threads``), start-up and
+    kernel loading excluded (warm process). ``cores_used``: CPU time over wall time (the frame
+    workers are threads of this process, so the process CPU time counts them all)."""
     from .batch import FrameJob, plan_workers, process_frames
 
     folder = Path(out_dir) / f"batch_{Path(path).stem}"
@@ -213,15 +216,17 @@ def batch_time(path, out_dir, settings, n_frames: int, jobs_n: int) -> dict:
     settings = _overwriting(settings)
     jobs = [FrameJob(str(path), str(folder / f"f{k:03d}.exr"), k) for k in range(n_frames)]
     list(process_frames(jobs[:1], settings))   # warm: kernels loaded, pages touched
-    n, threads = plan_workers(n_frames, jobs_n)
+    n, threads = plan_workers(n_frames, jobs_n, threads)
     t = time.perf_counter()
+    cpu = time.process_time()
     results = list(process_frames(jobs, settings, jobs_n=n, threads_per_job=threads))
     dt = time.perf_counter() - t
+    cpu = time.process_time() - cpu
     failed = [r for r in results if r.error is not None]
     if failed:
         raise RuntimeError(f"bug: batch perf frame failed: {failed[0].error}")
     return {"per_frame_s": dt / n_frames, "frames_per_s": n_frames / dt, "jobs": n,
-            "threads_per_job": threads}
+            "threads_per_job": threads, "cores_used": cpu / dt}
 
 
 def run_perf(folder, *, repeats: int = 3, with_8k: bool = False, progress=None) -> dict:
@@ -249,8 +254,14 @@ def run_perf(folder, *, repeats: int = 3, with_8k: bool = False, progress=None) 
     step("1080p batch")
     res["batch_360p_1"] = batch_time(paths["360p"], folder, settings, 8, 1)
     res["batch_360p_n"] = batch_time(paths["360p"], folder, settings, 8, machine_cores())
+    res["batch_360p_1x1"] = batch_time(paths["360p"], folder, settings, 8, 1, threads=1)
     res["batch_360p_speedup"] = (res["batch_360p_n"]["frames_per_s"]
                                  / res["batch_360p_1"]["frames_per_s"])
+    # the most parallel frames can add over one job: all cores busy against what one job
+    # already keeps busy (its kernels run on every core too)
+    res["batch_360p_ceiling"] = machine_cores() / res["batch_360p_1"]["cores_used"]
+    res["batch_360p_speedup_1x1"] = (res["batch_360p_n"]["frames_per_s"]
+                                     / res["batch_360p_1x1"]["frames_per_s"])
     step("small-frame batch")
     res["frame_4k"] = frame_time(paths["4k"], folder, settings, max(1, repeats // 2))
     res["ratio_4k_over_1080p"] = res["frame_4k"]["total"] / res["frame_1080p"]["total"]
@@ -284,7 +295,13 @@ def perf_markdown(res: dict) -> str:
          f"{res['batch_360p_1']['jobs']} job x {res['batch_360p_1']['threads_per_job']} kernel threads"),
         (f"8 frames of 640x360, {bn['jobs']} jobs", f"{bn['frames_per_s']:.2f} frames/s",
          f"{bn['jobs']} jobs x {bn['threads_per_job']} kernel threads"),
-        ("batch speed-up of parallel frames (target >= 1.7)", f"{res['batch_360p_speedup']:.2f}", ""),
+        ("batch speed-up of parallel frames (target >= 1.7)", f"{res['batch_360p_speedup']:.2f}",
+         f"1 job keeps {res['batch_360p_1']['cores_used']:.2f} cores busy: at most "
+         f"{res['batch_360p_ceiling']:.2f} left to gain"),
+        ("8 frames of 640x360, 1 job on 1 thread (`ssaopost --threads 1 batch -j 1`)",
+         f"{res['batch_360p_1x1']['frames_per_s']:.2f} frames/s", ""),
+        (f"speed-up of {bn['jobs']} parallel frames over 1 one-thread job",
+         f"{res['batch_360p_speedup_1x1']:.2f}", ""),
         ("4K frame (2x pixel repeat), warm", f"{res['frame_4k']['total']:.3f} s", ""),
         ("ratio 4K / 1080p (target 3.6-4.4)", f"{res['ratio_4k_over_1080p']:.2f}", ""),
         ("4K frame on 1 thread (kernels and EXR coding)", f"{res['frame_4k_1thread']['total']:.3f} s", ""),

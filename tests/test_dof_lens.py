@@ -249,10 +249,11 @@ def _bilinear_half(img, y, x):
 
 
 def reference_lens_dof(color, coc, settings):
-    """Slow numpy/python version of the same estimator (single pyramid level)."""
+    """Slow numpy/python version of the same estimator (single pyramid level: every CoC under
+    2 base, whose discs the tables cover)."""
     h, w, nchan = color.shape
     base = settings.lens_base_coc_px
-    assert np.abs(coc).max() <= base
+    assert np.abs(coc).max() < 2.0 * base
     rmax, nq, lut_off, lut_len, _reach, lut_area = span_tables(settings.blades,
                                                                settings.blade_rotation_deg, base)
     edges = _far_edges(float(coc.max()), settings.lens_far_layers)
@@ -326,14 +327,15 @@ def reference_lens_dof(color, coc, settings):
     return near + tn[..., None] * filled
 
 
+@pytest.mark.parametrize("base", [8.0, 4.0])   # 4: CoCs above base, under 2 base (one level)
 @pytest.mark.parametrize("blades", [0, 5])
-def test_kernel_matches_numpy_reference(blades):
+def test_kernel_matches_numpy_reference(blades, base):
     rng = np.random.default_rng(7)
     img = (rng.random((16, 16, 3)) * 2 - 0.2).astype(np.float32)
     coc = rng.uniform(-7, 7, (16, 16)).astype(np.float32)
     coc[4:9, 3:12] = -7.5                  # a near block over the rest
     coc[10:, :] = rng.uniform(-0.4, 0.4, (6, 16))
-    s = lens(lens_base_coc_px=8.0, lens_far_layers=2, blades=blades, blade_rotation_deg=12.0)
+    s = lens(lens_base_coc_px=base, lens_far_layers=2, blades=blades, blade_rotation_deg=12.0)
     out = apply_lens_dof(img, depth_like(coc), coc, s)
     ref = reference_lens_dof(img, coc, s)
     np.testing.assert_allclose(out, ref, rtol=1e-5, atol=1e-5)
