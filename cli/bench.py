@@ -41,15 +41,23 @@ def bench_cmd(ctx, scene_dirs, report_dir, quick, repeats, no_hd, generate_size,
         return
     if not scene_dirs:
         scene_dirs = (str(_generated_scenes(out / "scenes", generate_size, quiet)),)
-    n_steps = sum(len(bench.find_scenes(d)) for d in scene_dirs) * len(bench.method_points())
+    n_scenes = sum(len(bench.find_scenes(d)) for d in scene_dirs)
+    n_steps = n_scenes * (len(bench.method_points()) + 1)
     if n_steps == 0:
         raise click.ClickException("no scenes found (need <scene>_pinhole.exr and <scene>.json) in: "
                                    + ", ".join(scene_dirs))
     bar = tqdm(total=n_steps, desc="bench", unit="point", disable=quiet, file=sys.stderr)
+
+    def step(text):
+        bar.set_postfix_str(text, refresh=False)
+        bar.update()
     try:
         with threads(obj.get("threads")):
             rows = bench.run_bench(scene_dirs, repeats=repeats or (1 if quick else 5),
-                                   hd=not no_hd, progress=lambda text: (bar.set_postfix_str(text, refresh=False), bar.update()))
+                                   hd=not no_hd, progress=step)
+            # the blur sweep is timing only: at least 3 repeats even with --quick
+            blur_rows = bench.run_blur_cost(scene_dirs, repeats=repeats or (3 if quick else 5),
+                                            progress=step)
     except SsaoPostError as exc:
         raise click.ClickException(str(exc)) from None
     finally:
@@ -57,7 +65,11 @@ def bench_cmd(ctx, scene_dirs, report_dir, quick, repeats, no_hd, generate_size,
     bench.write_csv(rows, out / "bench.csv")
     md = ["# ssaopost bench", "", "Command: `ssaopost " + " ".join(sys.argv[1:]) + "`", "",
           "## Mean over scenes", "", bench.summary_table(rows), "", "## Every point", "",
-          bench.markdown_table(rows), ""]
+          bench.markdown_table(rows), "",
+          "## Lens DOF cost against blur", "",
+          "The aperture opened until each frame's largest CoC is 64 px, then `--max-coc` set to "
+          "each value; DOF time alone, and the ratio for the frame's compute (default AO + DOF).",
+          "", bench.blur_cost_table(blur_rows), ""]
     (out / "bench.md").write_text("\n".join(md))
     plotted = bench.plot(rows, out / "bench.png")
     if not quiet:

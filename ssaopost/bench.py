@@ -263,6 +263,82 @@ def run_point(point: Point, scene: BenchScene) -> np.ndarray:
     return apply_lens_dof(scene.color, scene.depth_view, coc, s)[..., :3]
 
 
+#: Largest blur diameters (px) of the lens-DOF cost sweep (``blur_cost``); the issue's
+#: flatness figure is the time at 64 px over the time at 4 px.
+BLUR_SWEEP_PX = (4, 8, 16, 32, 64)
+
+
+def blur_cost(scene: BenchScene, repeats: int, sweep=BLUR_SWEEP_PX) -> list[dict]:
+    """Lens DOF time on one frame as the blur grows: the aperture opened until the frame's
+    largest |CoC| is the last value of ``sweep``, then ``--max-coc`` set to each value (CoCs
+    clamped to it, as the option does)."""
+    from .dof_lens import apply_lens_dof
+
+    coc0 = coc_px(scene.depth_view, _lens(scene))
+    peak = float(np.abs(coc0[np.isfinite(coc0)]).max()) if np.isfinite(coc0).any() else 0.0
+    if peak > 0:
+        coc0 = (coc0 * np.float32(max(sweep) / peak)).astype(np.float32)
+    rows = []
+    ao_s = _median_seconds(lambda: run_point(DEFAULT_AO_POINT, scene), repeats)
+    for target in sweep:
+        coc = np.clip(coc0, -target, target)
+        s = DOFSettings(method="lens", fstop=scene.fstop, focus_distance=scene.focus_distance,
+                        max_coc_px=float(target))
+
+        def run():
+            apply_lens_dof(scene.color, scene.depth_view, coc, s)
+
+        dof_s = _median_seconds(run, repeats)
+        rows.append({"scene": scene.name, "max_coc_px": float(target), "seconds": dof_s,
+                     "seconds_with_ao": dof_s + ao_s})
+    return rows
+
+
+def run_blur_cost(scene_dirs, *, repeats: int = 5, progress=None) -> list[dict]:
+    """:func:`blur_cost` on every scene of ``scene_dirs``."""
+    rows = []
+    for folder in scene_dirs:
+        for name in find_scenes(folder):
+            rows += blur_cost(load_scene(folder, name), repeats)
+            if progress:
+                progress(f"{name} DOF cost against blur")
+    return rows
+
+
+#: The default AO (what ``apply`` runs) for the frame-compute column of the blur sweep.
+DEFAULT_AO_POINT = Point("ao", "gtao", "high", AOSettings())
+
+
+def _median_seconds(fn, repeats: int) -> float:
+    fn()  # JIT warm-up and caches
+    times = []
+    for _ in range(max(1, repeats)):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times)
+
+
+def blur_cost_table(rows) -> str:
+    """Markdown: one line per scene, the lens DOF time at each max CoC, the ratio last / first
+    for the DOF alone and for the frame's compute (default AO + DOF)."""
+    by_scene: dict[str, list[dict]] = {}
+    for r in rows:
+        by_scene.setdefault(r["scene"], []).append(r)
+    sweep = sorted({r["max_coc_px"] for r in rows})
+    lo, hi = f"{sweep[0]:g}", f"{sweep[-1]:g}"
+    head = ("| scene | " + " | ".join(f"DOF {c:g} px" for c in sweep)
+            + f" | DOF {hi} / {lo} px | AO + DOF {hi} / {lo} px |")
+    lines = [head, "|---|" + "---|" * (len(sweep) + 2)]
+    for name, rs in by_scene.items():
+        t = {r["max_coc_px"]: r for r in rs}
+        a, b = t[sweep[0]], t[sweep[-1]]
+        lines.append(f"| {name} | " + " | ".join(f"{t[c]['seconds'] * 1000:.1f} ms" for c in sweep)
+                     + f" | {b['seconds'] / a['seconds']:.2f}"
+                     + f" | {b['seconds_with_ao'] / a['seconds_with_ao']:.2f} |")
+    return "\n".join(lines)
+
+
 def _bench_max_coc(scene: BenchScene) -> float:
     # never clamp the true blur of the scene: the bench measures accuracy against a real lens
     return max(64.0, math.ceil(scene.max_coc_px * 1.1))
@@ -274,13 +350,7 @@ def _lens(scene: BenchScene) -> LensConstants:
 
 
 def time_point(point: Point, scene: BenchScene, repeats: int) -> float:
-    run_point(point, scene)  # JIT warm-up and caches
-    times = []
-    for _ in range(max(1, repeats)):
-        t = time.perf_counter()
-        run_point(point, scene)
-        times.append(time.perf_counter() - t)
-    return statistics.median(times)
+    return _median_seconds(lambda: run_point(point, scene), repeats)
 
 
 def score_point(point: Point, scene: BenchScene, output: np.ndarray) -> dict:

@@ -157,8 +157,10 @@ def _build_sources(cnt: np.ndarray, rmax: int):
 
 
 def _source_arrays(n: int, nc: int):
-    return (np.empty(n, dtype=np.float64), np.empty(n, dtype=np.int32),
-            np.empty(n, dtype=np.int32), np.empty((n, nc), dtype=np.float64))
+    """Per source: x (pixel), layer, quantised radius, colour / area (last: 1 / area). The
+    value stays float32 like the colour it scales; the spans add it into float64 rows."""
+    return (np.empty(n, dtype=np.int32), np.empty(n, dtype=np.int8),
+            np.empty(n, dtype=np.int16), np.empty((n, nc), dtype=np.float32))
 
 
 def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray,

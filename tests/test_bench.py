@@ -92,4 +92,16 @@ def test_bench_cli(scene_dir, tmp_path, monkeypatch):
     r = CliRunner().invoke(cli, ["bench", str(scene_dir), "-o", str(out), "--quick", "--no-hd"])
     assert r.exit_code == 0, r.output
     assert (out / "bench.md").exists() and (out / "bench.csv").exists()
-    assert "hemisphere" in (out / "bench.md").read_text()
+    md = (out / "bench.md").read_text()
+    assert "hemisphere" in md and "Lens DOF cost against blur" in md
+
+
+def test_blur_cost_sweep(scene_dir):
+    scene = bench.load_scene(scene_dir, bench.find_scenes(scene_dir)[0])
+    rows = bench.blur_cost(scene, 1, sweep=(2, 8))
+    assert [r["max_coc_px"] for r in rows] == [2.0, 8.0]
+    for r in rows:
+        assert 0 < r["seconds"] < r["seconds_with_ao"]
+    table = bench.blur_cost_table(rows)
+    assert table.splitlines()[0].startswith("| scene | DOF 2 px | DOF 8 px |")
+    assert f"| {scene.name} |" in table

@@ -48,6 +48,12 @@ def kernel(fn):
     return numba.njit(**_COMMON)(fn)
 
 
+def inline_kernel(fn):
+    """A small per-pixel helper that takes an array: inlined by numba itself (LLVM does not
+    inline helpers with array arguments, and the call costs more than their body)."""
+    return numba.njit(inline="always", **_COMMON)(fn)
+
+
 def _max_threads() -> int:
     # numba's setting honours NUMBA_NUM_THREADS; it defaults to the machine's cores
     return max(1, int(numba.config.NUMBA_NUM_THREADS or os.cpu_count() or 1))

@@ -27,7 +27,7 @@ import math
 
 import numpy as np
 
-from ._jit import kernel, row_parallel, rows_of
+from ._jit import inline_kernel, kernel, row_parallel, rows_of
 
 #: Layer index of the near field (signed CoC <= -0.5 px) and of the in-focus pixels.
 NEAR_LAYER = 0
@@ -40,7 +40,7 @@ COARSE_VARIANCE_PX2 = 1.0 / 3.0
 MIN_COARSE_RADIUS = 0.3
 
 
-@kernel
+@inline_kernel
 def layer_of(c, far_edges):
     """Depth layer of a signed CoC: 0 near (c <= -0.5), 1 in focus, 2.. far by ``far_edges``."""
     if c <= -0.5:
