@@ -167,26 +167,6 @@ def level_prep(y0, y1, coc, base, nlev, lev0, levf, row_mask):
                 row_mask[y, l0 + 1] = 1
 
 
-@kernel
-def tent_weight(u, target, n):
-    """Weight that a sample at level coordinate u splats (bilinearly) onto cell ``target``.
-
-    The splat is the adjoint of bilinear upsampling, so it keeps the mass and, away from the
-    borders, the centroid of what it moves; mass beyond the border folds onto the edge cell.
-    """
-    i0f = math.floor(u)
-    f = u - i0f
-    i0 = int(i0f)
-    a = min(max(i0, 0), n - 1)
-    b = min(max(i0 + 1, 0), n - 1)
-    wt = 0.0
-    if a == target:
-        wt += 1.0 - f
-    if b == target:
-        wt += f
-    return wt
-
-
 @row_parallel(rows_of(7, 1))  # rows of acc
 def downsample_level(y0, y1, color, coc, lev0, levf, row_mask, far_edges, level, acc, coc_acc):
     """Tent-splatted sums (scaled by 1/4^L) of the level's share of every pixel, per layer.
@@ -194,6 +174,11 @@ def downsample_level(y0, y1, color, coc, lev0, levf, row_mask, far_edges, level,
     acc (K, h, w, C + 1): premultiplied colour and coverage; coc_acc (K, h, w): weight times |c|
     (for the mean CoC). The splat, the scatter and the bilinear upsampling are all linear, so the
     mass and its centroid (a highlight's position) are kept exactly away from the borders.
+
+    A full-resolution row feeds the two level rows its tent spans (mass beyond the border folds
+    onto the edge row): each pixel is read once for both, and only the level rows of this band
+    [y0, y1) are written (a row on a band edge is read by both bands). Every level cell sums
+    its contributions in (row, column) order, whatever the banding.
     """
     hh, ww = coc.shape
     nchan = acc.shape[3] - 1
@@ -202,37 +187,54 @@ def downsample_level(y0, y1, color, coc, lev0, levf, row_mask, far_edges, level,
     inv = inv_s * inv_s
     h = acc.shape[1]
     wl = acc.shape[2]
-    for yl in range(y0, y1):
-        y_lo = max(0, int(math.floor((yl - 1.0) * s + 0.5 * s - 0.5)))
-        y_hi = min(hh, int(math.ceil((yl + 1.0) * s + 0.5 * s - 0.5)) + 1)
-        if yl == 0:
-            y_lo = 0
-        if yl == h - 1:
-            y_hi = hh
-        for y in range(y_lo, y_hi):
-            if row_mask[y, level] == 0:
+    y_lo = max(0, int(math.floor((y0 - 1.0) * s + 0.5 * s - 0.5)))
+    y_hi = min(hh, int(math.ceil(y1 * s + 0.5 * s - 0.5)) + 1)
+    if y0 == 0:
+        y_lo = 0
+    if y1 == h:
+        y_hi = hh
+    for y in range(y_lo, y_hi):
+        if row_mask[y, level] == 0:
+            continue
+        v = (y + 0.5) * inv_s - 0.5
+        v0f = math.floor(v)
+        fy = v - v0f
+        ya = min(max(int(v0f), 0), h - 1)
+        yb = min(max(int(v0f) + 1, 0), h - 1)
+        wya = 1.0 - fy
+        wyb = fy
+        if ya == yb:            # folded at the border: one row takes the whole weight
+            wya = 1.0
+            wyb = 0.0
+        if not (ya >= y0 and ya < y1 and wya > 0.0):
+            wya = 0.0
+        if not (yb >= y0 and yb < y1 and wyb > 0.0):
+            wyb = 0.0
+        if wya == 0.0 and wyb == 0.0:
+            continue
+        for x in range(ww):
+            l0 = lev0[y, x]
+            if l0 == level:
+                wt = 1.0 - levf[y, x]
+            elif l0 + 1 == level and l0 >= 0:
+                wt = levf[y, x]
+            else:
                 continue
-            wy = tent_weight((y + 0.5) * inv_s - 0.5, yl, h)
-            if wy <= 0.0:
+            if wt <= 0.0:
                 continue
-            for x in range(ww):
-                l0 = lev0[y, x]
-                if l0 == level:
-                    wt = 1.0 - levf[y, x]
-                elif l0 + 1 == level and l0 >= 0:
-                    wt = levf[y, x]
-                else:
+            c = coc[y, x]
+            a = abs(c)
+            k = layer_of(c, far_edges)
+            u = (x + 0.5) * inv_s - 0.5
+            x0f = math.floor(u)
+            fx = u - x0f
+            xa = min(max(int(x0f), 0), wl - 1)
+            xb = min(max(int(x0f) + 1, 0), wl - 1)
+            for row in range(2):
+                yl = ya if row == 0 else yb
+                wy = wya if row == 0 else wyb
+                if wy <= 0.0:
                     continue
-                if wt <= 0.0:
-                    continue
-                c = coc[y, x]
-                a = abs(c)
-                k = layer_of(c, far_edges)
-                u = (x + 0.5) * inv_s - 0.5
-                x0f = math.floor(u)
-                fx = u - x0f
-                xa = min(max(int(x0f), 0), wl - 1)
-                xb = min(max(int(x0f) + 1, 0), wl - 1)
                 wbase = wt * inv * wy
                 for side in range(2):
                     xl = xa if side == 0 else xb
