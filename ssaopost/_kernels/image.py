@@ -77,10 +77,15 @@ def finish_ao(y0, y1, ao, depth):
 def multiply_ao(y0, y1, color, ao, strength, power):
     """In place: colour channels 0..2 times 1 - strength (1 - ao^power)."""
     w = color.shape[1]
+    linear = power == 1.0
     for y in range(y0, y1):
         for x in range(w):
             a = np.float32(ao[y, x])
-            f = np.float32(1.0) - np.float32(strength) * (np.float32(1.0) - a ** np.float32(power))
+            if a == np.float32(1.0):
+                continue            # unoccluded (and sky): the factor is exactly 1
+            if not linear:
+                a = a ** np.float32(power)
+            f = np.float32(1.0) - np.float32(strength) * (np.float32(1.0) - a)
             for c in range(3):
                 color[y, x, c] *= f
 
