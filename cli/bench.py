@@ -104,7 +104,7 @@ def _perf(out: Path, repeats: int, with_8k: bool, quiet: bool, n_threads) -> Non
     from ssaopost import perf
     from ssaopost._kernels._jit import threads
 
-    steps = 8
+    steps = 6
     bar = tqdm(total=steps, desc="perf", disable=quiet, file=sys.stderr)
     try:
         with threads(n_threads):

@@ -6,7 +6,8 @@ Frames: the ``fence`` reference scene (:mod:`ssaopost.scenes`) rendered at 1920x
 rays (colour quality is irrelevant here, geometry is exact), written as a ZIP EXR with 10 float
 channels (R,G,B,A, Z, N.X/Y/Z and two pass-through channels); 4K is that frame pixel-repeated
 2x, 8K (optional) 4x. Timings in a batch share the start-up, so "per frame" is measured warm,
-in process, median of ``repeats``. Start-up and memory are measured in fresh subprocesses.
+in process, median of ``repeats`` rounds; the figures of one comparison are measured in
+interleaved rounds. Start-up and memory are measured in fresh subprocesses.
 """
 
 from __future__ import annotations
@@ -71,54 +72,61 @@ def make_frames(folder, *, with_8k: bool = False) -> dict:
     return paths
 
 
-def _median_time(fn, repeats):
-    times = []
-    for _ in range(max(1, repeats)):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times)
+def _rounds(measures: dict, rounds: int) -> dict:
+    """Call every measurement once per round, in turn, so that the figures compared with each
+    other share the machine's state (this VM's speed drifts by tens of percent within
+    minutes); returns each measurement's list of results."""
+    out = {k: [] for k in measures}
+    for _ in range(max(1, rounds)):
+        for k, fn in measures.items():
+            out[k].append(fn())
+    return out
 
 
-def io_floor(path, out_dir, repeats=3) -> float:
-    """OpenImageIO read + write of ``path`` (all parts, same channels and compression)."""
+def _median_by(results: list, key):
+    return sorted(results, key=key)[len(results) // 2]
+
+
+def io_runner(path, out_dir):
+    """A callable timing one OpenImageIO read + write of ``path`` (all parts, same channels
+    and compression); warmed up once."""
     out = Path(out_dir) / "io_floor.exr"
 
     def run():
+        t = time.perf_counter()
         image = read_exr(path)
         write_exr(out, image.parts, overwrite=True)
+        return time.perf_counter() - t
     run()
-    return _median_time(run, repeats)
+    return run
 
 
-def frame_time(path, out_dir, settings, repeats=3, threads=None) -> dict:
-    """Warm per-frame wall time of ``process_file`` (start-up shared, as in a batch).
+def frame_runner(path, out_dir, settings, threads=None):
+    """A callable returning the timings of one warm ``process_file`` of ``path`` (start-up
+    shared, as in a batch); warmed up once (JIT cache load, first touch).
 
     ``threads``: run the kernels and OpenImageIO's EXR coding on that many threads (the
     "one core" figure limits both)."""
     from ._kernels._jit import threads as use_threads
+    from .batch import machine_cores
     from .exr import get_io_threads, set_io_threads
     from .pipeline import process_file
 
     out = Path(out_dir) / ("frame_" + Path(path).name)
     settings = _overwriting(settings)
-    io_before = get_io_threads()
-    if threads is not None:
-        set_io_threads(threads)
-    try:
-        with use_threads(threads):
-            process_file(path, out, settings)  # warm-up: JIT cache load, first-touch
-            results = []
-            for _ in range(max(1, repeats)):
-                r = process_file(path, out, settings)
-                results.append(r.timings)
-    finally:
-        if threads is not None:
-            from .batch import machine_cores
 
-            set_io_threads(io_before if io_before > 0 else machine_cores())
-    best = sorted(results, key=lambda t: t["total"])[len(results) // 2]
-    return {k: float(v) for k, v in best.items()}
+    def run():
+        io_before = get_io_threads()
+        if threads is not None:
+            set_io_threads(threads)
+        try:
+            with use_threads(threads):
+                return {k: float(v) for k, v in process_file(path, out, settings).timings.items()}
+        finally:
+            if threads is not None:
+                set_io_threads(io_before if io_before > 0 else machine_cores())
+    run()
+    return run
 
 
 def _overwriting(settings):
@@ -242,19 +250,32 @@ def run_perf(folder, *, repeats: int = 3, with_8k: bool = False, progress=None) 
     step("frames")
     settings = Settings()
     res = {"frames": {k: str(v) for k, v in paths.items()}}
-    res["io_1080p_s"] = io_floor(paths["1080p"], folder, repeats)
-    step("io floor")
-    res["frame_1080p"] = frame_time(paths["1080p"], folder, settings, repeats)
-    res["ratio_frame_over_io"] = res["frame_1080p"]["total"] / res["io_1080p_s"]
-    step("1080p frame")
     from .batch import machine_cores
 
-    res["batch_1080p"] = batch_time(paths["1080p"], folder, settings, 4, machine_cores())
+    def total(t):
+        return t["total"]
+
+    def fps(b):
+        return b["frames_per_s"]
+
+    def batch(path, n_frames, jobs_n, threads=None):
+        return lambda: batch_time(path, folder, settings, n_frames, jobs_n, threads)
+
+    # each comparison is measured in interleaved rounds (see _rounds)
+    r = _rounds({"io": io_runner(paths["1080p"], folder),
+                 "frame": frame_runner(paths["1080p"], folder, settings),
+                 "batch": batch(paths["1080p"], 4, machine_cores())}, repeats)
+    res["io_1080p_s"] = statistics.median(r["io"])
+    res["frame_1080p"] = _median_by(r["frame"], total)
+    res["ratio_frame_over_io"] = res["frame_1080p"]["total"] / res["io_1080p_s"]
+    res["batch_1080p"] = _median_by(r["batch"], lambda b: b["per_frame_s"])
     res["ratio_batch_frame_over_io"] = res["batch_1080p"]["per_frame_s"] / res["io_1080p_s"]
-    step("1080p batch")
-    res["batch_360p_1"] = batch_time(paths["360p"], folder, settings, 8, 1)
-    res["batch_360p_n"] = batch_time(paths["360p"], folder, settings, 8, machine_cores())
-    res["batch_360p_1x1"] = batch_time(paths["360p"], folder, settings, 8, 1, threads=1)
+    step("1080p frame and batch against the I/O floor")
+    r = _rounds({"1": batch(paths["360p"], 8, 1), "n": batch(paths["360p"], 8, machine_cores()),
+                 "1x1": batch(paths["360p"], 8, 1, threads=1)}, repeats)
+    res["batch_360p_1"] = _median_by(r["1"], fps)
+    res["batch_360p_n"] = _median_by(r["n"], fps)
+    res["batch_360p_1x1"] = _median_by(r["1x1"], fps)
     res["batch_360p_speedup"] = (res["batch_360p_n"]["frames_per_s"]
                                  / res["batch_360p_1"]["frames_per_s"])
     # the most parallel frames can add over one job: all cores busy against what one job
@@ -263,13 +284,15 @@ def run_perf(folder, *, repeats: int = 3, with_8k: bool = False, progress=None) 
     res["batch_360p_speedup_1x1"] = (res["batch_360p_n"]["frames_per_s"]
                                      / res["batch_360p_1x1"]["frames_per_s"])
     step("small-frame batch")
-    res["frame_4k"] = frame_time(paths["4k"], folder, settings, max(1, repeats // 2))
-    res["ratio_4k_over_1080p"] = res["frame_4k"]["total"] / res["frame_1080p"]["total"]
-    step("4k frame")
-    one = frame_time(paths["4k"], folder, settings, max(1, repeats // 2), threads=1)
-    res["frame_4k_1thread"] = one
-    res["speedup_2_cores_4k"] = one["total"] / res["frame_4k"]["total"]
-    step("threads")
+    r = _rounds({"1080p": frame_runner(paths["1080p"], folder, settings),
+                 "4k": frame_runner(paths["4k"], folder, settings),
+                 "4k_1": frame_runner(paths["4k"], folder, settings, threads=1)}, repeats)
+    res["frame_1080p_scaling"] = _median_by(r["1080p"], total)
+    res["frame_4k"] = _median_by(r["4k"], total)
+    res["frame_4k_1thread"] = _median_by(r["4k_1"], total)
+    res["ratio_4k_over_1080p"] = res["frame_4k"]["total"] / res["frame_1080p_scaling"]["total"]
+    res["speedup_2_cores_4k"] = res["frame_4k_1thread"]["total"] / res["frame_4k"]["total"]
+    step("4K frame on 1 and all threads, 1080p beside it")
     res["startup"] = startup(paths, folder, repeats)
     step("start-up")
     res["peak_1080p"] = peak_memory(paths["1080p"], folder)
@@ -303,7 +326,8 @@ def perf_markdown(res: dict) -> str:
         (f"speed-up of {bn['jobs']} parallel frames over 1 one-thread job",
          f"{res['batch_360p_speedup_1x1']:.2f}", ""),
         ("4K frame (2x pixel repeat), warm", f"{res['frame_4k']['total']:.3f} s", ""),
-        ("ratio 4K / 1080p (target 3.6-4.4)", f"{res['ratio_4k_over_1080p']:.2f}", ""),
+        ("ratio 4K / 1080p (target 3.6-4.4)", f"{res['ratio_4k_over_1080p']:.2f}",
+         f"1080p in the same rounds: {res['frame_1080p_scaling']['total']:.3f} s"),
         ("4K frame on 1 thread (kernels and EXR coding)", f"{res['frame_4k_1thread']['total']:.3f} s", ""),
         ("speed-up of the 2nd core on 4K (target >= 1.7)", f"{res['speedup_2_cores_4k']:.2f}", ""),
         ("`ssaopost --help` (target <= 0.3 s)", f"{res['startup']['help_s']:.3f} s", ""),
