@@ -24,6 +24,18 @@ from .errors import InputError, OutputError, OutputExistsError
 #: Rows per read of a scanline part (a multiple of ZIP's 16-row and PIZ's 32-row chunks): the
 #: read buffer is a band, not a second copy of the frame (at 8K with 10 channels, 1.2 GiB).
 READ_BAND_ROWS = 256
+#: ... and at most this many bytes per band: OpenImageIO returns each band in a fresh buffer,
+#: and glibc serves blocks over 32 MiB with a new mapping every time (each page faulted in
+#: again: a 4K frame's read spent 0.3-1.1 s of system time on 86k faults with 39 MB bands).
+#: Smaller bands reuse the same heap block.
+READ_BAND_BYTES = 16 << 20
+
+
+def _band_rows(width: int, nchannels: int) -> int:
+    """Rows per banded read: READ_BAND_ROWS, fewer for wide frames (READ_BAND_BYTES), in
+    whole 32-row chunks."""
+    fit = READ_BAND_BYTES // max(1, width * nchannels * 4)
+    return min(READ_BAND_ROWS, max(32, fit // 32 * 32))
 
 # Attributes that describe the file layout rather than the image; OIIO recomputes them.
 _LAYOUT_ATTRIBUTES = {"oiio:subimages", "openexr:chunkCount", "oiio:subimagename"}
@@ -156,13 +168,14 @@ def _read_part(inp, path, sub) -> ExrPart:
         e = c
         while e < spec.nchannels and (formats[e] == "uint") == (formats[c] == "uint"):
             e += 1
-        if formats[c] != "uint" and not spec.tile_width and spec.height > READ_BAND_ROWS:
+        band_rows = _band_rows(spec.width, e - c)
+        if formats[c] != "uint" and not spec.tile_width and spec.height > band_rows:
             # scanline file: read in row bands straight into the part (OIIO's read_image
             # holds its own frame-sized buffer besides the array it returns)
             if pixels is None:
                 pixels = np.empty((spec.height, spec.width, spec.nchannels), np.float32)
-            for y0 in range(0, spec.height, READ_BAND_ROWS):
-                y1 = min(spec.height, y0 + READ_BAND_ROWS)
+            for y0 in range(0, spec.height, band_rows):
+                y1 = min(spec.height, y0 + band_rows)
                 band = inp.read_scanlines(sub, 0, spec.y + y0, spec.y + y1, 0, c, e, "float")
                 if band is None or not isinstance(band, np.ndarray):
                     raise InputError(path, f"cannot read pixels of part {sub}: {_oiio_error(inp)}{DAMAGED_HINT}")

@@ -46,3 +46,12 @@ def test_banded_read_equals_whole_read(tmp_path, monkeypatch, band):
         assert part.pixels.dtype == np.float32 and part.pixels.flags.c_contiguous
         np.testing.assert_array_equal(part.pixels, want)
     assert (img.parts[0].x, img.parts[0].y, img.parts[1].x, img.parts[1].y) == (-3, -5, 2, 7)
+
+
+def test_band_rows_bounded_by_bytes():
+    assert exr._band_rows(1920, 10) == 192             # 16 MiB / (1920 px x 10 ch x 4 B)
+    assert exr._band_rows(3840, 10) == 96
+    assert exr._band_rows(64, 4) == exr.READ_BAND_ROWS  # narrow: the row limit
+    assert exr._band_rows(10 ** 7, 10) == 32            # never under one PIZ chunk
+    for w, c in ((1920, 10), (3840, 10), (7680, 10)):
+        assert exr._band_rows(w, c) * w * c * 4 <= exr.READ_BAND_BYTES
