@@ -194,15 +194,15 @@ def compute_gtao(depth_view: np.ndarray, normal_view: np.ndarray | None, camera:
     n_levels = int(min(MAX_PYRAMID_LEVELS, max(0, math.floor(math.log2(max(min(h, w), 1))) - 1)))
     pyramid = _k.build_min_pyramid(depth, n_levels)
     thickness_world = float(settings.thickness) * radius_world
-    thick = np.empty((h, w), np.float32)
+    depth_thick = np.empty((h, w, 2), np.float32)
     _k.thickness_map(depth, normals, float(camera.f_px), float(camera.cx), float(camera.cy),
-                     thickness_world, float(CURVATURE_SCALE), thick)
+                     thickness_world, float(CURVATURE_SCALE), depth_thick)
     ho, wo = -(-h // div), -(-w // div)
     raw = np.empty((ho, wo), np.float32)
     bent = np.empty((ho, wo, 3), np.float32) if want_bent else np.empty((1, 1, 3), np.float32)
     max_search = float(min(MAX_SEARCH_PX, max(h, w)))
     fpx, cx, cy = float(camera.f_px), float(camera.cx), float(camera.cy)
-    _k.gtao_main(depth, normals, thick, pyramid, n_levels, fpx, cx, cy, radius_world,
+    _k.gtao_main(depth, normals, depth_thick, pyramid, n_levels, fpx, cx, cy, radius_world,
                  thickness_world, int(slices), int(steps), int(div), max_search,
                  MIN_KNOWN_FRACTION, int(settings.seed), want_bent, raw, bent,
                  bool(SLICE_PRIOR))

@@ -389,8 +389,8 @@ def test_kernel_matches_slow_reference():
     radius, thickness, slices, steps, seed = 0.6, 0.3, 3, 5, 11
     got = np.empty((h, w), np.float32)
     pyr = np.full((1, 8, 8), -1, np.int32)
-    thick = np.full((h, w), thickness, np.float32)
-    K.gtao_main(z, normals, thick, pyr, 0, f, cam.cx, cam.cy, radius, thickness, slices, steps,
+    depth_thick = np.stack([z, np.full((h, w), thickness, np.float32)], -1)
+    K.gtao_main(z, normals, depth_thick, pyr, 0, f, cam.cx, cam.cy, radius, thickness, slices, steps,
                 1, float(max(h, w)), 0.25, seed, False, got, np.empty((1, 1, 3), np.float32))
     want = _reference_ao(z, normals, f, cam.cx, cam.cy, radius, thickness, slices, steps, seed)
     diff = np.abs(got - want)
@@ -423,8 +423,10 @@ def test_thickness_map_thin_at_curved_silhouette_full_on_planes():
     z = np.where(np.isfinite(t), -pts[..., 2], np.inf).astype(np.float32)
     with np.errstate(invalid="ignore"):
         n = np.where(np.isfinite(t)[..., None], pts - c, 0.0).astype(np.float32)
-    out = np.empty((h, w), np.float32)
-    K.thickness_map(z, n, f, w / 2, h / 2, 0.7, 1.0, out)
+    packed = np.empty((h, w, 2), np.float32)
+    K.thickness_map(z, n, f, w / 2, h / 2, 0.7, 1.0, packed)
+    np.testing.assert_array_equal(packed[..., 0], z)    # the depth beside it
+    out = packed[..., 1]
     centre = out[h // 2, w // 2]
     assert abs(centre - 0.7) < 1e-6                 # 2 r |n.u| = 2 > T at the centre
     fin = np.isfinite(z)
@@ -432,8 +434,8 @@ def test_thickness_map_thin_at_curved_silhouette_full_on_planes():
     rim = fin & (facing < 0.2)
     assert rim.any() and np.all(out[rim] <= 2.0 * 0.2 * 1.05 + 1e-6)
     zp, npl = _tilted_plane(w, h, f, 80.0, 2.0)
-    K.thickness_map(zp, npl, f, w / 2, h / 2, 0.7, 1.0, out)
-    assert np.allclose(out[np.isfinite(zp)], 0.7)
+    K.thickness_map(zp, npl, f, w / 2, h / 2, 0.7, 1.0, packed)
+    assert np.allclose(packed[..., 1][np.isfinite(zp)], 0.7)
 
 
 def test_border_without_surface_is_left_out_not_dark():

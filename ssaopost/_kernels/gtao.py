@@ -380,8 +380,12 @@ def _beyond_border(x, y, w, h, sgn, dsx, dsy, cx, cy, f_px, px, py, pz, ax, ay, 
 
 
 @row_parallel(rows_of(0, 0))  # rows of depth_view
-def thickness_map(y0, y1, depth_view, normals, f_px, cx, cy, thickness_world, curv_scale, out):
-    """Per-pixel slab depth: min(T, curv_scale * 2 r |n . u|), r the local radius of curvature.
+def thickness_map(y0, y1, depth_view, normals, f_px, cx, cy, thickness_world, curv_scale,
+                  depth_thick):
+    """Per-pixel slab depth: min(T, curv_scale * 2 r |n . u|), r the local radius of curvature,
+    into depth_thick[..., 1], beside the depth in depth_thick[..., 0] (the sample loop reads
+    both: one cache line serves a sample; the samples of a pixel scatter over hundreds of
+    pixels).
 
     A convex body of curvature radius r is 2 r |n . u| deep along the view ray at a point facing
     the ray at |n . u|: near a curved silhouette the solid is thin and a full slab there is a
@@ -392,8 +396,9 @@ def thickness_map(y0, y1, depth_view, normals, f_px, cx, cy, thickness_world, cu
     for y in range(y0, y1):
         for x in range(w):
             z = depth_view[y, x]
+            depth_thick[y, x, 0] = z
             if not (z < np.inf) or curv_scale <= 0.0:
-                out[y, x] = thickness_world
+                depth_thick[y, x, 1] = thickness_world
                 continue
             px = (x + 0.5 - cx) / f_px * z
             py = -(y + 0.5 - cy) / f_px * z
@@ -428,7 +433,7 @@ def thickness_map(y0, y1, depth_view, normals, f_px, cx, cy, thickness_world, cu
             th = thickness_world
             if kmax > 0.0:
                 th = min(th, curv_scale * 2.0 * facing / kmax)
-            out[y, x] = th
+            depth_thick[y, x, 1] = th
 
 
 @kernel
@@ -683,15 +688,6 @@ def _gtao_pixel(xo, yo, depth_view, normals, depth_thick, lev_off, lev_w, lev_id
             bent_out[yo, xo, 2] = bz / bl
 
 
-@row_parallel(rows_of(2, 0))  # rows of depth_view
-def _pack_depth_thick(y0, y1, depth_view, thick, depth_thick):
-    w = depth_view.shape[1]
-    for y in range(y0, y1):
-        for x in range(w):
-            depth_thick[y, x, 0] = depth_view[y, x]
-            depth_thick[y, x, 1] = thick[y, x]
-
-
 @row_parallel(rows_of(16, 0, weight=64))  # rows of ao_out
 def _gtao_rows(y0, y1, depth_view, normals, depth_thick, lev_off, lev_w, lev_idx, lev_dt,
                n_levels, f_px, cx, cy, radius_world, thickness_world, slices, steps, div, ao_out,
@@ -706,19 +702,15 @@ def _gtao_rows(y0, y1, depth_view, normals, depth_thick, lev_off, lev_w, lev_idx
                         bent_out, slice_prior)
 
 
-def gtao_main(depth_view, normals, thick, pyramid, n_levels, f_px, cx, cy, radius_world,
+def gtao_main(depth_view, normals, depth_thick, pyramid, n_levels, f_px, cx, cy, radius_world,
               thickness_world, slices, steps, div, max_search_px, min_known_fraction, seed,
               want_bent, ao_out, bent_out, slice_prior=False):
     """Raw (noisy) AO on the grid of every ``div``-th pixel; see the module docstring, pass 4.
 
-    Packs the inputs for the sample loop, then runs :func:`_gtao_pixel` over the grid rows.
+    depth_thick: (H, W, 2) depth and slab depth (:func:`thickness_map`). Packs the pyramid
+    for the sample loop, then runs :func:`_gtao_pixel` over the grid rows.
     """
-    h, w = depth_view.shape
     seed_shift = float(pixel_random(np.int64(0), np.int64(0), np.int64(7), np.int64(seed)))
-    # depth and slab depth side by side: a sample reads both, so one cache line serves it
-    # (the samples of a pixel scatter over hundreds of pixels; two arrays meant two misses)
-    depth_thick = np.empty((h, w, 2), np.float32)
-    _pack_depth_thick(depth_view, thick, depth_thick)
     # the pyramid levels packed without padding, each entry's depth and slab depth beside
     # it: a far sample then costs two independent reads instead of two dependent misses
     nl = max(n_levels, 1)
@@ -733,10 +725,9 @@ def gtao_main(depth_view, normals, thick, pyramid, n_levels, f_px, cx, cy, radiu
         total += hl * wl
         idx_parts.append(pyramid[lv].ravel())
     lev_idx = np.concatenate(idx_parts).astype(np.int32) if idx_parts else np.full(1, -1, np.int32)
-    lev_dt = np.empty((lev_idx.size, 2), np.float32)
-    known = lev_idx >= 0
-    lev_dt[:, 0] = np.where(known, depth_view.ravel()[np.maximum(lev_idx, 0)], np.inf)
-    lev_dt[:, 1] = np.where(known, thick.ravel()[np.maximum(lev_idx, 0)], 0.0)
+    known = (lev_idx >= 0)[:, None]
+    lev_dt = np.where(known, depth_thick.reshape(-1, 2)[np.maximum(lev_idx, 0)],
+                      np.array([np.inf, 0.0], np.float32))
     _gtao_rows(depth_view, normals, depth_thick, lev_off, lev_w, lev_idx, lev_dt, int(n_levels),
                float(f_px), float(cx), float(cy), float(radius_world), float(thickness_world),
                int(slices), int(steps), int(div), ao_out, float(max_search_px),
