@@ -278,9 +278,6 @@ def run_perf(folder, *, repeats: int = 3, with_8k: bool = False, progress=None) 
     res["batch_360p_1x1"] = _median_by(r["1x1"], fps)
     res["batch_360p_speedup"] = (res["batch_360p_n"]["frames_per_s"]
                                  / res["batch_360p_1"]["frames_per_s"])
-    # the most parallel frames can add over one job: all cores busy against what one job
-    # already keeps busy (its kernels run on every core too)
-    res["batch_360p_ceiling"] = machine_cores() / res["batch_360p_1"]["cores_used"]
     res["batch_360p_speedup_1x1"] = (res["batch_360p_n"]["frames_per_s"]
                                      / res["batch_360p_1x1"]["frames_per_s"])
     step("small-frame batch")
@@ -306,6 +303,7 @@ def perf_markdown(res: dict) -> str:
     f = res["frame_1080p"]
     b = res["batch_1080p"]
     bn = res["batch_360p_n"]
+    s1 = res["batch_360p_1"]
     rows = [
         ("1080p frame through apply (default AO + DOF), warm, per frame", f"{f['total']:.3f} s",
          f"read {f.get('read', 0):.3f} / AO {f.get('ao', 0):.3f} / DOF {f.get('dof', 0):.3f} / write {f.get('write', 0):.3f} s"),
@@ -319,8 +317,9 @@ def perf_markdown(res: dict) -> str:
         (f"8 frames of 640x360, {bn['jobs']} jobs", f"{bn['frames_per_s']:.2f} frames/s",
          f"{bn['jobs']} jobs x {bn['threads_per_job']} kernel threads"),
         ("batch speed-up of parallel frames (target >= 1.7)", f"{res['batch_360p_speedup']:.2f}",
-         f"1 job keeps {res['batch_360p_1']['cores_used']:.2f} cores busy: at most "
-         f"{res['batch_360p_ceiling']:.2f} left to gain"),
+         f"1 job keeps {s1['cores_used']:.2f} cores busy, {bn['jobs']} jobs {bn['cores_used']:.2f}; "
+         f"CPU per frame {s1['cores_used'] * s1['per_frame_s']:.3f} s and "
+         f"{bn['cores_used'] * bn['per_frame_s']:.3f} s"),
         ("8 frames of 640x360, 1 job on 1 thread (`ssaopost --threads 1 batch -j 1`)",
          f"{res['batch_360p_1x1']['frames_per_s']:.2f} frames/s", ""),
         (f"speed-up of {bn['jobs']} parallel frames over 1 one-thread job",
