@@ -31,11 +31,20 @@ READ_BAND_ROWS = 256
 READ_BAND_BYTES = 16 << 20
 
 
-def _band_rows(width: int, nchannels: int) -> int:
-    """Rows per banded read: READ_BAND_ROWS, fewer for wide frames (READ_BAND_BYTES), in
-    whole 32-row chunks."""
+#: Scanlines per compressed chunk of each EXR compression (OpenEXR's table); a band that splits
+#: a chunk would make OpenImageIO decode that chunk once per band.
+CHUNK_ROWS = {"none": 1, "rle": 1, "zips": 1, "zip": 16, "pxr24": 16, "piz": 32, "b44": 32,
+              "b44a": 32, "dwaa": 32, "dwab": 256, "htj2k": 32}
+
+
+def _band_rows(width: int, nchannels: int, compression: str | None = None) -> int:
+    """Rows per banded read: READ_BAND_ROWS, fewer for wide frames (READ_BAND_BYTES), always
+    whole chunks of the file's compression (at least one chunk)."""
+    name = (compression or "").split(":")[0].lower()
+    chunk = CHUNK_ROWS.get(name, 32)
     fit = READ_BAND_BYTES // max(1, width * nchannels * 4)
-    return min(READ_BAND_ROWS, max(32, fit // 32 * 32))
+    rows = min(READ_BAND_ROWS, fit)
+    return max(chunk, rows // chunk * chunk)
 
 # Attributes that describe the file layout rather than the image; OIIO recomputes them.
 _LAYOUT_ATTRIBUTES = {"oiio:subimages", "openexr:chunkCount", "oiio:subimagename"}
@@ -168,7 +177,7 @@ def _read_part(inp, path, sub) -> ExrPart:
         e = c
         while e < spec.nchannels and (formats[e] == "uint") == (formats[c] == "uint"):
             e += 1
-        band_rows = _band_rows(spec.width, e - c)
+        band_rows = _band_rows(spec.width, e - c, spec.getattribute("compression"))
         if formats[c] != "uint" and not spec.tile_width and spec.height > band_rows:
             # scanline file: read in row bands straight into the part (OIIO's read_image
             # holds its own frame-sized buffer besides the array it returns)

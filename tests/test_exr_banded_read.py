@@ -24,23 +24,28 @@ def _whole_read(path):
     return out
 
 
+@pytest.mark.parametrize("compression", ["zips", "piz"])   # 1-row and 32-row chunks
 @pytest.mark.parametrize("band", [1, 7, 16, 33, 1000])
-def test_banded_read_equals_whole_read(tmp_path, monkeypatch, band):
+def test_banded_read_equals_whole_read(tmp_path, monkeypatch, band, compression):
     rng = np.random.default_rng(3)
     h, w = 45, 38
     a = rng.normal(size=(h, w, 3)).astype(np.float32)
     a[3, 4, 0] = np.inf
     a[5, 6, 1] = np.nan
     b = rng.normal(size=(h - 6, w, 2)).astype(np.float32)
+    attrs = [("compression", "string", compression)]
     parts = [ExrPart("beauty", a, ("R", "G", "B"), ("half", "half", "float"), x=-3, y=-5,
-                     full_width=w, full_height=h - 10),
+                     full_width=w, full_height=h - 10, attributes=list(attrs)),
              ExrPart("aux", b, ("Z", "V"), ("float", "float"), x=2, y=7,
-                     full_width=w, full_height=h - 10)]
+                     full_width=w, full_height=h - 10, attributes=list(attrs))]
     path = tmp_path / "mixed.exr"
     write_exr(path, parts, overwrite=True)
     monkeypatch.setattr(exr, "READ_BAND_ROWS", band)
     img = read_exr(path)
     ref = _whole_read(path)
+    inp = oiio.ImageInput.open(str(path))
+    assert inp.spec().getattribute("compression") == compression
+    inp.close()
     assert len(img.parts) == 2
     for part, want in zip(img.parts, ref):
         assert part.pixels.dtype == np.float32 and part.pixels.flags.c_contiguous
@@ -48,10 +53,16 @@ def test_banded_read_equals_whole_read(tmp_path, monkeypatch, band):
     assert (img.parts[0].x, img.parts[0].y, img.parts[1].x, img.parts[1].y) == (-3, -5, 2, 7)
 
 
-def test_band_rows_bounded_by_bytes():
-    assert exr._band_rows(1920, 10) == 192             # 16 MiB / (1920 px x 10 ch x 4 B)
-    assert exr._band_rows(3840, 10) == 96
-    assert exr._band_rows(64, 4) == exr.READ_BAND_ROWS  # narrow: the row limit
-    assert exr._band_rows(10 ** 7, 10) == 32            # never under one PIZ chunk
+def test_band_rows_bounded_by_bytes_in_whole_chunks():
+    assert exr._band_rows(1920, 10, "zip") == 208           # 16 MiB / (1920 px x 10 ch x 4 B)
+    assert exr._band_rows(3840, 10, "zip") == 96
+    assert exr._band_rows(3840, 10, "piz") == 96
+    assert exr._band_rows(64, 4, "zip") == exr.READ_BAND_ROWS  # narrow: the row limit
+    assert exr._band_rows(10 ** 7, 10, "zip") == 16           # never under one chunk
+    assert exr._band_rows(3840, 10, "dwab") == 256            # DWAB: 256-row chunks
+    assert exr._band_rows(3840, 10, "dwaa:45") == 96
     for w, c in ((1920, 10), (3840, 10), (7680, 10)):
-        assert exr._band_rows(w, c) * w * c * 4 <= exr.READ_BAND_BYTES
+        for comp in ("zip", "piz", "zips", "none", None):
+            rows = exr._band_rows(w, c, comp)
+            assert rows * w * c * 4 <= exr.READ_BAND_BYTES
+            assert rows % exr.CHUNK_ROWS.get(comp or "piz", 32) == 0
