@@ -33,8 +33,10 @@ READ_BAND_BYTES = 16 << 20
 
 #: Scanlines per compressed chunk of each EXR compression (OpenEXR's table); a band that splits
 #: a chunk would make OpenImageIO decode that chunk once per band.
+#: (DWAB's and HTJ2K-256's 256 rows make wide frames' bands larger than READ_BAND_BYTES: one
+#: chunk per band is the minimum, and decoding a chunk twice would cost more than the faults.)
 CHUNK_ROWS = {"none": 1, "rle": 1, "zips": 1, "zip": 16, "pxr24": 16, "piz": 32, "b44": 32,
-              "b44a": 32, "dwaa": 32, "dwab": 256, "htj2k": 32}
+              "b44a": 32, "dwaa": 32, "dwab": 256, "htj2k32": 32, "htj2k256": 256}
 
 
 def _band_rows(width: int, nchannels: int, compression: str | None = None) -> int:

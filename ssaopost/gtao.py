@@ -55,7 +55,8 @@ QUALITY_PRESETS = {
 #: 1920x1080 (144 AO rays): 'high' divisor 3 against 2 changes xPSNR by -0.07..+0.05 dB and
 #: takes 0.51-0.66 of the time ('low' -0.16..+0.03 dB, 'ultra' -0.05..+0.01 dB); at 640x360 the
 #: same step costs up to 1.1 dB (fence), so smaller frames keep the preset's grid. Divisor 4 at
-#: 1080p cost up to 0.22 dB and is not used.
+#: 1080p cost up to 0.22 dB and is not used. The size is the array's, overscan included, so a
+#: crop that crosses the threshold changes the grid (and the AO's noise pattern) with it.
 HD_GRID_MIN_PIXELS = 1200 * 1200
 
 
@@ -216,7 +217,11 @@ def compute_gtao(depth_view: np.ndarray, normal_view: np.ndarray | None, camera:
         _k.upsample(ao, depth, normals, fpx, cx, cy, int(div), DENOISE_PLANE_TOL_REL, full)
         ao = full
         if want_bent:
-            bent = np.repeat(np.repeat(bent, div, 0), div, 1)[:h, :w]
+            # debug output: each pixel takes the nearest grid sample (grid pixel i sits at
+            # pixel div * i), at most div / 2 px away
+            iy = np.minimum(np.rint(np.arange(h) / div).astype(np.int64), bent.shape[0] - 1)
+            ix = np.minimum(np.rint(np.arange(w) / div).astype(np.int64), bent.shape[1] - 1)
+            bent = np.ascontiguousarray(bent[iy[:, None], ix[None, :]])
     if albedo is not None and getattr(settings, "multibounce", False):
         ao = multibounce(ao, albedo)
     finish_ao(ao, depth)    # ours (H, W) float32: NaN -> 1, clamped to [0, 1], sky 1

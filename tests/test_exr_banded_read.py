@@ -60,6 +60,7 @@ def test_band_rows_bounded_by_bytes_in_whole_chunks():
     assert exr._band_rows(64, 4, "zip") == exr.READ_BAND_ROWS  # narrow: the row limit
     assert exr._band_rows(10 ** 7, 10, "zip") == 16           # never under one chunk
     assert exr._band_rows(3840, 10, "dwab") == 256            # DWAB: 256-row chunks
+    assert exr._band_rows(3840, 10, "htj2k256") == 256
     assert exr._band_rows(3840, 10, "dwaa:45") == 96
     for w, c in ((1920, 10), (3840, 10), (7680, 10)):
         for comp in ("zip", "piz", "zips", "none", None):

@@ -446,3 +446,25 @@ def test_border_without_surface_is_left_out_not_dark():
     z[:, 20:] = np.inf
     ao = compute_gtao(z, n, _camera(w, h, 40.0), _settings(denoise=False), 1.5).ao
     assert ao[np.isfinite(z)].min() >= 0.99
+
+
+@pytest.mark.parametrize("size", [(77, 101), (76, 100), (78, 99)])
+def test_bent_normals_on_the_coarse_grid(size, monkeypatch):
+    # divisor 3 forced: every pixel gets the nearest grid sample's bent normal (unit, facing
+    # the camera on geometry), whatever the remainder of the size
+    monkeypatch.setattr(gtao_mod, "HD_GRID_MIN_PIXELS", 0)
+    h, w = size
+    z, n, _, _ = _crease(w, h, 60.0, 0.3)
+    res = compute_gtao(z, n, _camera(w, h, 60.0), _settings(bent_normals=True), 0.5)
+    b = res.bent_normals
+    assert b.shape == (h, w, 3) and b.dtype == np.float32
+    length = np.linalg.norm(b, axis=-1)
+    geo = np.isfinite(z)
+    assert np.allclose(length[geo], 1.0, atol=1e-4)
+    # interior pixels (not next to the sky) all come from geometry samples
+    inner = geo.copy()
+    inner[1:] &= geo[:-1]
+    inner[:-1] &= geo[1:]
+    inner[:, 1:] &= geo[:, :-1]
+    inner[:, :-1] &= geo[:, 1:]
+    assert np.all(b[inner][:, 2] > 0.0)
