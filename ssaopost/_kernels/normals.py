@@ -11,7 +11,36 @@ import math
 
 import numpy as np
 
-from ._jit import kernel, row_parallel, rows_of
+from ._jit import inline_kernel, kernel, row_parallel, rows_of
+
+
+@inline_kernel
+def _tangent(depth_view, x, y, ax, ay, px, py, z, f_px, cx, cy):
+    """View-space step from pixel (x, y) to its neighbour along image axis (ax, ay) (one of
+    them 1, the other 0), oriented along +axis: of the two neighbours, the one with the
+    smaller depth step; (0, 0, 0) when neither is finite."""
+    h, w = depth_view.shape
+    best = math.inf
+    t0 = 0.0
+    t1 = 0.0
+    t2 = 0.0
+    for s in (-1, 1):
+        xn = x + s * ax
+        yn = y + s * ay
+        if xn < 0 or xn >= w or yn < 0 or yn >= h:
+            continue
+        zn = depth_view[yn, xn]
+        if not zn < math.inf:
+            continue
+        d = abs(zn - z)
+        if d < best:
+            best = d
+            qx = (xn + 0.5 - cx) / f_px * zn
+            qy = -(yn + 0.5 - cy) / f_px * zn
+            t0 = (qx - px) * s
+            t1 = (qy - py) * s
+            t2 = (-zn + z) * s
+    return t0, t1, t2
 
 
 @kernel
@@ -20,51 +49,12 @@ def depth_normal(depth_view, x, y, f_px, cx, cy):
     (nx, ny, nz), or (0, 0, 0) when no finite neighbour pair spans a plane. On each axis the
     neighbour with the smaller depth step is used (so silhouettes do not mix surfaces). The
     sign follows the tangents (right x up); callers orient it. The pixel must not be sky."""
-    h, w = depth_view.shape
     inf = math.inf
     z = depth_view[y, x]
     px = (x + 0.5 - cx) / f_px * z
     py = -(y + 0.5 - cy) / f_px * z
-    # tangent along +x
-    best = inf
-    tx0 = 0.0
-    tx1 = 0.0
-    tx2 = 0.0
-    for s in (-1, 1):
-        xn = x + s
-        if xn < 0 or xn >= w:
-            continue
-        zn = depth_view[y, xn]
-        if not zn < inf:
-            continue
-        d = abs(zn - z)
-        if d < best:
-            best = d
-            qx = (xn + 0.5 - cx) / f_px * zn
-            qy = -(y + 0.5 - cy) / f_px * zn
-            tx0 = (qx - px) * s
-            tx1 = (qy - py) * s
-            tx2 = (-zn + z) * s
-    # tangent along image +y (view -Y)
-    best = inf
-    ty0 = 0.0
-    ty1 = 0.0
-    ty2 = 0.0
-    for s in (-1, 1):
-        yn = y + s
-        if yn < 0 or yn >= h:
-            continue
-        zn = depth_view[yn, x]
-        if not zn < inf:
-            continue
-        d = abs(zn - z)
-        if d < best:
-            best = d
-            qx = (x + 0.5 - cx) / f_px * zn
-            qy = -(yn + 0.5 - cy) / f_px * zn
-            ty0 = (qx - px) * s
-            ty1 = (qy - py) * s
-            ty2 = (-zn + z) * s
+    tx0, tx1, tx2 = _tangent(depth_view, x, y, 1, 0, px, py, z, f_px, cx, cy)   # image +x
+    ty0, ty1, ty2 = _tangent(depth_view, x, y, 0, 1, px, py, z, f_px, cx, cy)   # view -Y
     # n = tx x (-ty): tx points right, -ty points up
     nx = tx1 * (-ty2) - tx2 * (-ty1)
     ny = tx2 * (-ty0) - tx0 * (-ty2)
