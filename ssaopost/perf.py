@@ -210,31 +210,35 @@ def peak_memory(path, out_dir) -> dict:
     return {"peak_gib": data["maxrss_kb"] / 2**20, "total_s": data["total_s"]}
 
 
-def batch_time(path, out_dir, settings, n_frames: int, jobs_n: int,
-               threads: int | None = None) -> dict:
-    """Per-frame wall time of ``n_frames`` copies of ``path`` through
+def batch_runner(path, out_dir, settings, n_frames: int, jobs_n: int,
+                 threads: int | None = None):
+    """A callable timing ``n_frames`` copies of ``path`` through
     :func:`ssaopost.batch.process_frames` with ``jobs_n`` parallel frames (kernel threads shared
-    as ``ssaopost batch`` shares them, or ``threads`` per frame as ``--threads``), start-up and
-    kernel loading excluded (warm process). ``cores_used``: CPU time over wall time (the frame
-    workers are threads of this process, so the process CPU time counts them all)."""
+    as ``ssaopost batch`` shares them, or ``threads`` per frame as ``--threads``); warmed up
+    once (kernels loaded, pages touched). Each call returns per-frame and per-second figures
+    and ``cores_used``: CPU time over wall time (the frame workers are threads of this
+    process, so the process CPU time counts them all)."""
     from .batch import FrameJob, plan_workers, process_frames
 
     folder = Path(out_dir) / f"batch_{Path(path).stem}"
     folder.mkdir(parents=True, exist_ok=True)
     settings = _overwriting(settings)
     jobs = [FrameJob(str(path), str(folder / f"f{k:03d}.exr"), k) for k in range(n_frames)]
-    list(process_frames(jobs[:1], settings))   # warm: kernels loaded, pages touched
-    n, threads = plan_workers(n_frames, jobs_n, threads)
-    t = time.perf_counter()
-    cpu = time.process_time()
-    results = list(process_frames(jobs, settings, jobs_n=n, threads_per_job=threads))
-    dt = time.perf_counter() - t
-    cpu = time.process_time() - cpu
-    failed = [r for r in results if r.error is not None]
-    if failed:
-        raise RuntimeError(f"bug: batch perf frame failed: {failed[0].error}")
-    return {"per_frame_s": dt / n_frames, "frames_per_s": n_frames / dt, "jobs": n,
-            "threads_per_job": threads, "cores_used": cpu / dt}
+    n, per_job = plan_workers(n_frames, jobs_n, threads)
+
+    def run():
+        t = time.perf_counter()
+        cpu = time.process_time()
+        results = list(process_frames(jobs, settings, jobs_n=n, threads_per_job=per_job))
+        dt = time.perf_counter() - t
+        cpu = time.process_time() - cpu
+        failed = [r for r in results if r.error is not None]
+        if failed:
+            raise RuntimeError(f"bug: batch perf frame failed: {failed[0].error}")
+        return {"per_frame_s": dt / n_frames, "frames_per_s": n_frames / dt, "jobs": n,
+                "threads_per_job": per_job, "cores_used": cpu / dt}
+    list(process_frames(jobs[:1], settings))
+    return run
 
 
 def run_perf(folder, *, repeats: int = 3, with_8k: bool = False, progress=None) -> dict:
@@ -259,11 +263,11 @@ def run_perf(folder, *, repeats: int = 3, with_8k: bool = False, progress=None) 
         return b["frames_per_s"]
 
     def batch(path, n_frames, jobs_n, threads=None):
-        return lambda: batch_time(path, folder, settings, n_frames, jobs_n, threads)
+        return batch_runner(path, folder, settings, n_frames, jobs_n, threads)
 
     # each comparison is measured in interleaved rounds (see _rounds)
-    r = _rounds({"io": io_runner(paths["1080p"], folder),
-                 "frame": frame_runner(paths["1080p"], folder, settings),
+    frame_1080p = frame_runner(paths["1080p"], folder, settings)
+    r = _rounds({"io": io_runner(paths["1080p"], folder), "frame": frame_1080p,
                  "batch": batch(paths["1080p"], 4, machine_cores())}, repeats)
     res["io_1080p_s"] = statistics.median(r["io"])
     res["frame_1080p"] = _median_by(r["frame"], total)
@@ -281,7 +285,7 @@ def run_perf(folder, *, repeats: int = 3, with_8k: bool = False, progress=None) 
     res["batch_360p_speedup_1x1"] = (res["batch_360p_n"]["frames_per_s"]
                                      / res["batch_360p_1x1"]["frames_per_s"])
     step("small-frame batch")
-    r = _rounds({"1080p": frame_runner(paths["1080p"], folder, settings),
+    r = _rounds({"1080p": frame_1080p,
                  "4k": frame_runner(paths["4k"], folder, settings),
                  "4k_1": frame_runner(paths["4k"], folder, settings, threads=1)}, repeats)
     res["frame_1080p_scaling"] = _median_by(r["1080p"], total)
