@@ -271,24 +271,30 @@ BLUR_SWEEP_PX = (4, 8, 16, 32, 64)
 def blur_cost(scene: BenchScene, repeats: int, sweep=BLUR_SWEEP_PX) -> list[dict]:
     """Lens DOF time on one frame as the blur grows: the aperture opened until the frame's
     largest |CoC| is the last value of ``sweep``, then ``--max-coc`` set to each value (CoCs
-    clamped to it, as the option does)."""
+    clamped to it, as the option does). The sweep's points are timed in interleaved rounds
+    (median of ``repeats``), so the ratios between them share the machine's state."""
     from .dof_lens import apply_lens_dof
 
     coc0 = coc_px(scene.depth_view, _lens(scene))
     peak = float(np.abs(coc0[np.isfinite(coc0)]).max()) if np.isfinite(coc0).any() else 0.0
     if peak > 0:
         coc0 = (coc0 * np.float32(max(sweep) / peak)).astype(np.float32)
-    rows = []
     ao_s = _median_seconds(lambda: run_point(DEFAULT_AO_POINT, scene), repeats)
+    runs = {}
     for target in sweep:
-        coc = np.clip(coc0, -target, target)
         s = DOFSettings(method="lens", fstop=scene.fstop, focus_distance=scene.focus_distance,
                         max_coc_px=float(target))
-
-        def run():
+        runs[target] = (np.clip(coc0, -target, target), s)
+    times = {target: [] for target in sweep}
+    for rnd in range(max(1, repeats) + 1):
+        for target, (coc, s) in runs.items():
+            t = time.perf_counter()
             apply_lens_dof(scene.color, scene.depth_view, coc, s)
-
-        dof_s = _median_seconds(run, repeats)
+            if rnd:                       # round 0 warms the JIT and the caches
+                times[target].append(time.perf_counter() - t)
+    rows = []
+    for target in sweep:
+        dof_s = statistics.median(times[target])
         rows.append({"scene": scene.name, "max_coc_px": float(target), "seconds": dof_s,
                      "seconds_with_ao": dof_s + ao_s})
     return rows

@@ -247,24 +247,27 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
         levf = np.empty((h, w), dtype=np.float32)
         row_mask = np.empty((h, nlev), dtype=np.int8)
         _k.level_prep(coc, base, nlev, lev0, levf, row_mask)
+    else:
+        lev0 = np.zeros((0, 0), dtype=np.int8)     # no coarse level: every level-0 share is 1
+        levf = np.zeros((0, 0), dtype=np.float32)
+        row_mask = None
     for lev in range(1, nlev):
         hl, wl = int(up_h[lev]), int(up_w[lev])
         acc = np.zeros((nlayers, hl, wl, nc), dtype=np.float32)
         coc_acc = np.zeros((nlayers, hl, wl), dtype=np.float32)
-        _k.downsample_level(col, coc, lev0, levf, row_mask, far_edges, lev, acc, coc_acc)
+        span = np.empty((nlayers, hl, 2), dtype=np.int32)
+        _k.downsample_level(col, coc, lev0, levf, row_mask, far_edges, lev, acc, coc_acc, span)
         cnt = np.zeros((hl, rmax + 1), dtype=np.int64)
         scale = float(1 << lev)
-        _k.count_sources_level(acc, coc_acc, scale, rq, nq, lut_reach, cnt)
+        _k.count_sources_level(acc, coc_acc, span, scale, rq, nq, lut_reach, cnt)
         row_start, reach_ge = _build_sources(cnt, rmax)
         sx, sk, sq, sv = _source_arrays(int(row_start[-1]), nc)
-        _k.fill_sources_level(acc, coc_acc, scale, rmax, rq, nq, lut_reach, lut_area,
+        _k.fill_sources_level(acc, coc_acc, span, scale, rmax, rq, nq, lut_reach, lut_area,
                               row_start, reach_ge, sx, sk, sq, sv)
         out = level_view(lev, hl, wl)
         flag = up_flag[flag_off[lev]:flag_off[lev] + nlayers * hl].reshape(nlayers, hl)
         _k.spread_level(row_start, reach_ge, rmax, sx, sk, sq, sv, lut_off, lut_len, out, flag)
-        del acc, coc_acc, cnt, row_start, reach_ge, sx, sk, sq, sv, out, flag
-    if nlev > 1:
-        del lev0, levf, row_mask   # frees frame-sized buffers before the full-resolution pass
+        del acc, coc_acc, span, cnt, row_start, reach_ge, sx, sk, sq, sv, out, flag
 
     # cascade the coarse levels into level 1 (coarse to fine), so the full-resolution pass
     # upsamples one level only
@@ -279,11 +282,12 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
 
     # full resolution: level-0 scatter, copy of in-focus pixels, composite
     cnt = np.zeros((h, rmax + 1), dtype=np.int64)
-    _k.count_sources_full(coc, base, nlev, rq, nq, 0, lut_reach, cnt)
+    _k.count_sources_full(coc, lev0, levf, rq, nq, 0, lut_reach, cnt)
     row_start, reach_ge = _build_sources(cnt, rmax)
     sx, sk, sq, sv = _source_arrays(int(row_start[-1]), nc)
-    _k.fill_sources_full(col, coc, far_edges, base, nlev, rmax, rq, nq, 0, lut_reach, lut_area,
+    _k.fill_sources_full(col, coc, far_edges, lev0, levf, rmax, rq, nq, 0, lut_reach, lut_area,
                          row_start, reach_ge, sx, sk, sq, sv)
+    del lev0, levf, row_mask   # frame-sized: freed before the composite's buffers
     near = np.empty((h, w, nchan), dtype=np.float32)
     tn = np.empty((h, w), dtype=np.float32)
     bgp = np.empty((h, w, nchan), dtype=np.float32)

@@ -341,6 +341,75 @@ def test_kernel_matches_numpy_reference(blades, base):
     np.testing.assert_allclose(out, ref, rtol=1e-5, atol=1e-5)
 
 
+def _naive_level_splat(color, coc, lev0, levf, far_edges, level, nk):
+    """Tent splat of every pixel's share of ``level`` onto the 2^level grid, pixel by pixel."""
+    h, w, nchan = color.shape
+    s = 1 << level
+    hl, wl = -(-h // s), -(-w // s)
+    acc = np.zeros((nk, hl, wl, nchan + 1))
+    coc_acc = np.zeros((nk, hl, wl))
+
+    def taps(i, n):
+        v = (i + 0.5) / s - 0.5
+        f = v - math.floor(v)
+        lo, hi = min(max(math.floor(v), 0), n - 1), min(max(math.floor(v) + 1, 0), n - 1)
+        return [(lo, 1.0 - f), (hi, f)]
+    for y in range(h):
+        for x in range(w):
+            l0, f = int(lev0[y, x]), float(levf[y, x])
+            wt = 1.0 - f if l0 == level else (f if l0 >= 0 and l0 + 1 == level else 0.0)
+            if wt <= 0.0:
+                continue
+            c = float(coc[y, x])
+            k = 0 if c <= -0.5 else (1 if c < 0.5 else 2 + int(sum(c >= e for e in far_edges)))
+            val = np.append(color[y, x].astype(np.float64), 1.0)
+            for yl, wy in taps(y, hl):
+                for xl, wx in taps(x, wl):
+                    wi = wt * wy * wx / (s * s)
+                    acc[k, yl, xl] += wi * val
+                    coc_acc[k, yl, xl] += wi * abs(c)
+    return acc, coc_acc
+
+
+@pytest.mark.parametrize("level", [1, 2, 3])
+def test_level_downsample_matches_naive_splat_in_any_banding(level):
+    from ssaopost._kernels import dof_lens as kd
+    rng = np.random.default_rng(11 + level)
+    h, w, base, nlev = 37, 53, 2.0, 5
+    img = (rng.random((h, w, 3)) * 3).astype(np.float32)
+    coc = rng.uniform(-40, 40, (h, w)).astype(np.float32)
+    coc[5:9] = 0.3                                   # an in-focus band
+    edges = _far_edges(float(coc.max()), 3)
+    nk = 3 + len(edges)
+    lev0 = np.empty((h, w), np.int8)
+    levf = np.empty((h, w), np.float32)
+    mask = np.empty((h, nlev), np.int8)
+    kd.level_prep.rows(0, h, coc, base, nlev, lev0, levf, mask)
+    ref, ref_coc = _naive_level_splat(img, coc, lev0, levf, edges, level, nk)
+    results = []
+    hl = ref.shape[1]
+    for cuts in ([], [1], [1, 2, 3], [hl // 2], list(range(1, hl))):
+        acc = np.zeros(ref.shape, np.float32)
+        coc_acc = np.zeros(ref_coc.shape, np.float32)
+        span = np.full(ref.shape[:2] + (2,), -7, np.int32)
+        for y0, y1 in zip([0] + cuts, cuts + [hl]):
+            kd.downsample_level.rows(y0, y1, img, coc, lev0, levf, mask, edges, level, acc, coc_acc,
+                                     span)
+        np.testing.assert_allclose(acc, ref, rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(coc_acc, ref_coc, rtol=1e-5, atol=1e-5)
+        # the row spans hold every non-zero cell (and are tight: their end cells are non-zero)
+        cols = np.arange(ref.shape[2])
+        inside = (cols >= span[..., :1]) & (cols < span[..., 1:])
+        assert not (ref[..., -1] > 0)[~inside].any()
+        for k, yl in zip(*np.nonzero(span[..., 1] > span[..., 0])):
+            assert ref[k, yl, span[k, yl, 0], -1] > 0 and ref[k, yl, span[k, yl, 1] - 1, -1] > 0
+        results.append((acc, coc_acc, span))
+    for acc, coc_acc, span in results[1:]:           # every banding sums in the same order
+        np.testing.assert_array_equal(acc, results[0][0])
+        np.testing.assert_array_equal(coc_acc, results[0][1])
+        np.testing.assert_array_equal(span, results[0][2])
+
+
 def test_non_finite_sweep():
     rng = np.random.default_rng(8)
     img = (rng.random((40, 48, 4)) * 3 - 1).astype(np.float32)      # negatives kept

@@ -80,3 +80,23 @@ def test_small_launches_stay_on_the_calling_thread(monkeypatch):
     with threads(2):
         launch_rows(record, 200, (out,), elements=out.size)
     assert seen == {threading.get_ident()} and (out == 1.0).all()
+
+
+def test_bands_keep_their_minimum_height():
+    bands = []
+
+    def record(y0, y1, out):
+        bands.append((y0, y1))
+        out[y0:y1] += 1.0
+    out = np.zeros(45)
+    with threads(2):
+        launch_rows(record, 45, (out,), min_band_rows=4)
+    assert (out == 1.0).all()
+    assert min(y1 - y0 for y0, y1 in bands) >= 4 and len(bands) == 45 // 4
+
+
+def test_rows_of_measures_work_on_the_named_array():
+    rows = rows_of(0, 1, weight=2, work_index=1, min_band_rows=3)
+    small, big = np.zeros((2, 10, 4)), np.zeros((100, 100))
+    assert rows(small, big) == (10, 2 * big.size, 3)
+    assert rows_of(0, 1)(small, big) == (10, small.size, 1)

@@ -91,10 +91,12 @@ def _get_pool() -> ThreadPoolExecutor:
         return _pool
 
 
-def launch_rows(fn, n_rows: int, args: tuple, elements: int | None = None) -> None:
-    """Run ``fn(y0, y1, *args)`` over the rows 0..n_rows in bands on up to
-    :func:`get_num_threads` threads (the calling thread is one of them); serially when the
-    swept array has fewer than :data:`MIN_PARALLEL_ELEMENTS` ``elements``."""
+def launch_rows(fn, n_rows: int, args: tuple, elements: int | None = None,
+                min_band_rows: int = 1) -> None:
+    """Run ``fn(y0, y1, *args)`` over the rows 0..n_rows in bands of at least
+    ``min_band_rows`` rows on up to :func:`get_num_threads` threads (the calling thread is one
+    of them); serially when the swept array has fewer than :data:`MIN_PARALLEL_ELEMENTS`
+    ``elements``."""
     n_rows = int(n_rows)
     n_threads = min(get_num_threads(), n_rows)
     if (elements is not None and elements < MIN_PARALLEL_ELEMENTS) or numba.config.DISABLE_JIT:
@@ -103,7 +105,7 @@ def launch_rows(fn, n_rows: int, args: tuple, elements: int | None = None) -> No
         if n_rows > 0:
             fn(0, n_rows, *args)
         return
-    n_bands = min(n_rows, n_threads * BANDS_PER_THREAD)
+    n_bands = max(1, min(n_rows // max(1, int(min_band_rows)), n_threads * BANDS_PER_THREAD))
     edges = [n_rows * b // n_bands for b in range(n_bands + 1)]
     counter = itertools.count()   # next() is atomic under the GIL: bands are taken dynamically
 
@@ -133,22 +135,28 @@ def row_parallel(rows):
 
         @functools.wraps(fn)
         def launch(*args):
-            n_rows, elements = rows(*args)
-            launch_rows(compiled, n_rows, args, elements)
+            n_rows, elements, min_band_rows = rows(*args)
+            launch_rows(compiled, n_rows, args, elements, min_band_rows)
 
         launch.rows = compiled
         return launch
     return decorate
 
 
-def rows_of(arg_index: int, axis: int = 0, weight: int = 1):
+def rows_of(arg_index: int, axis: int = 0, weight: int = 1, work_index: int | None = None,
+            min_band_rows: int = 1):
     """``rows`` for :func:`row_parallel`: the launch covers ``args[arg_index].shape[axis]``
     rows of that array (the one the kernel's row loop sweeps); returns (rows, work) with work
     = its size times ``weight`` (the kernel's relative cost per element: many samples per
-    pixel count for many elements in the serial-launch threshold)."""
+    pixel count for many elements in the serial-launch threshold). ``work_index``: the array
+    whose size measures the work instead (a pass that writes a small array but reads a large
+    one, such as a pyramid level made from the full-resolution frame). ``min_band_rows``: the
+    fewest rows per band (a kernel that reads a margin of input rows around its band does that
+    extra work once per band). Returns (rows, work, min_band_rows)."""
     def rows(*args):
         a = args[arg_index]
-        return a.shape[axis], a.size * weight
+        b = a if work_index is None else args[work_index]
+        return a.shape[axis], b.size * weight, min_band_rows
     return rows
 
 

@@ -72,16 +72,6 @@ def level_split(abs_coc, base, nlev):
 
 
 @kernel
-def level_weight(abs_coc, base, nlev, level):
-    l0, f = level_split(abs_coc, base, nlev)
-    if l0 == level:
-        return 1.0 - f
-    if l0 + 1 == level:
-        return f
-    return 0.0
-
-
-@kernel
 def quantise_radius(r, rq_per_px, nq):
     q = int(r * rq_per_px + 0.5)
     if q < 1:
@@ -96,27 +86,31 @@ def quantise_radius(r, rq_per_px, nq):
 # --------------------------------------------------------------------------------------------
 
 @row_parallel(rows_of(0, 0))  # rows of coc
-def count_sources_full(y0, y1, coc, base, nlev, rq_per_px, nq, q_offset, lut_reach, cnt):
-    """Level-0 sources per row and reach: defocused pixels (|c| >= 0.5) with level-0 weight."""
+def count_sources_full(y0, y1, coc, lev0, levf, rq_per_px, nq, q_offset, lut_reach, cnt):
+    """Level-0 sources per row and reach: defocused pixels (|c| >= 0.5) with level-0 weight
+    (from :func:`level_prep`'s lev0 and levf; empty arrays: no coarse level, all weights 1)."""
     h, w = coc.shape
+    has_levels = lev0.shape[0] != 0
     for y in range(y0, y1):
         for x in range(w):
             c = coc[y, x]
             a = abs(c)
             if a < 0.5:
                 continue
-            if level_weight(a, base, nlev, 0) <= 0.0:
+            # (written out: as an inlined helper this test made the loop 13x slower)
+            if has_levels and (lev0[y, x] != 0 or levf[y, x] >= 1.0):
                 continue
             q = quantise_radius(0.5 * a, rq_per_px, nq) + q_offset
             cnt[y, lut_reach[1 if c <= -0.5 else 0, q]] += 1
 
 
 @row_parallel(rows_of(1, 0))  # rows of coc
-def fill_sources_full(y0, y1, color, coc, far_edges, base, nlev, rmax, rq_per_px, nq, q_offset, lut_reach,
+def fill_sources_full(y0, y1, color, coc, far_edges, lev0, levf, rmax, rq_per_px, nq, q_offset, lut_reach,
                       lut_area, row_start, reach_ge, src_x, src_k, src_q, src_v):
     """Write the level-0 sources: position, layer, radius and colour/area (last channel: 1/area)."""
     h, w = coc.shape
     nchan = src_v.shape[1] - 1            # colour channels used (an alpha may be left out)
+    has_levels = lev0.shape[0] != 0
     for y in range(y0, y1):
         pos = np.empty(rmax + 1, dtype=np.int64)
         for j in range(rmax + 1):
@@ -126,7 +120,11 @@ def fill_sources_full(y0, y1, color, coc, far_edges, base, nlev, rmax, rq_per_px
             a = abs(c)
             if a < 0.5:
                 continue
-            wt = level_weight(a, base, nlev, 0)
+            wt = 1.0
+            if has_levels:
+                if lev0[y, x] != 0:
+                    continue
+                wt = 1.0 - levf[y, x]
             if wt <= 0.0:
                 continue
             k = layer_of(c, far_edges)
@@ -167,26 +165,51 @@ def level_prep(y0, y1, coc, base, nlev, lev0, levf, row_mask):
                 row_mask[y, l0 + 1] = 1
 
 
-@row_parallel(rows_of(7, 1))  # rows of acc
-def downsample_level(y0, y1, color, coc, lev0, levf, row_mask, far_edges, level, acc, coc_acc):
+# rows of acc; it reads every pixel of coc, and a band of b level rows reads the full-resolution
+# rows of b + 1 (its edge rows are shared with the next band): 4 rows keep that under 1.25x
+@row_parallel(rows_of(7, 1, work_index=1, min_band_rows=4))
+def downsample_level(y0, y1, color, coc, lev0, levf, row_mask, far_edges, level, acc, coc_acc,
+                     row_span):
     """Tent-splatted sums (scaled by 1/4^L) of the level's share of every pixel, per layer.
 
     acc (K, h, w, C + 1): premultiplied colour and coverage; coc_acc (K, h, w): weight times |c|
-    (for the mean CoC). The splat, the scatter and the bilinear upsampling are all linear, so the
+    (for the mean CoC); row_span (K, h, 2) int32: the columns [start, stop) of each layer row
+    that may be non-zero (stop <= start: an empty row). The splat, the scatter and the bilinear upsampling are all linear, so the
     mass and its centroid (a highlight's position) are kept exactly away from the borders.
 
-    A full-resolution row feeds the two level rows its tent spans (mass beyond the border folds
-    onto the edge row): each pixel is read once for both, and only the level rows of this band
-    [y0, y1) are written (a row on a band edge is read by both bands). Every level cell sums
-    its contributions in (row, column) order, whatever the banding.
+    The tent is separable: a full-resolution row is first splatted along x into one level-wide
+    row per layer (two cells per pixel), which is then added to the two level rows the row's
+    tent spans (mass beyond a border folds onto the edge row or column). Only the level rows of
+    this band [y0, y1) are written (a row on a band edge is read by both bands); every level
+    cell sums its rows in row order, whatever the banding.
     """
     hh, ww = coc.shape
+    nk = acc.shape[0]
     nchan = acc.shape[3] - 1
     s = 1 << level
     inv_s = 1.0 / s
     inv = inv_s * inv_s
     h = acc.shape[1]
     wl = acc.shape[2]
+    # one level row per layer: colour, coverage, weight times |c|
+    # (kept zero between rows: a row clears the cells it flushed, [lo[k], hi[k]] per layer)
+    hrow = np.zeros((nk, wl, nchan + 2), dtype=np.float32)
+    lo = np.full(nk, wl, dtype=np.int64)
+    hi = np.full(nk, -1, dtype=np.int64)
+    # the tent along x depends on the column only
+    xas = np.empty(ww, dtype=np.int64)
+    xbs = np.empty(ww, dtype=np.int64)
+    fxs = np.empty(ww, dtype=np.float64)
+    for x in range(ww):
+        u = (x + 0.5) * inv_s - 0.5
+        x0f = math.floor(u)
+        xas[x] = min(max(int(x0f), 0), wl - 1)
+        xbs[x] = min(max(int(x0f) + 1, 0), wl - 1)
+        fxs[x] = u - x0f
+    for k in range(nk):
+        for yl in range(y0, y1):
+            row_span[k, yl, 0] = wl
+            row_span[k, yl, 1] = 0
     y_lo = max(0, int(math.floor((y0 - 1.0) * s + 0.5 * s - 0.5)))
     y_hi = min(hh, int(math.ceil(y1 * s + 0.5 * s - 0.5)) + 1)
     if y0 == 0:
@@ -225,26 +248,42 @@ def downsample_level(y0, y1, color, coc, lev0, levf, row_mask, far_edges, level,
             c = coc[y, x]
             a = abs(c)
             k = layer_of(c, far_edges)
-            u = (x + 0.5) * inv_s - 0.5
-            x0f = math.floor(u)
-            fx = u - x0f
-            xa = min(max(int(x0f), 0), wl - 1)
-            xb = min(max(int(x0f) + 1, 0), wl - 1)
+            xa = xas[x]
+            xb = xbs[x]
+            fx = fxs[x]
+            if xa < lo[k]:
+                lo[k] = xa
+            if xb > hi[k]:
+                hi[k] = xb
+            wa = wt * (1.0 - fx)
+            wb = wt * fx
+            for ch in range(nchan):
+                cv = color[y, x, ch]
+                hrow[k, xa, ch] += cv * wa
+                hrow[k, xb, ch] += cv * wb
+            hrow[k, xa, nchan] += wa
+            hrow[k, xb, nchan] += wb
+            hrow[k, xa, nchan + 1] += a * wa
+            hrow[k, xb, nchan + 1] += a * wb
+        for k in range(nk):
+            if hi[k] < lo[k]:
+                continue
             for row in range(2):
                 yl = ya if row == 0 else yb
-                wy = wya if row == 0 else wyb
+                wy = (wya if row == 0 else wyb) * inv
                 if wy <= 0.0:
                     continue
-                wbase = wt * inv * wy
-                for side in range(2):
-                    xl = xa if side == 0 else xb
-                    wi = wbase * ((1.0 - fx) if side == 0 else fx)
-                    if wi <= 0.0:
-                        continue
-                    for ch in range(nchan):
-                        acc[k, yl, xl, ch] += color[y, x, ch] * wi
-                    acc[k, yl, xl, nchan] += wi
-                    coc_acc[k, yl, xl] += a * wi
+                row_span[k, yl, 0] = min(row_span[k, yl, 0], lo[k])
+                row_span[k, yl, 1] = max(row_span[k, yl, 1], hi[k] + 1)
+                for xl in range(lo[k], hi[k] + 1):
+                    for ch in range(nchan + 1):
+                        acc[k, yl, xl, ch] += hrow[k, xl, ch] * wy
+                    coc_acc[k, yl, xl] += hrow[k, xl, nchan + 1] * wy
+            for xl in range(lo[k], hi[k] + 1):
+                for ch in range(nchan + 2):
+                    hrow[k, xl, ch] = 0.0
+            lo[k] = wl
+            hi[k] = -1
 
 
 @kernel
@@ -261,11 +300,11 @@ def level_source(coc_acc, k, y, x, wt, scale, rq_per_px, nq):
 
 
 @row_parallel(rows_of(0, 1))  # rows of acc
-def count_sources_level(y0, y1, acc, coc_acc, scale, rq_per_px, nq, lut_reach, cnt):
+def count_sources_level(y0, y1, acc, coc_acc, row_span, scale, rq_per_px, nq, lut_reach, cnt):
     nk, h, w, nc = acc.shape
     for y in range(y0, y1):
         for k in range(nk):
-            for x in range(w):
+            for x in range(row_span[k, y, 0], row_span[k, y, 1]):
                 wt = acc[k, y, x, nc - 1]
                 if wt <= 0.0:
                     continue
@@ -274,15 +313,15 @@ def count_sources_level(y0, y1, acc, coc_acc, scale, rq_per_px, nq, lut_reach, c
 
 
 @row_parallel(rows_of(0, 1))  # rows of acc
-def fill_sources_level(y0, y1, acc, coc_acc, scale, rmax, rq_per_px, nq, lut_reach, lut_area,
-                       row_start, reach_ge, src_x, src_k, src_q, src_v):
+def fill_sources_level(y0, y1, acc, coc_acc, row_span, scale, rmax, rq_per_px, nq, lut_reach,
+                       lut_area, row_start, reach_ge, src_x, src_k, src_q, src_v):
     nk, h, w, nc = acc.shape
     for y in range(y0, y1):
         pos = np.empty(rmax + 1, dtype=np.int64)
         for j in range(rmax + 1):
             pos[j] = row_start[y] + (reach_ge[y, j + 1] if j + 1 <= rmax else 0)
         for k in range(nk):
-            for x in range(w):
+            for x in range(row_span[k, y, 0], row_span[k, y, 1]):
                 wt = acc[k, y, x, nc - 1]
                 if wt <= 0.0:
                     continue
