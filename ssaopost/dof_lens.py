@@ -25,9 +25,10 @@ render from a single pinhole layer:
 * **Borders.** Parts of a disc beyond the image edges are mirrored back inside, so a layer
   keeps its energy and full coverage up to the border (no background leaking in there).
 * **Cost.** Spans per row make a disc of diameter d cost d + 1 adds; CoCs above
-  ``lens_base_coc_px`` are scattered on a pyramid level (2^L coarser) where their diameter is
-  base/2 .. 2 base level pixels, so the frame cost stays nearly flat as blur grows; a frame
-  whose largest CoC is under 2 base is scattered at full resolution only. In-focus pixels
+  ``lens_base_coc_px`` blend into a pyramid level (2^L coarser) where their diameter is
+  base/2 .. base * 2^LEVEL_BLEND_OCTAVES (half an octave) level pixels, so the frame cost stays
+  nearly flat as blur grows; a frame whose largest CoC is under 2 base is scattered at full
+  resolution only. In-focus pixels
   cost a copy; an entirely sharp frame is returned as a copy.
 
 Known limits: a single pinhole layer cannot show what is hidden (filled as above); within one
@@ -208,10 +209,12 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
         nchan = 3
     nc = nchan + 1
     base = float(settings.lens_base_coc_px)
-    # Level 0 scatters diameters up to 2 base (those above base blend into level 1), so a frame
-    # whose largest CoC is under 2 base gains nothing from the levels: they would only add
-    # work (and their approximated discs). Measured with scratch/s3/basecost.py on a 640x360
-    # frame: uniform CoC 7-11 px, 42-59 ms with the level, 28-40 ms without.
+    # A frame whose largest CoC is under 2 base gains nothing from the levels: they would add
+    # their passes (and their approximated discs) for few pixels. Measured with
+    # scratch/s3/basecost.py on a 640x360 frame (one-octave blend): uniform CoC 7-11 px, 42-59
+    # ms with the level, 28-40 ms without; with the half-octave blend, a threshold of base *
+    # 2^0.5 instead (the most level 0 holds then) made grazing_floor 16.4 -> 21.5 ms and
+    # sky_objects 34.6 -> 50.1 ms, PSNR 43.94 -> 43.73 dB on sky_objects.
     nlev = 1 if cmax < 2.0 * base else int(math.floor(math.log2(cmax / base))) + 2
     far_edges = _far_edges(float(stats[:, 1].max()), settings.lens_far_layers)
     nlayers = 2 + far_edges.shape[0] + 1

@@ -163,7 +163,7 @@ class DOFSettings(_FromMapping):
     units_per_metre : scene units per metre, to turn the focal length in mm into scene units.
     lens_base_coc_px : method 'lens': the largest CoC diameter scattered at full resolution
         (bigger ones blend into half, quarter... resolution, each level holding diameters of
-        base/2 to 2*base of its own pixels; a frame whose largest CoC is under 2*base stays
+        base/2 to 1.41*base of its own pixels; a frame whose largest CoC is under 2*base stays
         at full resolution). Smaller is faster on strong blur, larger keeps bokeh edges crisper.
     lens_far_layers : method 'lens': depth layers behind the focus (geometric in CoC), composited
         with occlusion; more layers separate a sharper far object from a blurrier one behind it.

@@ -341,6 +341,24 @@ def test_kernel_matches_numpy_reference(blades, base):
     np.testing.assert_allclose(out, ref, rtol=1e-5, atol=1e-5)
 
 
+def test_level_split_is_a_continuous_partition_within_each_levels_range():
+    from ssaopost._kernels import dof_lens as kd
+    base, nlev, blend = 6.0, 7, kd.LEVEL_BLEND_OCTAVES
+    cocs = np.geomspace(0.5, base * 2 ** (nlev - 1) * 0.999, 20001)
+    weights = np.zeros((cocs.size, nlev))
+    for i, a in enumerate(cocs):
+        l0, f = kd.level_split(a, base, nlev)
+        assert 0.0 <= f <= 1.0
+        weights[i, l0] += 1.0 - f
+        if f > 0:
+            weights[i, l0 + 1] += f
+    np.testing.assert_allclose(weights.sum(axis=1), 1.0, atol=1e-12)
+    assert np.abs(np.diff(weights, axis=0)).max() < 0.01        # no jumps between levels
+    for lev in range(1, nlev):
+        held = cocs[weights[:, lev] > 0] / 2 ** lev                # in the level's own pixels
+        assert held.min() >= base / 2 * 0.999 and held.max() <= base * 2 ** blend * 1.001
+
+
 def _naive_level_splat(color, coc, lev0, levf, far_edges, level, nk):
     """Tent splat of every pixel's share of ``level`` onto the 2^level grid, pixel by pixel."""
     h, w, nchan = color.shape

@@ -15,7 +15,8 @@ The estimator (see the wrapper's docstring for the model):
 * big discs are scattered on a coarser pyramid level: the level's share of every pixel is
   tent-splatted onto the 2^L coarser grid (mass and centroid kept), scattered with a disc shrunk
   to keep the total variance, and upsampled bilinearly. Each level holds diameters of base/2 to
-  2 base of its own pixels, so the frame cost stays nearly flat as the blur grows;
+  base * 2^LEVEL_BLEND_OCTAVES of its own pixels, so the frame cost stays nearly flat as the
+  blur grows;
 * the layers are composited front to back (near field additive, background layers with the
   over operator, each layer's coverage capped at 1), the background is normalised by its
   coverage and its holes (hidden behind the near field) are filled by push-pull.
@@ -39,6 +40,15 @@ COARSE_VARIANCE_PX2 = 1.0 / 3.0
 #: Smallest disc radius on a coarse level (level px) after that shrinking.
 MIN_COARSE_RADIUS = 0.3
 
+#: Width (octaves of CoC) of the blend between two pyramid levels, at the start of each
+#: octave: a CoC of base * 2^(L + u), 0 <= u < 1, puts min(u / blend, 1) of its weight on level
+#: L + 1, so level L holds diameters base/2 .. base * 2^blend of its own pixels. Pixels in a
+#: blend are scattered twice, and the finer copy pays the larger disc's spans. Measured on the
+#: 8 bench scenes (scratch/s3/blendsweep.py; aperture opened to a 64 px CoC, one thread):
+#: one octave 64/4 px cost 1.00-1.64x, 0.75: 0.82-1.34x, 0.5: 0.79-1.30x, for a PSNR change
+#: against the path-traced DOF of 0, -0.11 and -0.27 dB at most (sphere_plane 38.36 -> 38.09).
+LEVEL_BLEND_OCTAVES = 0.5
+
 
 @inline_kernel
 def layer_of(c, far_edges):
@@ -58,14 +68,15 @@ def layer_of(c, far_edges):
 def level_split(abs_coc, base, nlev):
     """Pyramid level L0 and the weight that goes one level down (to L0 + 1).
 
-    Level L carries diameters base * 2^(L-1) .. base * 2^(L+1) with a weight linear in
-    log2(diameter), so neighbouring CoCs never jump between levels.
+    Level L carries diameters base * 2^(L-1) .. base * 2^(L + LEVEL_BLEND_OCTAVES), the
+    weight moving linearly in log2(diameter) across each blend, so neighbouring CoCs never jump
+    between levels.
     """
     if abs_coc <= base:
         return 0, 0.0
     u = math.log2(abs_coc / base)
     l0 = int(u)
-    f = u - l0
+    f = min((u - l0) / LEVEL_BLEND_OCTAVES, 1.0)
     if l0 >= nlev - 1:
         return nlev - 1, 0.0
     return l0, f
@@ -235,36 +246,76 @@ def downsample_level(y0, y1, color, coc, lev0, levf, row_mask, far_edges, level,
             wyb = 0.0
         if wya == 0.0 and wyb == 0.0:
             continue
-        for x in range(ww):
-            l0 = lev0[y, x]
-            if l0 == level:
-                wt = 1.0 - levf[y, x]
-            elif l0 + 1 == level and l0 >= 0:
-                wt = levf[y, x]
-            else:
-                continue
-            if wt <= 0.0:
-                continue
-            c = coc[y, x]
-            a = abs(c)
-            k = layer_of(c, far_edges)
-            xa = xas[x]
-            xb = xbs[x]
+        # consecutive pixels of one layer that feed the same two cells (runs of about s) are
+        # summed in registers and added to the row once per run
+        run_k = -1
+        run_xa = -1
+        run_xb = -1
+        a0 = a1 = a2 = a3 = a_cov = a_coc = 0.0
+        b0 = b1 = b2 = b3 = b_cov = b_coc = 0.0
+        for x in range(ww + 1):
+            k = -1
+            xa = run_xa
+            xb = run_xb
+            if x < ww:
+                l0 = lev0[y, x]
+                if l0 == level:
+                    wt = 1.0 - levf[y, x]
+                elif l0 + 1 == level and l0 >= 0:
+                    wt = levf[y, x]
+                else:
+                    continue
+                if wt <= 0.0:
+                    continue
+                c = coc[y, x]
+                k = layer_of(c, far_edges)
+                xa = xas[x]
+                xb = xbs[x]
+            if k != run_k or xa != run_xa or xb != run_xb:   # a new run (k = -1: the row's end)
+                if run_k >= 0:
+                    lo[run_k] = min(lo[run_k], run_xa)
+                    hi[run_k] = max(hi[run_k], run_xb)
+                    hrow[run_k, run_xa, 0] += a0
+                    hrow[run_k, run_xa, 1] += a1
+                    hrow[run_k, run_xa, 2] += a2
+                    hrow[run_k, run_xb, 0] += b0
+                    hrow[run_k, run_xb, 1] += b1
+                    hrow[run_k, run_xb, 2] += b2
+                    if nchan == 4:
+                        hrow[run_k, run_xa, 3] += a3
+                        hrow[run_k, run_xb, 3] += b3
+                    hrow[run_k, run_xa, nchan] += a_cov
+                    hrow[run_k, run_xb, nchan] += b_cov
+                    hrow[run_k, run_xa, nchan + 1] += a_coc
+                    hrow[run_k, run_xb, nchan + 1] += b_coc
+                run_k = k
+                run_xa = xa
+                run_xb = xb
+                if k < 0:
+                    continue
+                a0 = a1 = a2 = a3 = a_cov = a_coc = 0.0
+                b0 = b1 = b2 = b3 = b_cov = b_coc = 0.0
             fx = fxs[x]
-            if xa < lo[k]:
-                lo[k] = xa
-            if xb > hi[k]:
-                hi[k] = xb
             wa = wt * (1.0 - fx)
             wb = wt * fx
-            for ch in range(nchan):
-                cv = color[y, x, ch]
-                hrow[k, xa, ch] += cv * wa
-                hrow[k, xb, ch] += cv * wb
-            hrow[k, xa, nchan] += wa
-            hrow[k, xb, nchan] += wb
-            hrow[k, xa, nchan + 1] += a * wa
-            hrow[k, xb, nchan + 1] += a * wb
+            a = abs(c)
+            cv = color[y, x, 0]
+            a0 += cv * wa
+            b0 += cv * wb
+            cv = color[y, x, 1]
+            a1 += cv * wa
+            b1 += cv * wb
+            cv = color[y, x, 2]
+            a2 += cv * wa
+            b2 += cv * wb
+            if nchan == 4:
+                cv = color[y, x, 3]
+                a3 += cv * wa
+                b3 += cv * wb
+            a_cov += wa
+            b_cov += wb
+            a_coc += a * wa
+            b_coc += a * wb
         for k in range(nk):
             if hi[k] < lo[k]:
                 continue
@@ -509,19 +560,25 @@ def prefix_row(diff, used, width):
 @row_parallel(rows_of(9, 1, weight=64))  # rows of out
 def spread_level(y0, y1, row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, lut_off, lut_len,
                  out, row_flag):
-    """Scatter a coarse level: out (K, h, w, C + 1) float32, row_flag (K, h) 1 where non-zero."""
+    """Scatter a coarse level: out (K, h, w, C + 1) float32, zero on entry (rows of a layer
+    that gets no span stay so), row_flag (K, h) 1 where non-zero."""
     nk, h, w, nc = out.shape
+    diff = np.empty((nk, w + 2, nc))
+    used = np.zeros(nk, dtype=np.int8)
     for y in range(y0, y1):
-        diff = np.empty((nk, w + 2, nc))
-        used = np.zeros(nk, dtype=np.int8)
+        for k in range(nk):
+            used[k] = 0
         spread_row(np.int64(y), h, row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, lut_off, lut_len,
                    diff, used)
-        prefix_row(diff, used, w)
         for k in range(nk):
             row_flag[k, y] = used[k]
-            for x in range(w):
-                for ch in range(nc):
-                    out[k, y, x, ch] = diff[k, x, ch] if used[k] else 0.0
+            if used[k] == 0:
+                continue
+            for ch in range(nc):        # the running sum along x, written out
+                run = 0.0
+                for x in range(w):
+                    run += diff[k, x, ch]
+                    out[k, y, x, ch] = run
 
 
 @row_parallel(rows_of(2, 1))  # rows of fine
