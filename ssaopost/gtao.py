@@ -59,11 +59,22 @@ QUALITY_PRESETS = {
 #: crop that crosses the threshold changes the grid (and the AO's noise pattern) with it.
 HD_GRID_MIN_PIXELS = 1200 * 1200
 
+#: Frames of at least this many pixels (2400^2: 3840x2160 and larger; 2560x1440 stays under)
+#: go one step coarser again (divisor 2 -> 4). Measured with ``scratch/s3/div4k.py`` on three
+#: generated scenes rendered at 3840x2160 (100 AO rays): 'high' divisor 4 against 3 changed
+#: xPSNR by +0.02 (corner_contact 21.11 -> 21.13, fence 28.07 -> 28.09) and -0.16 dB
+#: (grazing_floor 26.07 -> 25.91) at 0.70-0.80 of the AO time ('low' -0.05..+0.02, 'ultra'
+#: -0.05..+0.06); divisor 5 cost up to 0.27 dB and is not used.
+UHD_GRID_MIN_PIXELS = 2400 * 2400
+
 
 def grid_divisor(quality: str, height: int, width: int) -> int:
-    """Grid divisor of a preset for a frame of height x width pixels (see HD_GRID_MIN_PIXELS)."""
+    """Grid divisor of a preset for a frame of height x width pixels (see HD_GRID_MIN_PIXELS
+    and UHD_GRID_MIN_PIXELS)."""
     div = QUALITY_PRESETS[quality][2]
     if height * width >= HD_GRID_MIN_PIXELS:
+        div += 1
+    if height * width >= UHD_GRID_MIN_PIXELS:
         div += 1
     return div
 

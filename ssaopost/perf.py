@@ -5,7 +5,11 @@ CLI prints them.
 Frames: the ``fence`` reference scene (:mod:`ssaopost.scenes`) rendered at 1920x1080 with few
 rays (colour quality is irrelevant here, geometry is exact), written as a ZIP EXR with 10 float
 channels (R,G,B,A, Z, N.X/Y/Z and two pass-through channels); 4K is that frame pixel-repeated
-2x, 8K (optional) 4x. Timings in a batch share the start-up, so "per frame" is measured warm,
+2x, 8K (optional) 4x. The colour carries a path tracer's sample noise (:func:`render_noise`,
+added per pixel at each size): the renderer's flat shading alone gives a frame that compresses
+to 0.095 of its raw size, where the Cycles renders of ``../shared/refscenes`` compress to
+0.30-0.35 and the noisy frame to 0.34, so its I/O floor would be one no real render has (the
+flat frame is kept beside it, and its floor reported too). Timings in a batch share the start-up, so "per frame" is measured warm,
 in process, median of ``repeats`` rounds; the figures of one comparison are measured in
 interleaved rounds. Start-up and memory are measured in fresh subprocesses.
 """
@@ -28,18 +32,39 @@ from .exr import read_exr, write_channels, write_exr
 
 PERF_SCENE = "fence"
 
+#: Relative standard deviation of the sample noise put on the perf frames' colour (a
+#: moderately sampled, undenoised path-traced frame).
+RENDER_NOISE = 0.03
+
+#: Version of the perf frames; a frames folder made by another version is made again.
+FRAMES_VERSION = 2
+
+
+def render_noise(values: np.ndarray, seed: int) -> np.ndarray:
+    """``values`` times (1 + RENDER_NOISE * n), n standard normal per element, from a fixed seed
+    (float32)."""
+    n = np.random.default_rng(seed).standard_normal(values.shape, dtype=np.float32)
+    return (values * (1.0 + np.float32(RENDER_NOISE) * n)).astype(np.float32)
+
 
 def make_frames(folder, *, with_8k: bool = False) -> dict:
-    """Write the perf frames into ``folder`` (reused when present); {name: path}."""
+    """Write the perf frames into ``folder`` (reused when present and of this version);
+    {name: path}. "1080p_flat" is the 1080p frame without the sample noise."""
     from . import scenes
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     paths = {"1080p": folder / "perf_1080p.exr", "4k": folder / "perf_4k.exr",
-             "64px": folder / "perf_64px.exr", "360p": folder / "perf_360p.exr"}
+             "64px": folder / "perf_64px.exr", "360p": folder / "perf_360p.exr",
+             "1080p_flat": folder / "perf_1080p_flat.exr"}
     if with_8k:
         paths["8k"] = folder / "perf_8k.exr"
-    if all(p.exists() for p in paths.values()):
+    stamp = folder / "frames.json"
+    try:
+        same = json.loads(stamp.read_text()).get("version") == FRAMES_VERSION
+    except (OSError, ValueError, AttributeError):
+        same = False
+    if same and all(p.exists() for p in paths.values()):
         return paths
     r = scenes.render_scene(PERF_SCENE, 1920, 1080, ao_rays=1, dof_rays=1, aa_rays=1,
                             measure_noise=False)
@@ -53,22 +78,27 @@ def make_frames(folder, *, with_8k: bool = False) -> dict:
              "sensorOverallDimensions": (float(cam.sensor_width_mm), float(cam.sensor_width_mm * 9 / 16)),
              "aperture": float(r.spec.fstop), "focus": float(r.focus_distance)}
 
-    def write(path, factor):
+    def write(path, factor, noise=True):
         ch = {k: (np.repeat(np.repeat(v, factor, 0), factor, 1) if factor > 1 else v)
               for k, v in base.items()}
+        if noise:
+            for i, k in enumerate("RGB"):
+                ch[k] = render_noise(ch[k], 10 * factor + i)
         write_channels(path, ch, attributes=attrs, overwrite=True)
+        return ch
 
-    write(paths["1080p"], 1)
+    noisy = write(paths["1080p"], 1)
+    write(paths["1080p_flat"], 1, noise=False)
     write(paths["4k"], 2)
     if with_8k:
         write(paths["8k"], 4)
     # a 64x64 crop around the image centre for the start-up figures
-    crop = {k: v[508:572, 928:992] for k, v in base.items()}
+    crop = {k: v[508:572, 928:992] for k, v in noisy.items()}
     write_channels(paths["64px"], crop, attributes=attrs, overwrite=True)
     # every third pixel: a 640x360 frame for the small-frame batch figure
-    small = {k: np.ascontiguousarray(v[1::3, 1::3]) for k, v in base.items()}
-    small_attrs = dict(attrs)
-    write_channels(paths["360p"], small, attributes=small_attrs, overwrite=True)
+    small = {k: np.ascontiguousarray(v[1::3, 1::3]) for k, v in noisy.items()}
+    write_channels(paths["360p"], small, attributes=attrs, overwrite=True)
+    stamp.write_text(json.dumps({"version": FRAMES_VERSION}))
     return paths
 
 
@@ -180,6 +210,8 @@ def startup(paths, out_dir, repeats=3) -> dict:
 # child of the bench (which holds the 4K frames) reported ~1.7 GiB for a 0.56 GiB run.
 _PEAK_SCRIPT = r"""
 import json, resource, sys
+from ssaopost.memory import reuse_large_blocks
+reuse_large_blocks()   # as the command line does
 from ssaopost.pipeline import process_file
 from ssaopost.settings import Settings, OutputSettings
 r = process_file(sys.argv[1], sys.argv[2], Settings(output=OutputSettings(overwrite=True)))
@@ -268,12 +300,19 @@ def run_perf(folder, *, repeats: int = 3, with_8k: bool = False, progress=None) 
     # each comparison is measured in interleaved rounds (see _rounds)
     frame_1080p = frame_runner(paths["1080p"], folder, settings)
     r = _rounds({"io": io_runner(paths["1080p"], folder), "frame": frame_1080p,
-                 "batch": batch(paths["1080p"], 4, machine_cores())}, repeats)
+                 "batch": batch(paths["1080p"], 4, machine_cores()),
+                 "io_flat": io_runner(paths["1080p_flat"], folder),
+                 "batch_flat": batch(paths["1080p_flat"], 4, machine_cores())}, repeats)
     res["io_1080p_s"] = statistics.median(r["io"])
     res["frame_1080p"] = _median_by(r["frame"], total)
     res["ratio_frame_over_io"] = res["frame_1080p"]["total"] / res["io_1080p_s"]
     res["batch_1080p"] = _median_by(r["batch"], lambda b: b["per_frame_s"])
     res["ratio_batch_frame_over_io"] = res["batch_1080p"]["per_frame_s"] / res["io_1080p_s"]
+    res["io_1080p_flat_s"] = statistics.median(r["io_flat"])
+    res["batch_1080p_flat"] = _median_by(r["batch_flat"], lambda b: b["per_frame_s"])
+    res["ratio_batch_frame_over_io_flat"] = (res["batch_1080p_flat"]["per_frame_s"]
+                                             / res["io_1080p_flat_s"])
+    res["file_mb"] = {k: os.path.getsize(paths[k]) / 1e6 for k in ("1080p", "1080p_flat")}
     step("1080p frame and batch against the I/O floor")
     r = _rounds({"1": batch(paths["360p"], 8, 1), "n": batch(paths["360p"], 8, machine_cores()),
                  "1x1": batch(paths["360p"], 8, 1, threads=1)}, repeats)
@@ -315,7 +354,12 @@ def perf_markdown(res: dict) -> str:
         ("ratio frame / I/O, one frame at a time", f"{res['ratio_frame_over_io']:.2f}", ""),
         ("1080p frame in a batch of 4 (default jobs), per frame", f"{b['per_frame_s']:.3f} s",
          f"{b['jobs']} jobs x {b['threads_per_job']} kernel threads"),
-        ("ratio batch frame / I/O (target <= 2)", f"{res['ratio_batch_frame_over_io']:.2f}", ""),
+        ("ratio batch frame / I/O (target <= 2)", f"{res['ratio_batch_frame_over_io']:.2f}",
+         f"frame with sample noise, {res['file_mb']['1080p']:.1f} MB"),
+        ("the same without the sample noise (flat shading): I/O, batch frame",
+         f"{res['io_1080p_flat_s']:.3f} s, {res['batch_1080p_flat']['per_frame_s']:.3f} s",
+         f"ratio {res['ratio_batch_frame_over_io_flat']:.2f}; {res['file_mb']['1080p_flat']:.1f} MB, "
+         "compresses 3x better than a render"),
         ("8 frames of 640x360, 1 job", f"{res['batch_360p_1']['frames_per_s']:.2f} frames/s",
          f"{res['batch_360p_1']['jobs']} job x {res['batch_360p_1']['threads_per_job']} kernel threads"),
         (f"8 frames of 640x360, {bn['jobs']} jobs", f"{bn['frames_per_s']:.2f} frames/s",

@@ -108,14 +108,17 @@ def _analytic_crease(d, radius):
     return 1.0 - (np.arccos(a) - a * np.sqrt(1.0 - a * a)) / math.pi
 
 
-@pytest.mark.parametrize("hd_grid", [False, True])
+@pytest.mark.parametrize("hd_grid", [0, 1, 2])
 def test_floor_next_to_wall_matches_analytic(hd_grid, monkeypatch):
     # Cosine-weighted fraction of the floor's hemisphere that hits an infinite wall within R at
     # distance d: the disc segment beyond a = d / R (Nusselt analogue). hd_grid: the coarser
-    # grid of large frames (divisor 3), forced on this small frame.
-    if hd_grid:
+    # grids of large frames (divisor 3, 4), forced on this small frame (144 px for divisor 4,
+    # about as many grid samples as divisor 3 has on 96 px).
+    if hd_grid >= 1:
         monkeypatch.setattr(gtao_mod, "HD_GRID_MIN_PIXELS", 0)
-    w = h = 96
+    if hd_grid >= 2:
+        monkeypatch.setattr(gtao_mod, "UHD_GRID_MIN_PIXELS", 0)
+    w = h = 144 if hd_grid == 2 else 96
     radius = 0.5
     z, n, dist, floor = _crease(w, h, 60.0, 0.3)
     ao = compute_gtao(z, n, _camera(w, h, 60.0), _settings(quality="ultra"), radius).ao
@@ -123,7 +126,8 @@ def test_floor_next_to_wall_matches_analytic(hd_grid, monkeypatch):
     m[int(0.6 * h):] = False        # lower rows: the wall near P runs off the frame
     err = ao[m] - _analytic_crease(dist[m], radius)
     # Tolerance: measured RMSE 0.074 / bias +0.024 at ultra (0.083 / +0.043 at high); on the
-    # divisor-3 grid 0.087 / +0.026 (0.103 / +0.049 at high: 96 px is small for it). The
+    # divisor-3 grid 0.087 / +0.026 (0.103 / +0.049 at high: 96 px is small for it), on the
+    # divisor-4 grid (144 px) 0.098 / +0.028. The
     # residual is the screen-space limit (wall parts behind the floor point are seen edge-on,
     # the slabs are 0.5 R deep) rather than noise; the bound guards against regressions.
     assert math.sqrt(float(np.mean(err ** 2))) < 0.11
@@ -139,7 +143,9 @@ def test_grid_divisor_coarser_only_on_large_frames():
         assert grid_divisor(q, 360, 640) == div
         assert grid_divisor(q, 720, 1280) == div
         assert grid_divisor(q, 1080, 1920) == div + 1
-        assert grid_divisor(q, 2160, 3840) == div + 1
+        assert grid_divisor(q, 1440, 2560) == div + 1
+        assert grid_divisor(q, 2160, 3840) == div + 2
+        assert grid_divisor(q, 2400, 2400) == div + 2
 
 
 def test_sky_is_one_and_radius_under_a_pixel_is_exactly_one():

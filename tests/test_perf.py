@@ -1,0 +1,51 @@
+"""The perf section's pieces that do not time anything: the frames' sample noise and the
+report table (the timings themselves live in ``ssaopost bench --perf``, never in a test)."""
+
+from __future__ import annotations
+
+import zlib
+
+import numpy as np
+
+from ssaopost import perf
+
+
+def test_render_noise_is_seeded_unbiased_and_of_the_stated_size():
+    flat = np.full((200, 300), 0.25, np.float32)
+    a = perf.render_noise(flat, 3)
+    np.testing.assert_array_equal(a, perf.render_noise(flat, 3))
+    assert a.dtype == np.float32 and not np.array_equal(a, perf.render_noise(flat, 4))
+    rel = a / flat - 1.0
+    assert abs(rel.mean()) < 0.1 * perf.RENDER_NOISE
+    assert abs(rel.std() / perf.RENDER_NOISE - 1.0) < 0.02
+
+
+def test_noise_makes_a_flat_frame_compress_like_a_render():
+    # flat shading (a few distinct values) deflates far better than a render does
+    ys, xs = np.mgrid[0:256, 0:256]
+    flat = np.where((xs // 32 + ys // 32) % 2 == 0, 0.2, 0.7).astype(np.float32)
+    ratio = [len(zlib.compress(v.tobytes(), 4)) / v.nbytes for v in (flat, perf.render_noise(flat, 0))]
+    assert ratio[0] < 0.05 and ratio[1] > 0.3
+
+
+def _fake_result():
+    t = {"total": 1.0, "read": 0.1, "ao": 0.3, "dof": 0.2, "write": 0.4}
+    b = {"per_frame_s": 0.8, "frames_per_s": 1.25, "jobs": 2, "threads_per_job": 1,
+         "cores_used": 1.9}
+    return {"frame_1080p": t, "io_1080p_s": 0.5, "ratio_frame_over_io": 2.0, "batch_1080p": b,
+            "ratio_batch_frame_over_io": 1.6, "io_1080p_flat_s": 0.4, "batch_1080p_flat": b,
+            "ratio_batch_frame_over_io_flat": 2.0, "file_mb": {"1080p": 28.2, "1080p_flat": 7.8},
+            "batch_360p_1": b, "batch_360p_n": b, "batch_360p_1x1": b, "batch_360p_speedup": 1.3,
+            "batch_360p_speedup_1x1": 1.6, "frame_4k": t, "frame_1080p_scaling": t,
+            "ratio_4k_over_1080p": 4.0, "frame_4k_1thread": t, "speedup_2_cores_4k": 1.6,
+            "startup": {"help_s": 0.1, "warm_64px_s": 0.8, "cold_64px_s": 11.0,
+                        "cold_run_says_compiling": True},
+            "peak_1080p": {"peak_gib": 0.4, "total_s": 1.0}}
+
+
+def test_perf_table_reports_both_frames_and_every_target():
+    table = perf.perf_markdown(_fake_result())
+    assert "| ratio batch frame / I/O (target <= 2) | 1.60 | frame with sample noise, 28.2 MB |" in table
+    assert "0.400 s, 0.800 s" in table and "ratio 2.00; 7.8 MB" in table
+    for target in ("<= 2", "3.6-4.4", ">= 1.7", "<= 0.3 s", "<= 1.5 s", "<= 15 s", "<= 1 GiB"):
+        assert f"target {target}" in table
