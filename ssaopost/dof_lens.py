@@ -164,6 +164,30 @@ def _source_arrays(n: int, nc: int):
             np.empty(n, dtype=np.int16), np.empty((n, nc), dtype=np.float32))
 
 
+def _push_pull(p1, w1):
+    """Push-pull from the half-resolution level (p1 premultiplied, w1 weights <= 1, float64)
+    down to 1 x 1 and back: level l+1 = 2x2 sums of level l, renormalised to weight <= 1;
+    filled_l = p_l + (1 - w_l) * bilinear(filled_{l+1}). Returns the filled half-resolution
+    level (weight 1 everywhere), written into p1."""
+    ps, ws = [p1], [w1]
+    while ps[-1].shape[0] > 1 or ps[-1].shape[1] > 1:
+        hc, wc = (ws[-1].shape[0] + 1) // 2, (ws[-1].shape[1] + 1) // 2
+        pc = np.empty((hc, wc, p1.shape[2]))
+        wcn = np.empty((hc, wc))
+        _k.pull_level(ps[-1], ws[-1], pc, wcn)
+        ps.append(pc)
+        ws.append(wcn)
+    filled = ps[-1].copy()
+    if ws[-1][0, 0] > 0.0:
+        filled[0, 0] /= ws[-1][0, 0]
+    for lev in range(len(ps) - 2, -1, -1):
+        # the half-resolution level is filled in place (saves a float64 frame / 4)
+        dst = ps[lev] if lev == 0 else np.empty(ps[lev].shape)
+        _k.push_level(ps[lev], ws[lev], filled, dst)
+        filled = dst
+    return filled
+
+
 def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray,
                    settings: DOFSettings, *, overwrite_input: bool = False) -> np.ndarray:
     """Thin-lens depth of field of a pinhole frame.
@@ -304,8 +328,8 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
     if has_background and h * w > 1 and bgw.min() < 1.0:
         p1 = np.empty(((h + 1) // 2, (w + 1) // 2, nchan), dtype=np.float64)
         w1 = np.empty(((h + 1) // 2, (w + 1) // 2), dtype=np.float64)
-        _k.pull_first(bgp, bgw, p1, w1)
-        filled_half = _k.push_pull_coarse(p1, w1)   # p1 is overwritten (filled in place)
+        _k.pull_level(bgp, bgw, p1, w1)
+        filled_half = _push_pull(p1, w1)   # p1 is overwritten (filled in place)
         del p1, w1
     else:
         filled_half = np.zeros((1, 1, nchan), dtype=np.float32)

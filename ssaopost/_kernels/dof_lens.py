@@ -725,8 +725,9 @@ def composite_full(y0, y1, color, coc, row_start, reach_ge, rmax, src_x, src_k, 
 # --------------------------------------------------------------------------------------------
 
 @row_parallel(rows_of(3, 0, weight=16))  # rows of w1 (4 inputs x channels each)
-def pull_first(y0, y1, p0, w0, p1, w1):
-    """First push-pull level: 2x2 sums of (premultiplied, weight), renormalised to weight <= 1."""
+def pull_level(y0, y1, p0, w0, p1, w1):
+    """One push-pull level down: 2x2 sums of (premultiplied, weight), renormalised to weight
+    <= 1."""
     hf, wf, nchan = p0.shape
     hc, wc = w1.shape
     for yc in range(y0, y1):
@@ -750,55 +751,6 @@ def pull_first(y0, y1, p0, w0, p1, w1):
 
 
 @kernel
-def push_pull_coarse(p1, w1):
-    """Serial push-pull from the half-resolution level down to 1 x 1 and back.
-
-    Returns the filled half-resolution level (weight 1 everywhere) that the full-resolution
-    pass blends in where its weight is < 1: level l+1 = 2x2 sums of level l, renormalised to
-    weight <= 1; filled_l = p_l + (1 - w_l) * bilinear(filled_{l+1}).
-    """
-    nchan = p1.shape[2]
-    ps = [p1]
-    ws = [w1]
-    while ps[-1].shape[0] > 1 or ps[-1].shape[1] > 1:
-        pf = ps[-1]
-        wfa = ws[-1]
-        h1, w1_ = wfa.shape
-        hc, wc = (h1 + 1) // 2, (w1_ + 1) // 2
-        pc = np.zeros((hc, wc, nchan))
-        wcn = np.zeros((hc, wc))
-        for y in range(h1):
-            for x in range(w1_):
-                wv = wfa[y, x]
-                if wv == 0.0:
-                    continue
-                wcn[y // 2, x // 2] += wv
-                for ch in range(nchan):
-                    pc[y // 2, x // 2, ch] += pf[y, x, ch]
-        for y in range(hc):
-            for x in range(wc):
-                if wcn[y, x] > 1.0:
-                    sc = 1.0 / wcn[y, x]
-                    wcn[y, x] = 1.0
-                    for ch in range(nchan):
-                        pc[y, x, ch] *= sc
-        ps.append(pc)
-        ws.append(wcn)
-    top = ps[-1].copy()
-    if ws[-1][0, 0] > 0.0:
-        for ch in range(nchan):
-            top[0, 0, ch] /= ws[-1][0, 0]
-    filled = top
-    for lev in range(len(ps) - 2, -1, -1):
-        # the half-resolution level (the caller's p1, not needed afterwards) is filled in
-        # place: each output pixel reads only its own input pixel (saves a float64 frame/4)
-        dst = ps[lev] if lev == 0 else np.empty(ps[lev].shape)
-        push_level(ps[lev], ws[lev], filled, dst)
-        filled = dst
-    return filled
-
-
-@kernel
 def bilinear_half(img, y, x, ch):
     """Bilinear lookup of a half-resolution image at full-resolution pixel (y, x)."""
     hc, wc, _ = img.shape
@@ -816,11 +768,12 @@ def bilinear_half(img, y, x, ch):
             + fy * ((1.0 - fx) * img[y1, x0, ch] + fx * img[y1, x1, ch]))
 
 
-@kernel
-def push_level(p, wt, filled_coarse, out):
-    """out = p + (1 - wt) * bilinear(filled_coarse); ``out`` may be ``p`` (per-pixel update)."""
+@row_parallel(rows_of(0, 0))  # rows of p
+def push_level(y0, y1, p, wt, filled_coarse, out):
+    """One push-pull level up: out = p + (1 - wt) * bilinear(filled_coarse); ``out`` may be
+    ``p`` (each pixel reads only its own)."""
     h, w, nchan = p.shape
-    for y in range(h):
+    for y in range(y0, y1):
         for x in range(w):
             rest = 1.0 - wt[y, x]
             for ch in range(nchan):
