@@ -107,6 +107,9 @@ def _run(jobs_list, all_jobs, settings, curve, smoothing, jobs_n, threads, isola
 
     from ssaopost import batch, warmup
     from ssaopost._kernels import cache_is_warm
+    from ssaopost.memory import reuse_large_blocks
+
+    reuse_large_blocks()   # many frames: each reuses the last one's frame-sized buffers
 
     def say(line):
         tqdm.write(line, file=sys.stderr)

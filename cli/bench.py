@@ -103,6 +103,9 @@ def _perf(out: Path, repeats: int, with_8k: bool, quiet: bool, n_threads) -> Non
 
     from ssaopost import perf
     from ssaopost._kernels._jit import threads
+    from ssaopost.memory import reuse_large_blocks
+
+    reuse_large_blocks()   # the per-frame figures are frames of a batch, as `ssaopost batch` runs them
 
     steps = 6
     bar = tqdm(total=steps, desc="perf", disable=quiet, file=sys.stderr)

@@ -36,9 +36,6 @@ def cli(ctx, threads, verbose, quiet):
     """Ambient occlusion and depth of field for EXR renders (colour, depth, normals)."""
     ctx.ensure_object(dict)
     ctx.obj.update(threads=threads, verbose=verbose, quiet=quiet)
-    from ssaopost.memory import reuse_large_blocks
-
-    reuse_large_blocks()   # frame-sized buffers reused from frame to frame (glibc)
     level = logging.ERROR if quiet else (logging.INFO if verbose else logging.WARNING)
     logging.basicConfig(level=level, format="%(message)s", stream=sys.stderr)
 

@@ -328,8 +328,10 @@ def _init_worker(threads_per_job: int) -> None:
     # Before numba is imported, so its thread pool is created at this size.
     os.environ["NUMBA_NUM_THREADS"] = str(max(1, int(threads_per_job)))
     from .exr import set_io_threads
+    from .memory import reuse_large_blocks
 
     set_io_threads(threads_per_job)
+    reuse_large_blocks()   # a worker processes many frames (see ssaopost.memory)
 
 
 def _portable(exc: SsaoPostError) -> SsaoPostError:

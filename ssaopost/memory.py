@@ -1,13 +1,17 @@
-"""A process-wide allocator setting for frame-sized buffers (the command line applies it).
+"""A process-wide allocator setting for frame-sized buffers (``ssaopost batch`` applies it).
 
 glibc's malloc maps every block above its mmap threshold afresh and unmaps it on free; the
 threshold cannot be raised above 32 MiB, and a 4K frame's planes and layers are 30-330 MB. So
 every 4K frame faulted in (and had the kernel zero) gigabytes of new pages, and those faults
 serialise across threads. Serving large blocks from the heap instead, and keeping freed heap
-memory, lets the next frame reuse the same pages. Measured (``scratch/s3/heap.py``, four 4K
-frames in one process): system time per frame 0.86-0.95 s -> 0.10-0.29 s after the first
-frame, wall 4.5-5.4 s -> 4.3-4.8 s; peak resident 1.05 -> 1.15 GiB at 4K and 3.55 -> 3.74 GiB
-at 8K (``perf.peak_memory``), as freed blocks stay with the process.
+memory, lets the next frame reuse the same pages. It pays off from the second frame of a
+process on, and costs on the first (the heap grows in small pages where fresh mappings get
+huge ones), so the batch command, its worker processes and ``bench --perf`` (whose per-frame
+figures are batch frames) turn it on and ``apply`` does not. Measured (``scratch/s3/heap.py``,
+4K frames, fresh processes, two runs each): first frame 4.1-4.8 s with mappings, 5.1-6.0 s
+with the heap; the next frames 4.3-5.4 s against 3.5-4.8 s (system time 0.9-1.6 s against
+0.1-0.3 s). Peak resident memory grows with it, as freed blocks stay with the process: 1.05 ->
+1.15 GiB at 4K, 3.57 -> 3.98 GiB for one 8K frame (``/proc/self/status`` sampled every 20 ms).
 """
 
 from __future__ import annotations

@@ -210,8 +210,6 @@ def startup(paths, out_dir, repeats=3) -> dict:
 # child of the bench (which holds the 4K frames) reported ~1.7 GiB for a 0.56 GiB run.
 _PEAK_SCRIPT = r"""
 import json, resource, sys
-from ssaopost.memory import reuse_large_blocks
-reuse_large_blocks()   # as the command line does
 from ssaopost.pipeline import process_file
 from ssaopost.settings import Settings, OutputSettings
 r = process_file(sys.argv[1], sys.argv[2], Settings(output=OutputSettings(overwrite=True)))
