@@ -428,6 +428,34 @@ def test_level_downsample_matches_naive_splat_in_any_banding(level):
         np.testing.assert_array_equal(span, results[0][2])
 
 
+def test_level_downsample_row_whose_pixels_all_carry_weight_zero():
+    # float32 rounding: a CoC just under base * 2^(L + 1/2) gets levf == 1.0 (all its weight on
+    # level L + 1) while level_prep's row mask still lists level L for the row; the kernel
+    # scans that row and must find nothing, without reading past it (the Python version of
+    # the kernel raises IndexError where the compiled one would read out of bounds)
+    from ssaopost._kernels import dof_lens as kd
+    h = w = 8
+    base, nlev = 2.5, 4
+    coc = np.full((h, w), 20.0, np.float32)
+    coc[3] = np.float32(7.071067810058594)
+    lev0 = np.empty((h, w), np.int8)
+    levf = np.empty((h, w), np.float32)
+    mask = np.empty((h, nlev), np.int8)
+    kd.level_prep.rows(0, h, coc, base, nlev, lev0, levf, mask)
+    # the state compiled level_prep gives row 3 (fast-math log2; exact math lands 1 ulp under)
+    lev0[3], levf[3], mask[3] = 1, 1.0, (0, 1, 1, 0)
+    img = texture(h, w, seed=3)
+    edges = _far_edges(float(coc.max()), 3)
+    nk = 3 + len(edges)
+    ref, ref_coc = _naive_level_splat(img, coc, lev0, levf, edges, 1, nk)
+    acc = np.zeros(ref.shape, np.float32)
+    coc_acc = np.zeros(ref_coc.shape, np.float32)
+    span = np.zeros(ref.shape[:2] + (2,), np.int32)
+    python_kernel = getattr(kd.downsample_level.rows, "py_func", kd.downsample_level.rows)
+    python_kernel(0, ref.shape[1], img, coc, lev0, levf, mask, edges, 1, acc, coc_acc, span)
+    np.testing.assert_allclose(acc, ref, rtol=1e-5, atol=1e-6)
+
+
 def test_non_finite_sweep():
     rng = np.random.default_rng(8)
     img = (rng.random((40, 48, 4)) * 3 - 1).astype(np.float32)      # negatives kept

@@ -82,7 +82,11 @@ def test_small_launches_stay_on_the_calling_thread(monkeypatch):
     assert seen == {threading.get_ident()} and (out == 1.0).all()
 
 
-def test_bands_keep_their_minimum_height():
+def test_bands_keep_their_minimum_height(monkeypatch):
+    from ssaopost._kernels import _jit
+
+    monkeypatch.setattr(_jit, "_max_threads", lambda: 2)       # two threads on any machine
+    monkeypatch.setattr(_jit.numba.config, "DISABLE_JIT", False)  # (which runs serially)
     bands = []
 
     def record(y0, y1, out):

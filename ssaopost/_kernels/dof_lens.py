@@ -254,6 +254,9 @@ def downsample_level(y0, y1, color, coc, lev0, levf, row_mask, far_edges, level,
         a0 = a1 = a2 = a3 = a_cov = a_coc = 0.0
         b0 = b1 = b2 = b3 = b_cov = b_coc = 0.0
         for x in range(ww + 1):
+            if x == ww and run_k < 0:
+                break               # the row's end with no run open (a masked row whose
+                #                     pixels all carry weight 0 here: levf is float32)
             k = -1
             xa = run_xa
             xb = run_xb
