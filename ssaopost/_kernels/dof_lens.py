@@ -693,34 +693,47 @@ def composite_full(y0, y1, color, coc, row_start, reach_ge, rmax, src_x, src_k, 
             for ch in range(nchan):
                 out_near[y, x, ch] = acc[NEAR_LAYER, x, ch] * sc if sc != 0.0 else 0.0
             out_tn[y, x] = 1.0 - a
-            # background: in-focus then far layers, front to back
+            # background: in-focus then far layers, front to back (nchan is 3 or 4: the sums
+            # stay in registers)
             trans = 1.0
-            for ch in range(nchan):
-                out_bgp[y, x, ch] = 0.0
+            p0 = p1 = p2 = p3 = 0.0
             for k in range(FOCUS_LAYER, nlayers):
                 if used[k] == 0:
                     continue
                 ak = acc[k, x, nchan]
                 if ak <= 1e-12:
                     continue
-                ac = ak if ak < 1.0 else 1.0
-                sk = trans * ac / ak
-                for ch in range(nchan):
-                    out_bgp[y, x, ch] += acc[k, x, ch] * sk
-                trans *= 1.0 - ac
+                if ak < 1.0:            # the layer's coverage as is: its sums unscaled
+                    sk = trans
+                    trans *= 1.0 - ak
+                else:                   # coverage capped at 1: the layer hides what is behind
+                    sk = trans / ak
+                    trans = 0.0
+                p0 += acc[k, x, 0] * sk
+                p1 += acc[k, x, 1] * sk
+                p2 += acc[k, x, 2] * sk
+                if nchan == 4:
+                    p3 += acc[k, x, 3] * sk
                 if trans <= 0.0:
                     break
             cov = 1.0 - trans
             if cov > 1e-9:
-                wgt = cov / fill_tau
-                if wgt > 1.0:
+                # weight min(1, cov / fill_tau); the colour is normalised by cov, times it
+                if cov < fill_tau:
+                    wgt = cov / fill_tau
+                    sc = 1.0 / fill_tau
+                else:
                     wgt = 1.0
-                sc = wgt / cov
-                for ch in range(nchan):
-                    out_bgp[y, x, ch] *= sc
+                    sc = 1.0 / cov
                 out_bgw[y, x] = wgt
             else:
+                sc = 0.0
                 out_bgw[y, x] = 0.0
+            out_bgp[y, x, 0] = p0 * sc
+            out_bgp[y, x, 1] = p1 * sc
+            out_bgp[y, x, 2] = p2 * sc
+            if nchan == 4:
+                out_bgp[y, x, 3] = p3 * sc
 
 
 # --------------------------------------------------------------------------------------------
@@ -754,21 +767,20 @@ def pull_level(y0, y1, p0, w0, p1, w1):
 
 
 @kernel
-def bilinear_half(img, y, x, ch):
-    """Bilinear lookup of a half-resolution image at full-resolution pixel (y, x)."""
-    hc, wc, _ = img.shape
-    v = (y + 0.5) * 0.5 - 0.5
-    y0f = math.floor(v)
-    fy = v - y0f
-    y0 = min(max(int(y0f), 0), hc - 1)
-    y1 = min(max(int(y0f) + 1, 0), hc - 1)
-    u = (x + 0.5) * 0.5 - 0.5
-    x0f = math.floor(u)
-    fx = u - x0f
-    x0 = min(max(int(x0f), 0), wc - 1)
-    x1 = min(max(int(x0f) + 1, 0), wc - 1)
-    return ((1.0 - fy) * ((1.0 - fx) * img[y0, x0, ch] + fx * img[y0, x1, ch])
-            + fy * ((1.0 - fx) * img[y1, x0, ch] + fx * img[y1, x1, ch]))
+def half_taps(i, n):
+    """The two taps (clamped indices) and the weight of the second along one axis, for the
+    bilinear lookup of a half-resolution axis of n samples at full-resolution index i."""
+    v = (i + 0.5) * 0.5 - 0.5
+    v0f = math.floor(v)
+    i0 = min(max(int(v0f), 0), n - 1)
+    i1 = min(max(int(v0f) + 1, 0), n - 1)
+    return i0, i1, v - v0f
+
+
+@kernel
+def bilerp(v00, v01, v10, v11, fx, fy):
+    """Bilinear mix of four samples (rows 0/1, columns 0/1) at fractions fx, fy."""
+    return (1.0 - fy) * ((1.0 - fx) * v00 + fx * v01) + fy * ((1.0 - fx) * v10 + fx * v11)
 
 
 @row_parallel(rows_of(0, 0))  # rows of p
@@ -776,14 +788,22 @@ def push_level(y0, y1, p, wt, filled_coarse, out):
     """One push-pull level up: out = p + (1 - wt) * bilinear(filled_coarse); ``out`` may be
     ``p`` (each pixel reads only its own)."""
     h, w, nchan = p.shape
+    hc, wc = filled_coarse.shape[0], filled_coarse.shape[1]
     for y in range(y0, y1):
         for x in range(w):
             rest = 1.0 - wt[y, x]
-            for ch in range(nchan):
-                out[y, x, ch] = p[y, x, ch]
             if rest > 0.0:
+                # the bilinear lookup written out once for all channels (a helper taking the
+                # array is not inlined by LLVM, and was called per channel)
+                ya, yb, fy = half_taps(y, hc)
+                xa, xb, fx = half_taps(x, wc)
                 for ch in range(nchan):
-                    out[y, x, ch] += rest * bilinear_half(filled_coarse, y, x, ch)
+                    f = bilerp(filled_coarse[ya, xa, ch], filled_coarse[ya, xb, ch],
+                               filled_coarse[yb, xa, ch], filled_coarse[yb, xb, ch], fx, fy)
+                    out[y, x, ch] = p[y, x, ch] + rest * f
+            else:
+                for ch in range(nchan):
+                    out[y, x, ch] = p[y, x, ch]
 
 
 @row_parallel(rows_of(0, 0))  # rows of near
@@ -795,16 +815,22 @@ def final_composite(y0, y1, near, tn, bgp, bgw, filled_half, has_background, con
     """
     h, w, nchan = near.shape
     nout = out.shape[2]
+    hc, wc = filled_half.shape[0], filled_half.shape[1]
     for y in range(y0, y1):
+        ya, yb, fy = half_taps(np.int64(y), hc)
         for x in range(w):
             t = tn[y, x]
             if has_background:
                 rest = 1.0 - bgw[y, x]
-                for ch in range(nchan):
-                    bg = bgp[y, x, ch]
-                    if rest > 0.0:
-                        bg += rest * bilinear_half(filled_half, np.int64(y), x, ch)
-                    out[y, x, ch] = near[y, x, ch] + t * bg
+                if rest > 0.0:          # (the lookup written out, as in push_level)
+                    xa, xb, fx = half_taps(x, wc)
+                    for ch in range(nchan):
+                        f = bilerp(filled_half[ya, xa, ch], filled_half[ya, xb, ch],
+                                   filled_half[yb, xa, ch], filled_half[yb, xb, ch], fx, fy)
+                        out[y, x, ch] = near[y, x, ch] + t * (bgp[y, x, ch] + rest * f)
+                else:
+                    for ch in range(nchan):
+                        out[y, x, ch] = near[y, x, ch] + t * bgp[y, x, ch]
             else:
                 cov = 1.0 - t
                 sc = 1.0 / cov if cov > 1e-9 else 0.0
