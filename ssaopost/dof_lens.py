@@ -28,8 +28,7 @@ render from a single pinhole layer:
   ``lens_base_coc_px`` blend into a pyramid level (2^L coarser) where their diameter is
   base/2 .. base * 2^LEVEL_BLEND_OCTAVES (half an octave) level pixels, so the frame cost stays
   nearly flat as blur grows; a frame whose largest CoC is under 2 base is scattered at full
-  resolution only. In-focus pixels
-  cost a copy; an entirely sharp frame is returned as a copy.
+  resolution only. In-focus pixels cost a copy; an entirely sharp frame is returned as a copy.
 
 Known limits: a single pinhole layer cannot show what is hidden (filled as above); within one
 layer there is no occlusion (near objects overlapping each other blend); a layer boundary

@@ -9,9 +9,9 @@ channels (R,G,B,A, Z, N.X/Y/Z and two pass-through channels); 4K is that frame p
 added per pixel at each size): the renderer's flat shading alone gives a frame that compresses
 to 0.095 of its raw size, where the Cycles renders of ``../shared/refscenes`` compress to
 0.30-0.35 and the noisy frame to 0.34, so its I/O floor would be one no real render has (the
-flat frame is kept beside it, and its floor reported too). Timings in a batch share the start-up, so "per frame" is measured warm,
-in process, median of ``repeats`` rounds; the figures of one comparison are measured in
-interleaved rounds. Start-up and memory are measured in fresh subprocesses.
+flat frame is kept beside it, and its floor reported too). Timings in a batch share the
+start-up, so "per frame" is measured warm, in process, median of ``repeats`` rounds; the
+figures of one comparison are measured in interleaved rounds. Start-up and memory are measured in fresh subprocesses.
 """
 
 from __future__ import annotations
@@ -357,7 +357,7 @@ def perf_markdown(res: dict) -> str:
         ("the same without the sample noise (flat shading): I/O, batch frame",
          f"{res['io_1080p_flat_s']:.3f} s, {res['batch_1080p_flat']['per_frame_s']:.3f} s",
          f"ratio {res['ratio_batch_frame_over_io_flat']:.2f}; {res['file_mb']['1080p_flat']:.1f} MB, "
-         "compresses 3x better than a render"),
+         f"{res['file_mb']['1080p'] / res['file_mb']['1080p_flat']:.1f}x smaller than the noisy frame"),
         ("8 frames of 640x360, 1 job", f"{res['batch_360p_1']['frames_per_s']:.2f} frames/s",
          f"{res['batch_360p_1']['jobs']} job x {res['batch_360p_1']['threads_per_job']} kernel threads"),
         (f"8 frames of 640x360, {bn['jobs']} jobs", f"{bn['frames_per_s']:.2f} frames/s",

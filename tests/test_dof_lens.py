@@ -428,6 +428,34 @@ def test_level_downsample_matches_naive_splat_in_any_banding(level):
         np.testing.assert_array_equal(span, results[0][2])
 
 
+def test_level_mask_lists_exactly_the_levels_a_row_has_weight_on():
+    # near each blend's end the float64 share rounds to a stored float32 of 1.0: the mask must
+    # follow what is stored (the weights the downsample and the full-resolution pass read)
+    from ssaopost._kernels import dof_lens as kd
+    base, nlev = 2.5, 5
+    ends = [np.float32(base * 2 ** (lev + kd.LEVEL_BLEND_OCTAVES)) for lev in range(nlev - 1)]
+    ulps = np.arange(-30, 31)
+    near = np.concatenate([np.float32(e) + ulps * np.spacing(e) for e in ends]).astype(np.float32)
+    # one row per float32 CoC around each blend's end (these rows hold nothing else), then
+    # rows of random CoCs
+    rng = np.random.default_rng(21)
+    coc = np.concatenate([np.repeat(near[:, None], 3, axis=1),
+                          rng.uniform(-60, 60, (40, 3)).astype(np.float32)])
+    h, w = coc.shape
+    lev0 = np.empty((h, w), np.int8)
+    levf = np.empty((h, w), np.float32)
+    mask = np.empty((h, nlev), np.int8)
+    kd.level_prep.rows(0, h, coc, base, nlev, lev0, levf, mask)
+    share = np.zeros((h, w, nlev))
+    for y in range(h):
+        for x in range(w):
+            if lev0[y, x] >= 0:
+                share[y, x, lev0[y, x]] += 1.0 - float(levf[y, x])
+                if levf[y, x] > 0:
+                    share[y, x, lev0[y, x] + 1] += float(levf[y, x])
+    np.testing.assert_array_equal(mask, (share > 0).any(axis=1).astype(np.int8))
+
+
 def test_level_downsample_row_whose_pixels_all_carry_weight_zero():
     # float32 rounding: a CoC just under base * 2^(L + 1/2) gets levf == 1.0 (all its weight on
     # level L + 1) while level_prep's row mask still lists level L for the row; the kernel

@@ -46,6 +46,7 @@ def _fake_result():
 def test_perf_table_reports_both_frames_and_every_target():
     table = perf.perf_markdown(_fake_result())
     assert "| ratio batch frame / I/O (target <= 2) | 1.60 | frame with sample noise, 28.2 MB |" in table
-    assert "0.400 s, 0.800 s" in table and "ratio 2.00; 7.8 MB" in table
+    assert "0.400 s, 0.800 s" in table
+    assert "ratio 2.00; 7.8 MB, 3.6x smaller than the noisy frame" in table
     for target in ("<= 2", "3.6-4.4", ">= 1.7", "<= 0.3 s", "<= 1.5 s", "<= 15 s", "<= 1 GiB"):
         assert f"target {target}" in table

@@ -83,6 +83,12 @@ def level_split(abs_coc, base, nlev):
 
 
 @kernel
+def level0_share(l0, f):
+    """Level-0 weight of a defocused pixel from :func:`level_prep`'s level L0 and share f."""
+    return 1.0 - f if l0 == 0 else 0.0
+
+
+@kernel
 def quantise_radius(r, rq_per_px, nq):
     q = int(r * rq_per_px + 0.5)
     if q < 1:
@@ -108,8 +114,7 @@ def count_sources_full(y0, y1, coc, lev0, levf, rq_per_px, nq, q_offset, lut_rea
             a = abs(c)
             if a < 0.5:
                 continue
-            # (written out: as an inlined helper this test made the loop 13x slower)
-            if has_levels and (lev0[y, x] != 0 or levf[y, x] >= 1.0):
+            if has_levels and level0_share(lev0[y, x], levf[y, x]) <= 0.0:
                 continue
             q = quantise_radius(0.5 * a, rq_per_px, nq) + q_offset
             cnt[y, lut_reach[1 if c <= -0.5 else 0, q]] += 1
@@ -131,11 +136,7 @@ def fill_sources_full(y0, y1, color, coc, far_edges, lev0, levf, rmax, rq_per_px
             a = abs(c)
             if a < 0.5:
                 continue
-            wt = 1.0
-            if has_levels:
-                if lev0[y, x] != 0:
-                    continue
-                wt = 1.0 - levf[y, x]
+            wt = level0_share(lev0[y, x], levf[y, x]) if has_levels else 1.0
             if wt <= 0.0:
                 continue
             k = layer_of(c, far_edges)
@@ -170,6 +171,7 @@ def level_prep(y0, y1, coc, base, nlev, lev0, levf, row_mask):
             l0, f = level_split(a, base, nlev)
             lev0[y, x] = l0
             levf[y, x] = f
+            f = levf[y, x]      # the mask follows the stored (float32) share, as its readers do
             if f < 1.0:
                 row_mask[y, l0] = 1
             if f > 0.0:
@@ -185,8 +187,9 @@ def downsample_level(y0, y1, color, coc, lev0, levf, row_mask, far_edges, level,
 
     acc (K, h, w, C + 1): premultiplied colour and coverage; coc_acc (K, h, w): weight times |c|
     (for the mean CoC); row_span (K, h, 2) int32: the columns [start, stop) of each layer row
-    that may be non-zero (stop <= start: an empty row). The splat, the scatter and the bilinear upsampling are all linear, so the
-    mass and its centroid (a highlight's position) are kept exactly away from the borders.
+    that may be non-zero (stop <= start: an empty row). The splat, the scatter and the bilinear
+    upsampling are all linear, so the mass and its centroid (a highlight's position) are kept
+    exactly away from the borders.
 
     The tent is separable: a full-resolution row is first splatted along x into one level-wide
     row per layer (two cells per pixel), which is then added to the two level rows the row's
@@ -255,8 +258,7 @@ def downsample_level(y0, y1, color, coc, lev0, levf, row_mask, far_edges, level,
         b0 = b1 = b2 = b3 = b_cov = b_coc = 0.0
         for x in range(ww + 1):
             if x == ww and run_k < 0:
-                break               # the row's end with no run open (a masked row whose
-                #                     pixels all carry weight 0 here: levf is float32)
+                break               # the row's end, no run open
             k = -1
             xa = run_xa
             xb = run_xb
