@@ -140,6 +140,23 @@ def span_tables(blades: int, rotation_deg: float, base: float):
     return rmax, nq, lut_off, lut_len, lut_reach, lut_area
 
 
+def own_pixel_radius(lut_off, lut_len, lut_reach, rmax: int, base: float) -> int:
+    """The largest quantised radius q whose disc, for both shapes and every radius up to q,
+    lies inside its own pixel (one band, reach 0, and a span within [0, 1]) and whose CoCs
+    all stay on level 0 (at most ``base``). Such a disc's one span puts all of its value on
+    its own pixel, so the kernels add those pixels to their layer with weight 1 instead of
+    scattering them (same values, up to rounding). 0 if none."""
+    off = lut_off[:, :, rmax]
+    end = off + lut_len[:, :, rmax]
+    inside = ((lut_reach == 0) & (off >= 0.0) & (end <= 1.0)).all(axis=0)
+    inside[0] = True     # q = 0 is never used (radii quantise to at least 1)
+    bad = np.flatnonzero(~inside)
+    q = int(bad[0] - 1) if bad.size else int(inside.size - 1)
+    # quantise_radius(|c| / 2) <= Q means |c| < (Q + 1/2) * 2 / steps, at most base for this
+    # Q: no coarse-level share (a base under 1.03 px would otherwise give some one)
+    return min(q, int(math.floor(base * RADIUS_STEPS_PER_PX / 2.0 - 0.5)))
+
+
 def _far_edges(c_far: float, n_far: int) -> np.ndarray:
     if n_far <= 1 or c_far <= 0.5:
         return np.zeros(0, dtype=np.float64)
@@ -244,6 +261,7 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
     rmax, nq, lut_off, lut_len, lut_reach, lut_area = span_tables(
         int(settings.blades), float(settings.blade_rotation_deg), base)
     rq = float(RADIUS_STEPS_PER_PX)
+    q_self = own_pixel_radius(lut_off, lut_len, lut_reach, rmax, base)
 
     # coarse levels: block sums per layer, scatter at level resolution
     up_h = np.zeros(nlev, dtype=np.int64)
@@ -308,17 +326,18 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
 
     # full resolution: level-0 scatter, copy of in-focus pixels, composite
     cnt = np.zeros((h, rmax + 1), dtype=np.int64)
-    _k.count_sources_full(coc, lev0, levf, rq, nq, 0, lut_reach, cnt)
+    _k.count_sources_full(coc, lev0, levf, rq, nq, q_self, lut_reach, cnt)
     row_start, reach_ge = _build_sources(cnt, rmax)
     sx, sk, sq, sv = _source_arrays(int(row_start[-1]), nc)
-    _k.fill_sources_full(col, coc, far_edges, lev0, levf, rmax, rq, nq, 0, lut_reach, lut_area,
+    _k.fill_sources_full(col, coc, far_edges, lev0, levf, rmax, rq, nq, q_self, lut_reach, lut_area,
                          row_start, reach_ge, sx, sk, sq, sv)
     del lev0, levf, row_mask   # frame-sized: freed before the composite's buffers
     near = np.empty((h, w, nchan), dtype=np.float32)
     tn = np.empty((h, w), dtype=np.float32)
     bgp = np.empty((h, w, nchan), dtype=np.float32)
     bgw = np.empty((h, w), dtype=np.float32)
-    _k.composite_full(col, coc, row_start, reach_ge, rmax, sx, sk, sq, sv, lut_off, lut_len, nlayers,
+    _k.composite_full(col, coc, far_edges, rq, nq, q_self, row_start, reach_ge, rmax, sx, sk, sq, sv,
+                      lut_off, lut_len, nlayers,
                       up_data, up_off, up_h, up_w, up_flag, flag_off, min(nlev, 2),
                       FILL_FULL_COVERAGE, near, tn, bgp, bgw)
     del up_data, up_flag, row_start, reach_ge, sx, sk, sq, sv, cnt

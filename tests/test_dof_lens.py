@@ -11,7 +11,7 @@ import pytest
 from ssaopost._kernels._jit import threads
 from ssaopost.errors import SsaoPostWarning
 from ssaopost.dof_lens import (FILL_FULL_COVERAGE, RADIUS_STEPS_PER_PX, _far_edges,
-                               apply_lens_dof, span_tables)
+                               apply_lens_dof, own_pixel_radius, span_tables)
 from ssaopost.settings import DOFSettings
 
 
@@ -339,6 +339,42 @@ def test_kernel_matches_numpy_reference(blades, base):
     out = apply_lens_dof(img, depth_like(coc), coc, s)
     ref = reference_lens_dof(img, coc, s)
     np.testing.assert_allclose(out, ref, rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("blades", [0, 5])
+def test_own_pixel_discs_match_the_numpy_reference(blades):
+    """Pixels whose disc lies inside their own pixel (|c| 0.5-1.03 px) are added to their
+    layer directly instead of as spans: same result as the reference's spans, near and far
+    among larger discs."""
+    rng = np.random.default_rng(11)
+    img = (rng.random((20, 18, 3)) * 3).astype(np.float32)
+    sign = np.where(rng.random((20, 18)) < 0.5, -1.0, 1.0)
+    coc = (sign * rng.uniform(0.5, 1.1, (20, 18))).astype(np.float32)
+    coc[::4, ::3] = rng.uniform(-6, 6, coc[::4, ::3].shape)
+    s = lens(lens_base_coc_px=4.0, lens_far_layers=2, blades=blades, blade_rotation_deg=30.0)
+    out = apply_lens_dof(img, depth_like(coc), coc, s)
+    np.testing.assert_allclose(out, reference_lens_dof(img, coc, s), rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("base", [1.0, 1.01, 1.5, 6.0])
+@pytest.mark.parametrize("blades", [0, 5, 6])
+def test_own_pixel_radius_is_inside_the_pixel_and_on_level_0(blades, base):
+    from ssaopost._kernels import dof_lens as kd
+
+    rmax, nq, off, length, reach, _area = span_tables(blades, 17.0, base)
+    q_self = own_pixel_radius(off, length, reach, rmax, base)
+    assert q_self >= 1
+    for q in range(1, q_self + 1):       # one band, the span within the pixel
+        assert (reach[:, q] == 0).all()
+        assert (off[:, q, rmax] >= 0).all() and (off[:, q, rmax] + length[:, q, rmax] <= 1).all()
+    nxt = q_self + 1
+    if base >= 1.1:                      # not capped by the base: the next radius leaves it
+        assert (reach[:, nxt] > 0).any() or (off[:, nxt, rmax] < 0).any()
+    # every CoC quantised to at most q_self stays on level 0 with its whole weight
+    a = np.arange(0.5, 2.5, 1.0 / 4096, dtype=np.float32)
+    for c in a:
+        if kd.quantise_radius(0.5 * float(c), float(RADIUS_STEPS_PER_PX), nq) <= q_self:
+            assert kd.level_split(float(c), base, 5) == (0, 0.0)
 
 
 def test_level_split_is_a_continuous_partition_within_each_levels_range():

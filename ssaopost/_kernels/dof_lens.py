@@ -103,9 +103,11 @@ def quantise_radius(r, rq_per_px, nq):
 # --------------------------------------------------------------------------------------------
 
 @row_parallel(rows_of(0, 0))  # rows of coc
-def count_sources_full(y0, y1, coc, lev0, levf, rq_per_px, nq, q_offset, lut_reach, cnt):
+def count_sources_full(y0, y1, coc, lev0, levf, rq_per_px, nq, q_self, lut_reach, cnt):
     """Level-0 sources per row and reach: defocused pixels (|c| >= 0.5) with level-0 weight
-    (from :func:`level_prep`'s lev0 and levf; empty arrays: no coarse level, all weights 1)."""
+    (from :func:`level_prep`'s lev0 and levf; empty arrays: no coarse level, all weights 1),
+    except discs that stay in their own pixel (quantised radius <= q_self, see
+    :func:`composite_full`)."""
     h, w = coc.shape
     has_levels = lev0.shape[0] != 0
     for y in range(y0, y1):
@@ -116,14 +118,17 @@ def count_sources_full(y0, y1, coc, lev0, levf, rq_per_px, nq, q_offset, lut_rea
                 continue
             if has_levels and level0_share(lev0[y, x], levf[y, x]) <= 0.0:
                 continue
-            q = quantise_radius(0.5 * a, rq_per_px, nq) + q_offset
+            q = quantise_radius(0.5 * a, rq_per_px, nq)
+            if q <= q_self:
+                continue
             cnt[y, lut_reach[1 if c <= -0.5 else 0, q]] += 1
 
 
 @row_parallel(rows_of(1, 0))  # rows of coc
-def fill_sources_full(y0, y1, color, coc, far_edges, lev0, levf, rmax, rq_per_px, nq, q_offset, lut_reach,
+def fill_sources_full(y0, y1, color, coc, far_edges, lev0, levf, rmax, rq_per_px, nq, q_self, lut_reach,
                       lut_area, row_start, reach_ge, src_x, src_k, src_q, src_v):
-    """Write the level-0 sources: position, layer, radius and colour/area (last channel: 1/area)."""
+    """Write the level-0 sources counted by :func:`count_sources_full`: position, layer,
+    radius and colour/area (last channel: 1/area)."""
     h, w = coc.shape
     nchan = src_v.shape[1] - 1            # colour channels used (an alpha may be left out)
     has_levels = lev0.shape[0] != 0
@@ -139,9 +144,11 @@ def fill_sources_full(y0, y1, color, coc, far_edges, lev0, levf, rmax, rq_per_px
             wt = level0_share(lev0[y, x], levf[y, x]) if has_levels else 1.0
             if wt <= 0.0:
                 continue
+            q = quantise_radius(0.5 * a, rq_per_px, nq)
+            if q <= q_self:
+                continue
             k = layer_of(c, far_edges)
             shape = 1 if k == NEAR_LAYER else 0
-            q = quantise_radius(0.5 * a, rq_per_px, nq) + q_offset
             j = lut_reach[shape, q]
             i = pos[j]
             pos[j] += 1
@@ -475,24 +482,40 @@ def spread_row(y, nrows, row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, 
     its value per unit length is src_v. Bands beyond the top and bottom image edges are
     mirrored back (row -1 - y lands on row y). ``used[k]`` is set (and the layer zeroed) the
     first time layer k gets a span.
+
+    The hot loop indexes flat views with unsigned integers: numba adds a negative-index
+    wrap-around (compare, mask, add) to every signed index, and this loop makes 20 array
+    accesses per span (composite_full on grazing_floor -15..-17 %, corner_contact -17..-18 %,
+    one thread, two runs; same values).
     """
     width = diff.shape[1] - 2
     width2 = diff.shape[1]
     nc = diff.shape[2]
+    diff_flat = diff.reshape(diff.size)
+    off_flat = lut_off.reshape(lut_off.size)      # [shape, q, col] -> (shape nq + q) ncol + col
+    len_flat = lut_len.reshape(lut_len.size)
+    ncol = lut_len.shape[2]
+    near_base = lut_len.shape[1] * ncol
+    u1 = np.uint64(1)
+    u2 = np.uint64(2)
+    u3 = np.uint64(3)
+    u4 = np.uint64(4)
+    u5 = np.uint64(5)
+    u6 = np.uint64(6)
+    u7 = np.uint64(7)
     for yq in range(max(0, y - rmax), min(nrows, y + rmax + 1)):
         # the hot loop, written out (spread_source_row does the same for mirrored rows)
         dy = y - yq
         n = reach_ge[yq, abs(dy)]
         s0 = row_start[yq]
         col = dy + rmax
-        for i in range(s0, s0 + n):
+        for i in range(np.uint64(s0), np.uint64(s0 + n)):
             k = np.int64(src_k[i])
-            shape = 1 if k == NEAR_LAYER else 0
-            q = src_q[i]
-            length = lut_len[shape, q, col]
+            t = np.uint64((near_base if k == NEAR_LAYER else 0) + np.int64(src_q[i]) * ncol + col)
+            length = len_flat[t]
             if length <= 0.0:
                 continue
-            a = src_x[i] + lut_off[shape, q, col]
+            a = src_x[i] + off_flat[t]
             b = a + length
             if used[k] == 0:
                 clear_layer(diff, k)
@@ -524,22 +547,26 @@ def spread_row(y, nrows, row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, 
             v1 = src_v[i, 1]
             v2 = src_v[i, 2]
             v3 = src_v[i, 3]
-            diff[k, ia0, 0] += v0 * wa0
-            diff[k, ia0, 1] += v1 * wa0
-            diff[k, ia0, 2] += v2 * wa0
-            diff[k, ia0, 3] += v3 * wa0
-            diff[k, ia1, 0] += v0 * fa
-            diff[k, ia1, 1] += v1 * fa
-            diff[k, ia1, 2] += v2 * fa
-            diff[k, ia1, 3] += v3 * fa
-            diff[k, ib0, 0] += v0 * wb0
-            diff[k, ib0, 1] += v1 * wb0
-            diff[k, ib0, 2] += v2 * wb0
-            diff[k, ib0, 3] += v3 * wb0
-            diff[k, ib1, 0] -= v0 * fb
-            diff[k, ib1, 1] -= v1 * fb
-            diff[k, ib1, 2] -= v2 * fb
-            diff[k, ib1, 3] -= v3 * fb
+            row = k * width2 * 4
+            pa = np.uint64(row + ia0 * 4)       # pixel ia0, then ia1 = ia0 + 1 at pa + 4
+            pb = np.uint64(row + ib0 * 4)
+            pc = np.uint64(row + ib1 * 4)
+            diff_flat[pa] += v0 * wa0
+            diff_flat[pa + u1] += v1 * wa0
+            diff_flat[pa + u2] += v2 * wa0
+            diff_flat[pa + u3] += v3 * wa0
+            diff_flat[pa + u4] += v0 * fa
+            diff_flat[pa + u5] += v1 * fa
+            diff_flat[pa + u6] += v2 * fa
+            diff_flat[pa + u7] += v3 * fa
+            diff_flat[pb] += v0 * wb0
+            diff_flat[pb + u1] += v1 * wb0
+            diff_flat[pb + u2] += v2 * wb0
+            diff_flat[pb + u3] += v3 * wb0
+            diff_flat[pc] -= v0 * fb
+            diff_flat[pc + u1] -= v1 * fb
+            diff_flat[pc + u2] -= v2 * fb
+            diff_flat[pc + u3] -= v3 * fb
     # mirrored rows: virtual row -1 - y above the top, 2 nrows - 1 - y below the bottom
     for yq in range(0, min(nrows, rmax - y)):
         spread_source_row(yq, -1 - y - yq, row_start, reach_ge, rmax, src_x, src_k, src_q,
@@ -619,10 +646,16 @@ def upsample_add(y0, y1, coarse, coarse_flag, fine, fine_flag):
 # --------------------------------------------------------------------------------------------
 
 @row_parallel(rows_of(1, 0, weight=64))  # rows of coc
-def composite_full(y0, y1, color, coc, row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, lut_off,
-                   lut_len, nlayers, up_data, up_off, up_h, up_w, up_flag, up_flag_off, nlev, fill_tau,
-                   out_near, out_tn, out_bgp, out_bgw):
-    """Per row: layers = level-0 spans + in-focus pixels + upsampled coarse levels; composite.
+def composite_full(y0, y1, color, coc, far_edges, rq_per_px, nq, q_self, row_start, reach_ge, rmax,
+                   src_x, src_k, src_q, src_v, lut_off, lut_len, nlayers, up_data, up_off, up_h, up_w,
+                   up_flag, up_flag_off, nlev, fill_tau, out_near, out_tn, out_bgp, out_bgw):
+    """Per row: layers = level-0 spans + own-pixel discs + upsampled coarse levels; composite.
+
+    Own-pixel discs: an in-focus pixel (|c| < 0.5) in the focus layer, and a defocused one
+    whose quantised radius is at most ``q_self`` (its disc lies inside its own pixel, so its
+    one span would put all of it there) in its depth layer, added directly instead of as a
+    span (half the defocused pixels of grazing_floor: filling its source list then took
+    2.48 -> 1.14 ms, one thread).
 
     Writes the near field premultiplied (out_near) and its transmittance (out_tn), and the
     background (in-focus and far layers, over operator) normalised by its coverage, times
@@ -642,13 +675,20 @@ def composite_full(y0, y1, color, coc, row_start, reach_ge, rmax, src_x, src_k, 
                    acc, used)
         prefix_row(acc, used, w)
         for x in range(w):
-            if abs(coc[y, x]) < 0.5:
-                if used[FOCUS_LAYER] == 0:
-                    clear_layer(acc, np.int64(FOCUS_LAYER))
-                    used[FOCUS_LAYER] = 1
-                for ch in range(nchan):
-                    acc[FOCUS_LAYER, x, ch] += color[y, x, ch]
-                acc[FOCUS_LAYER, x, nchan] += 1.0
+            c = coc[y, x]
+            a = abs(c)
+            if a < 0.5:
+                k = np.int64(FOCUS_LAYER)
+            elif quantise_radius(0.5 * a, rq_per_px, nq) <= q_self:
+                k = np.int64(layer_of(c, far_edges))
+            else:
+                continue
+            if used[k] == 0:
+                clear_layer(acc, k)
+                used[k] = 1
+            for ch in range(nchan):
+                acc[k, x, ch] += color[y, x, ch]
+            acc[k, x, nchan] += 1.0
         for lev in range(1, nlev):
             s = 1 << lev
             hl = up_h[lev]
@@ -749,6 +789,9 @@ def pull_level(y0, y1, p0, w0, p1, w1):
     hf, wf, nchan = p0.shape
     hc, wc = w1.shape
     for yc in range(y0, y1):
+        if nchan == 3:
+            pull_row_rgb(yc, p0, w0, p1, w1)
+            continue
         for xc in range(wc):
             ws = 0.0
             for ch in range(nchan):
@@ -766,6 +809,50 @@ def pull_level(y0, y1, p0, w0, p1, w1):
                     p1[yc, xc, ch] /= ws
                 ws = 1.0
             w1[yc, xc] = ws
+
+
+@kernel
+def pull_row_rgb(yc, p0, w0, p1, w1):
+    """:func:`pull_level`'s row yc for RGB, the sums in registers (a zero-weight pixel adds
+    zeros: its premultiplied colour is zero; all levels of grazing_floor 1.84 -> 0.65 ms, one
+    thread: the skipped zero weights were an unpredictable branch)."""
+    hf, wf = w0.shape
+    wc = w1.shape[1]
+    ya = 2 * yc
+    yb = min(ya + 1, hf - 1)
+    two_rows = ya + 1 < hf
+    for xc in range(wc):
+        xa = 2 * xc
+        xb = min(xa + 1, wf - 1)
+        ws = np.float64(w0[ya, xa])       # float64 sums, as in pull_level
+        s0 = np.float64(p0[ya, xa, 0])
+        s1 = np.float64(p0[ya, xa, 1])
+        s2 = np.float64(p0[ya, xa, 2])
+        if xa + 1 < wf:
+            ws += w0[ya, xb]
+            s0 += p0[ya, xb, 0]
+            s1 += p0[ya, xb, 1]
+            s2 += p0[ya, xb, 2]
+        if two_rows:
+            ws += w0[yb, xa]
+            s0 += p0[yb, xa, 0]
+            s1 += p0[yb, xa, 1]
+            s2 += p0[yb, xa, 2]
+            if xa + 1 < wf:
+                ws += w0[yb, xb]
+                s0 += p0[yb, xb, 0]
+                s1 += p0[yb, xb, 1]
+                s2 += p0[yb, xb, 2]
+        if ws > 1.0:
+            sc = 1.0 / ws
+            s0 *= sc
+            s1 *= sc
+            s2 *= sc
+            ws = 1.0
+        p1[yc, xc, 0] = s0
+        p1[yc, xc, 1] = s1
+        p1[yc, xc, 2] = s2
+        w1[yc, xc] = ws
 
 
 @kernel
@@ -808,6 +895,34 @@ def push_level(y0, y1, p, wt, filled_coarse, out):
                     out[y, x, ch] = p[y, x, ch]
 
 
+@kernel
+def final_row_rgb(y, ya, yb, fy, near, tn, bgp, bgw, filled_half, const_alpha, out):
+    """:func:`final_composite`'s row y for RGB with a background, in registers
+    (final_composite on grazing_floor 2.40 -> 1.53 ms, one thread)."""
+    w = near.shape[1]
+    wc = filled_half.shape[1]
+    nout = out.shape[2]
+    for x in range(w):
+        t = tn[y, x]
+        rest = 1.0 - bgw[y, x]
+        b0 = bgp[y, x, 0]
+        b1 = bgp[y, x, 1]
+        b2 = bgp[y, x, 2]
+        if rest > 0.0:
+            xa, xb, fx = half_taps(x, wc)
+            b0 += rest * bilerp(filled_half[ya, xa, 0], filled_half[ya, xb, 0],
+                                filled_half[yb, xa, 0], filled_half[yb, xb, 0], fx, fy)
+            b1 += rest * bilerp(filled_half[ya, xa, 1], filled_half[ya, xb, 1],
+                                filled_half[yb, xa, 1], filled_half[yb, xb, 1], fx, fy)
+            b2 += rest * bilerp(filled_half[ya, xa, 2], filled_half[ya, xb, 2],
+                                filled_half[yb, xa, 2], filled_half[yb, xb, 2], fx, fy)
+        out[y, x, 0] = near[y, x, 0] + t * b0
+        out[y, x, 1] = near[y, x, 1] + t * b1
+        out[y, x, 2] = near[y, x, 2] + t * b2
+        if nout == 4:
+            out[y, x, 3] = const_alpha
+
+
 @row_parallel(rows_of(0, 0))  # rows of near
 def final_composite(y0, y1, near, tn, bgp, bgw, filled_half, has_background, const_alpha, out):
     """out = near + T_near * background, the background push-pull filled where bgw < 1.
@@ -820,6 +935,9 @@ def final_composite(y0, y1, near, tn, bgp, bgw, filled_half, has_background, con
     hc, wc = filled_half.shape[0], filled_half.shape[1]
     for y in range(y0, y1):
         ya, yb, fy = half_taps(np.int64(y), hc)
+        if nchan == 3 and has_background:
+            final_row_rgb(y, ya, yb, fy, near, tn, bgp, bgw, filled_half, const_alpha, out)
+            continue
         for x in range(w):
             t = tn[y, x]
             if has_background:
@@ -857,19 +975,19 @@ def scan_inputs(y0, y1, color, coc, stats):
         bad = 0
         for x in range(w):
             c = coc[y, x]
-            if abs(c) > amax:
-                amax = abs(c)
-            if c > cmax:
-                cmax = c
+            amax = max(amax, abs(c))
+            cmax = max(cmax, c)
             a = color[y, x, nchan - 1]
-            if a < lo:
-                lo = a
-            if a > hi:
-                hi = a
-            for ch in range(nchan):
-                v = color[y, x, ch]
-                if not (v > -np.inf and v < np.inf):
-                    bad += 1
+            lo = min(lo, a)
+            hi = max(hi, a)
+            # written out for 3 and 4 channels (a runtime-length inner loop is not unrolled)
+            v0 = color[y, x, 0]
+            v1 = color[y, x, 1]
+            v2 = color[y, x, 2]
+            bad += (not (v0 > -np.inf and v0 < np.inf)) + (not (v1 > -np.inf and v1 < np.inf)) \
+                + (not (v2 > -np.inf and v2 < np.inf))
+            if nchan == 4:
+                bad += not (a > -np.inf and a < np.inf)
         stats[y, 0] = amax
         stats[y, 1] = cmax
         stats[y, 2] = lo
