@@ -521,11 +521,12 @@ def spread_row(y, nrows, row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, 
                 clear_layer(diff, k)
                 used[k] = 1
             if a < 0.0 or b > width:
-                add_span(diff, k, a, b, src_v, i)
+                si = np.int64(i)     # the helpers' signed signature (one compiled version)
+                add_span(diff, k, a, b, src_v, si)
                 if a < 0.0:
-                    add_span(diff, k, -min(b, 0.0), -a, src_v, i)
+                    add_span(diff, k, -min(b, 0.0), -a, src_v, si)
                 if b > width:
-                    add_span(diff, k, 2.0 * width - b, 2.0 * width - max(a, width), src_v, i)
+                    add_span(diff, k, 2.0 * width - b, 2.0 * width - max(a, width), src_v, si)
                 continue
             fa_floor = math.floor(a)
             fb_floor = math.floor(b)
@@ -538,7 +539,8 @@ def spread_row(y, nrows, row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, 
             wa0 = 1.0 - fa
             wb0 = fb - 1.0
             if nc != 4:
-                splat_span(diff, k, ia0, ia1, ib0, ib1, wa0, fa, wb0, fb, src_v, i)
+                si = np.int64(i)
+                splat_span(diff, k, ia0, ia1, ib0, ib1, wa0, fa, wb0, fb, src_v, si)
                 continue
             # splat_span's RGB + coverage case written out: LLVM does not inline the helper
             # (its array arguments travel as structs), and this is the hottest loop of the
@@ -785,74 +787,46 @@ def composite_full(y0, y1, color, coc, far_edges, rq_per_px, nq, q_self, row_sta
 @row_parallel(rows_of(3, 0, weight=16))  # rows of w1 (4 inputs x channels each)
 def pull_level(y0, y1, p0, w0, p1, w1):
     """One push-pull level down: 2x2 sums of (premultiplied, weight), renormalised to weight
-    <= 1."""
+    <= 1; 3 or 4 channels, summed in registers in float64. A tap beyond the last row or column
+    is multiplied by 0, and a zero-weight pixel adds its zero colour, without a branch (all
+    levels of grazing_floor 1.34 -> 0.44 ms on one thread against a loop over the channels
+    that skipped zero weights)."""
     hf, wf, nchan = p0.shape
-    hc, wc = w1.shape
-    for yc in range(y0, y1):
-        if nchan == 3:
-            pull_row_rgb(yc, p0, w0, p1, w1)
-            continue
-        for xc in range(wc):
-            ws = 0.0
-            for ch in range(nchan):
-                p1[yc, xc, ch] = 0.0
-            for y in range(2 * yc, min(2 * yc + 2, hf)):
-                for x in range(2 * xc, min(2 * xc + 2, wf)):
-                    wv = w0[y, x]
-                    if wv == 0.0:
-                        continue
-                    ws += wv
-                    for ch in range(nchan):
-                        p1[yc, xc, ch] += p0[y, x, ch]
-            if ws > 1.0:
-                for ch in range(nchan):
-                    p1[yc, xc, ch] /= ws
-                ws = 1.0
-            w1[yc, xc] = ws
-
-
-@kernel
-def pull_row_rgb(yc, p0, w0, p1, w1):
-    """:func:`pull_level`'s row yc for RGB, the sums in registers (a zero-weight pixel adds
-    zeros: its premultiplied colour is zero; all levels of grazing_floor 1.84 -> 0.65 ms, one
-    thread: the skipped zero weights were an unpredictable branch)."""
-    hf, wf = w0.shape
     wc = w1.shape[1]
-    ya = 2 * yc
-    yb = min(ya + 1, hf - 1)
-    two_rows = ya + 1 < hf
-    for xc in range(wc):
-        xa = 2 * xc
-        xb = min(xa + 1, wf - 1)
-        ws = np.float64(w0[ya, xa])       # float64 sums, as in pull_level
-        s0 = np.float64(p0[ya, xa, 0])
-        s1 = np.float64(p0[ya, xa, 1])
-        s2 = np.float64(p0[ya, xa, 2])
-        if xa + 1 < wf:
-            ws += w0[ya, xb]
-            s0 += p0[ya, xb, 0]
-            s1 += p0[ya, xb, 1]
-            s2 += p0[ya, xb, 2]
-        if two_rows:
-            ws += w0[yb, xa]
-            s0 += p0[yb, xa, 0]
-            s1 += p0[yb, xa, 1]
-            s2 += p0[yb, xa, 2]
-            if xa + 1 < wf:
-                ws += w0[yb, xb]
-                s0 += p0[yb, xb, 0]
-                s1 += p0[yb, xb, 1]
-                s2 += p0[yb, xb, 2]
-        if ws > 1.0:
-            sc = 1.0 / ws
-            s0 *= sc
-            s1 *= sc
-            s2 *= sc
-            ws = 1.0
-        p1[yc, xc, 0] = s0
-        p1[yc, xc, 1] = s1
-        p1[yc, xc, 2] = s2
-        w1[yc, xc] = ws
+    four = nchan == 4
+    for yc in range(y0, y1):
+        ya = 2 * yc
+        yb = min(ya + 1, hf - 1)
+        my = 1.0 if ya + 1 < hf else 0.0
+        for xc in range(wc):
+            xa = 2 * xc
+            xb = min(xa + 1, wf - 1)
+            mx = 1.0 if xa + 1 < wf else 0.0
+            mxy = mx * my
+            ws = np.float64(w0[ya, xa]) + mx * w0[ya, xb] + my * w0[yb, xa] + mxy * w0[yb, xb]
+            s0 = np.float64(p0[ya, xa, 0]) + mx * p0[ya, xb, 0] + my * p0[yb, xa, 0] \
+                + mxy * p0[yb, xb, 0]
+            s1 = np.float64(p0[ya, xa, 1]) + mx * p0[ya, xb, 1] + my * p0[yb, xa, 1] \
+                + mxy * p0[yb, xb, 1]
+            s2 = np.float64(p0[ya, xa, 2]) + mx * p0[ya, xb, 2] + my * p0[yb, xa, 2] \
+                + mxy * p0[yb, xb, 2]
+            s3 = 0.0
+            if four:
+                s3 = np.float64(p0[ya, xa, 3]) + mx * p0[ya, xb, 3] + my * p0[yb, xa, 3] \
+                    + mxy * p0[yb, xb, 3]
+            if ws > 1.0:
+                sc = 1.0 / ws
+                s0 *= sc
+                s1 *= sc
+                s2 *= sc
+                s3 *= sc
+                ws = 1.0
+            p1[yc, xc, 0] = s0
+            p1[yc, xc, 1] = s1
+            p1[yc, xc, 2] = s2
+            if four:
+                p1[yc, xc, 3] = s3
+            w1[yc, xc] = ws
 
 
 @kernel
@@ -895,69 +869,55 @@ def push_level(y0, y1, p, wt, filled_coarse, out):
                     out[y, x, ch] = p[y, x, ch]
 
 
-@kernel
-def final_row_rgb(y, ya, yb, fy, near, tn, bgp, bgw, filled_half, const_alpha, out):
-    """:func:`final_composite`'s row y for RGB with a background, in registers
-    (final_composite on grazing_floor 2.40 -> 1.53 ms, one thread)."""
-    w = near.shape[1]
-    wc = filled_half.shape[1]
-    nout = out.shape[2]
-    for x in range(w):
-        t = tn[y, x]
-        rest = 1.0 - bgw[y, x]
-        b0 = bgp[y, x, 0]
-        b1 = bgp[y, x, 1]
-        b2 = bgp[y, x, 2]
-        if rest > 0.0:
-            xa, xb, fx = half_taps(x, wc)
-            b0 += rest * bilerp(filled_half[ya, xa, 0], filled_half[ya, xb, 0],
-                                filled_half[yb, xa, 0], filled_half[yb, xb, 0], fx, fy)
-            b1 += rest * bilerp(filled_half[ya, xa, 1], filled_half[ya, xb, 1],
-                                filled_half[yb, xa, 1], filled_half[yb, xb, 1], fx, fy)
-            b2 += rest * bilerp(filled_half[ya, xa, 2], filled_half[ya, xb, 2],
-                                filled_half[yb, xa, 2], filled_half[yb, xb, 2], fx, fy)
-        out[y, x, 0] = near[y, x, 0] + t * b0
-        out[y, x, 1] = near[y, x, 1] + t * b1
-        out[y, x, 2] = near[y, x, 2] + t * b2
-        if nout == 4:
-            out[y, x, 3] = const_alpha
-
-
 @row_parallel(rows_of(0, 0))  # rows of near
 def final_composite(y0, y1, near, tn, bgp, bgw, filled_half, has_background, const_alpha, out):
     """out = near + T_near * background, the background push-pull filled where bgw < 1.
 
     Without any background the near field is normalised by its coverage instead. Channels of
     ``out`` beyond those of ``near`` (a constant alpha left out of the scatter) get const_alpha.
+    With a background the 3 or 4 channels are written out in registers (grazing_floor 1.58 ->
+    1.31 ms on one thread against a loop over the channels).
     """
     h, w, nchan = near.shape
     nout = out.shape[2]
     hc, wc = filled_half.shape[0], filled_half.shape[1]
+    four = nchan == 4
     for y in range(y0, y1):
-        ya, yb, fy = half_taps(np.int64(y), hc)
-        if nchan == 3 and has_background:
-            final_row_rgb(y, ya, yb, fy, near, tn, bgp, bgw, filled_half, const_alpha, out)
-            continue
-        for x in range(w):
-            t = tn[y, x]
-            if has_background:
-                rest = 1.0 - bgw[y, x]
-                if rest > 0.0:          # (the lookup written out, as in push_level)
-                    xa, xb, fx = half_taps(x, wc)
-                    for ch in range(nchan):
-                        f = bilerp(filled_half[ya, xa, ch], filled_half[ya, xb, ch],
-                                   filled_half[yb, xa, ch], filled_half[yb, xb, ch], fx, fy)
-                        out[y, x, ch] = near[y, x, ch] + t * (bgp[y, x, ch] + rest * f)
-                else:
-                    for ch in range(nchan):
-                        out[y, x, ch] = near[y, x, ch] + t * bgp[y, x, ch]
-            else:
-                cov = 1.0 - t
+        if not has_background:
+            for x in range(w):
+                cov = 1.0 - tn[y, x]
                 sc = 1.0 / cov if cov > 1e-9 else 0.0
                 for ch in range(nchan):
                     out[y, x, ch] = near[y, x, ch] * sc
-            for ch in range(nchan, nout):
-                out[y, x, ch] = const_alpha
+                for ch in range(nchan, nout):
+                    out[y, x, ch] = const_alpha
+            continue
+        ya, yb, fy = half_taps(np.int64(y), hc)
+        for x in range(w):
+            t = tn[y, x]
+            rest = 1.0 - bgw[y, x]
+            b0 = bgp[y, x, 0]
+            b1 = bgp[y, x, 1]
+            b2 = bgp[y, x, 2]
+            b3 = bgp[y, x, 3] if four else 0.0
+            if rest > 0.0:
+                xa, xb, fx = half_taps(x, wc)
+                b0 += rest * bilerp(filled_half[ya, xa, 0], filled_half[ya, xb, 0],
+                                    filled_half[yb, xa, 0], filled_half[yb, xb, 0], fx, fy)
+                b1 += rest * bilerp(filled_half[ya, xa, 1], filled_half[ya, xb, 1],
+                                    filled_half[yb, xa, 1], filled_half[yb, xb, 1], fx, fy)
+                b2 += rest * bilerp(filled_half[ya, xa, 2], filled_half[ya, xb, 2],
+                                    filled_half[yb, xa, 2], filled_half[yb, xb, 2], fx, fy)
+                if four:
+                    b3 += rest * bilerp(filled_half[ya, xa, 3], filled_half[ya, xb, 3],
+                                        filled_half[yb, xa, 3], filled_half[yb, xb, 3], fx, fy)
+            out[y, x, 0] = near[y, x, 0] + t * b0
+            out[y, x, 1] = near[y, x, 1] + t * b1
+            out[y, x, 2] = near[y, x, 2] + t * b2
+            if four:
+                out[y, x, 3] = near[y, x, 3] + t * b3
+            elif nout == 4:
+                out[y, x, 3] = const_alpha
 
 
 @row_parallel(rows_of(0, 0))  # rows of color
