@@ -46,6 +46,7 @@ import warnings
 import numpy as np
 
 from ._kernels import dof_lens as _k
+from ._kernels._jit import run_tasks
 from .errors import SsaoPostWarning
 from .settings import DOFSettings
 
@@ -138,6 +139,14 @@ def span_tables(blades: int, rotation_deg: float, base: float):
     reach = np.abs(dy).astype(np.int64)
     lut_reach = np.where(lut_len > 0.0, reach[None, None, :], 0).max(axis=2)
     return rmax, nq, lut_off, lut_len, lut_reach, lut_area
+
+
+#: Largest frame (pixels) whose pyramid levels and full-resolution sources are computed side
+#: by side on the kernel threads (one task each) instead of one after the other in row bands.
+#: On 640x360 each of those passes takes 0.02-0.6 ms, too little for row bands to pay on two
+#: threads; up to 4K they add little memory (level 1 holds a quarter of the frame's layers).
+#: Above it (8K) the levels run in turn, each freed before the next.
+TASK_PARALLEL_MAX_PIXELS = 3840 * 2160
 
 
 def own_pixel_radius(lut_off, lut_len, lut_reach, rmax: int, base: float) -> int:
@@ -295,7 +304,8 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
         lev0 = np.zeros((0, 0), dtype=np.int8)     # no coarse level: every level-0 share is 1
         levf = np.zeros((0, 0), dtype=np.float32)
         row_mask = None
-    for lev in range(1, nlev):
+    def scatter_level(lev):
+        # block sums of the level's share, its sources, their spans (into level_view(lev))
         hl, wl = int(up_h[lev]), int(up_w[lev])
         acc = np.zeros((nlayers, hl, wl, nc), dtype=np.float32)
         coc_acc = np.zeros((nlayers, hl, wl), dtype=np.float32)
@@ -308,10 +318,31 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
         sx, sk, sq, sv = _source_arrays(int(row_start[-1]), nc)
         _k.fill_sources_level(acc, coc_acc, span, scale, rmax, rq, nq, lut_reach, lut_area,
                               row_start, reach_ge, sx, sk, sq, sv)
-        out = level_view(lev, hl, wl)
         flag = up_flag[flag_off[lev]:flag_off[lev] + nlayers * hl].reshape(nlayers, hl)
-        _k.spread_level(row_start, reach_ge, rmax, sx, sk, sq, sv, lut_off, lut_len, out, flag)
-        del acc, coc_acc, span, cnt, row_start, reach_ge, sx, sk, sq, sv, out, flag
+        _k.spread_level(row_start, reach_ge, rmax, sx, sk, sq, sv, lut_off, lut_len,
+                        level_view(lev, hl, wl), flag)
+
+    def full_sources():
+        # the level-0 sources of the full-resolution pass (read only coc, lev0, levf)
+        cnt = np.zeros((h, rmax + 1), dtype=np.int64)
+        _k.count_sources_full(coc, lev0, levf, rq, nq, q_self, lut_reach, cnt)
+        row_start, reach_ge = _build_sources(cnt, rmax)
+        sources = _source_arrays(int(row_start[-1]), nc)
+        _k.fill_sources_full(col, coc, far_edges, lev0, levf, rmax, rq, nq, q_self, lut_reach,
+                             lut_area, row_start, reach_ge, *sources)
+        return row_start, reach_ge, sources
+
+    tasks = [functools.partial(scatter_level, lev) for lev in range(1, nlev)]
+    sources = None
+    if h * w <= TASK_PARALLEL_MAX_PIXELS:
+        # levels and sources side by side: each pass is too small for row bands to pay
+        sources = run_tasks(tasks + [full_sources])[-1]
+    else:
+        # one after the other in row bands (each level's buffers freed before the next, the
+        # sources made once the coarse levels are freed)
+        for task in tasks:
+            task()
+    del tasks
 
     # cascade the coarse levels into level 1 (coarse to fine), so the full-resolution pass
     # upsamples one level only
@@ -325,12 +356,8 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
     del views, level_view, up_coarse
 
     # full resolution: level-0 scatter, copy of in-focus pixels, composite
-    cnt = np.zeros((h, rmax + 1), dtype=np.int64)
-    _k.count_sources_full(coc, lev0, levf, rq, nq, q_self, lut_reach, cnt)
-    row_start, reach_ge = _build_sources(cnt, rmax)
-    sx, sk, sq, sv = _source_arrays(int(row_start[-1]), nc)
-    _k.fill_sources_full(col, coc, far_edges, lev0, levf, rmax, rq, nq, q_self, lut_reach, lut_area,
-                         row_start, reach_ge, sx, sk, sq, sv)
+    row_start, reach_ge, (sx, sk, sq, sv) = sources if sources is not None else full_sources()
+    del sources
     del lev0, levf, row_mask   # frame-sized: freed before the composite's buffers
     near = np.empty((h, w, nchan), dtype=np.float32)
     tn = np.empty((h, w), dtype=np.float32)
@@ -340,7 +367,7 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
                       lut_off, lut_len, nlayers,
                       up_data, up_off, up_h, up_w, up_flag, flag_off, min(nlev, 2),
                       FILL_FULL_COVERAGE, near, tn, bgp, bgw)
-    del up_data, up_flag, row_start, reach_ge, sx, sk, sq, sv, cnt
+    del up_data, up_flag, row_start, reach_ge, sx, sk, sq, sv
 
     has_background = bool(bgw.max() > 0.0)
     if has_background and h * w > 1 and bgw.min() < 1.0:

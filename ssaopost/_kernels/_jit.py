@@ -125,6 +125,39 @@ def launch_rows(fn, n_rows: int, args: tuple, elements: int | None = None,
             f.result()   # re-raises a band's exception
 
 
+def run_tasks(tasks) -> list:
+    """Run independent callables on up to :func:`get_num_threads` threads (the calling thread
+    is one of them), each with its kernels on one thread; return their results in order.
+
+    For passes too small to gain from row bands (each launch on two threads costs a wake-up
+    and a join) but independent of each other, such as the pyramid levels of a small frame.
+    A task's result does not depend on which thread runs it or when.
+    """
+    tasks = list(tasks)
+    n_threads = min(get_num_threads(), len(tasks))
+    if n_threads <= 1 or numba.config.DISABLE_JIT:
+        return [task() for task in tasks]
+    results = [None] * len(tasks)
+    counter = itertools.count()
+
+    def work():
+        with threads(1):
+            while True:
+                i = next(counter)
+                if i >= len(tasks):
+                    return
+                results[i] = tasks[i]()
+
+    pool = _get_pool()
+    futures = [pool.submit(work) for _ in range(n_threads - 1)]
+    try:
+        work()
+    finally:
+        for f in futures:
+            f.result()
+    return results
+
+
 def row_parallel(rows):
     """Decorator: compile ``fn(y0, y1, *args)`` as a serial kernel and return a launcher
     ``launch(*args)`` that runs it over ``rows(*args)`` rows in parallel bands.
@@ -143,12 +176,12 @@ def row_parallel(rows):
     return decorate
 
 
-def rows_of(arg_index: int, axis: int = 0, weight: int = 1, work_index: int | None = None,
+def rows_of(arg_index: int, axis: int = 0, weight: float = 1, work_index: int | None = None,
             min_band_rows: int = 1):
     """``rows`` for :func:`row_parallel`: the launch covers ``args[arg_index].shape[axis]``
     rows of that array (the one the kernel's row loop sweeps); returns (rows, work) with work
-    = its size times ``weight`` (the kernel's relative cost per element: many samples per
-    pixel count for many elements in the serial-launch threshold). ``work_index``: the array
+    = its size times ``weight`` (the kernel's relative cost per element, a float: many samples
+    per pixel count for many elements in the serial-launch threshold, a cheap pass for few). ``work_index``: the array
     whose size measures the work instead (a pass that writes a small array but reads a large
     one, such as a pyramid level made from the full-resolution frame). ``min_band_rows``: the
     fewest rows per band (a kernel that reads a margin of input rows around its band does that

@@ -40,6 +40,16 @@ COARSE_VARIANCE_PX2 = 1.0 / 3.0
 #: Smallest disc radius on a coarse level (level px) after that shrinking.
 MIN_COARSE_RADIUS = 0.3
 
+# WEIGHTS: the ``weight`` of each row launcher below (rows_of) scales the swept array's size to
+# the work compared with _jit.MIN_PARALLEL_ELEMENTS; they are set so that a pass taking under
+# about 0.5 ms on one thread stays on one (a second thread's wake-up and join cost 0.1-0.2 ms
+# per launch on this 2-core VM).
+# Calibrated on the 640x360 bench frames at 4 and 64 px (scratch/s5/launchtab.py: each launch
+# on one and on two threads): the count, fill, spread and upsampling passes of the coarse
+# levels, the full-resolution source count, the push-pull levels and the downsample took
+# 0.02-0.6 ms and ran no faster, most slower, on two threads (1.1-1.4 ms lost per frame at
+# 64 px, 0.2-0.6 ms at 4 px); at 1080p each is 9x the work and still runs in parallel.
+
 #: Width (octaves of CoC) of the blend between two pyramid levels, at the start of each
 #: octave: a CoC of base * 2^(L + u), 0 <= u < 1, puts min(u / blend, 1) of its weight on level
 #: L + 1, so level L holds diameters base/2 .. base * 2^blend of its own pixels. Pixels in a
@@ -102,7 +112,7 @@ def quantise_radius(r, rq_per_px, nq):
 # Source lists (CSR per row, sorted by reach, largest first)
 # --------------------------------------------------------------------------------------------
 
-@row_parallel(rows_of(0, 0))  # rows of coc
+@row_parallel(rows_of(0, 0, weight=0.25))  # rows of coc (cheap per pixel, see WEIGHTS)
 def count_sources_full(y0, y1, coc, lev0, levf, rq_per_px, nq, q_self, lut_reach, cnt):
     """Level-0 sources per row and reach: defocused pixels (|c| >= 0.5) with level-0 weight
     (from :func:`level_prep`'s lev0 and levf; empty arrays: no coarse level, all weights 1),
@@ -187,7 +197,7 @@ def level_prep(y0, y1, coc, base, nlev, lev0, levf, row_mask):
 
 # rows of acc; it reads every pixel of coc, and a band of b level rows reads the full-resolution
 # rows of b + 1 (its edge rows are shared with the next band): 4 rows keep that under 1.25x
-@row_parallel(rows_of(7, 1, work_index=1, min_band_rows=4))
+@row_parallel(rows_of(7, 1, weight=0.5, work_index=1, min_band_rows=4))
 def downsample_level(y0, y1, color, coc, lev0, levf, row_mask, far_edges, level, acc, coc_acc,
                      row_span):
     """Tent-splatted sums (scaled by 1/4^L) of the level's share of every pixel, per layer.
@@ -362,7 +372,7 @@ def level_source(coc_acc, k, y, x, wt, scale, rq_per_px, nq):
     return quantise_radius(r, rq_per_px, nq)
 
 
-@row_parallel(rows_of(0, 1))  # rows of acc
+@row_parallel(rows_of(0, 1, weight=1 / 16))  # rows of acc
 def count_sources_level(y0, y1, acc, coc_acc, row_span, scale, rq_per_px, nq, lut_reach, cnt):
     nk, h, w, nc = acc.shape
     for y in range(y0, y1):
@@ -375,7 +385,7 @@ def count_sources_level(y0, y1, acc, coc_acc, row_span, scale, rq_per_px, nq, lu
                 cnt[y, lut_reach[1 if k == NEAR_LAYER else 0, q]] += 1
 
 
-@row_parallel(rows_of(0, 1))  # rows of acc
+@row_parallel(rows_of(0, 1, weight=1 / 8))  # rows of acc
 def fill_sources_level(y0, y1, acc, coc_acc, row_span, scale, rmax, rq_per_px, nq, lut_reach,
                        lut_area, row_start, reach_ge, src_x, src_k, src_q, src_v):
     nk, h, w, nc = acc.shape
@@ -591,7 +601,7 @@ def prefix_row(diff, used, width):
                 diff[k, x, ch] += diff[k, x - 1, ch]
 
 
-@row_parallel(rows_of(9, 1, weight=64))  # rows of out
+@row_parallel(rows_of(9, 1, weight=0.5))  # rows of out
 def spread_level(y0, y1, row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, lut_off, lut_len,
                  out, row_flag):
     """Scatter a coarse level: out (K, h, w, C + 1) float32, zero on entry (rows of a layer
@@ -615,7 +625,7 @@ def spread_level(y0, y1, row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, 
                     out[k, y, x, ch] = run
 
 
-@row_parallel(rows_of(2, 1))  # rows of fine
+@row_parallel(rows_of(2, 1, weight=1 / 8))  # rows of fine
 def upsample_add(y0, y1, coarse, coarse_flag, fine, fine_flag):
     """fine += bilinear 2x upsampling of coarse, per layer (K, h, w, C + 1); flags are ORed."""
     nk, hc, wc, nc = coarse.shape
@@ -784,7 +794,7 @@ def composite_full(y0, y1, color, coc, far_edges, rq_per_px, nq, q_self, row_sta
 # Push-pull hole filling of the background and the final composite
 # --------------------------------------------------------------------------------------------
 
-@row_parallel(rows_of(3, 0, weight=16))  # rows of w1 (4 inputs x channels each)
+@row_parallel(rows_of(3, 0, weight=2))  # rows of w1
 def pull_level(y0, y1, p0, w0, p1, w1):
     """One push-pull level down: 2x2 sums of (premultiplied, weight), renormalised to weight
     <= 1; 3 or 4 channels, summed in registers in float64. A tap beyond the last row or column
@@ -846,7 +856,7 @@ def bilerp(v00, v01, v10, v11, fx, fy):
     return (1.0 - fy) * ((1.0 - fx) * v00 + fx * v01) + fy * ((1.0 - fx) * v10 + fx * v11)
 
 
-@row_parallel(rows_of(0, 0))  # rows of p
+@row_parallel(rows_of(0, 0, weight=0.5))  # rows of p
 def push_level(y0, y1, p, wt, filled_coarse, out):
     """One push-pull level up: out = p + (1 - wt) * bilinear(filled_coarse); ``out`` may be
     ``p`` (each pixel reads only its own)."""
