@@ -237,6 +237,21 @@ def test_identical_at_one_and_two_threads():
     np.testing.assert_array_equal(a, b)
 
 
+def test_levels_side_by_side_or_in_turn_give_the_same_frame(monkeypatch):
+    """Small frames compute the pyramid levels and the full-resolution sources as parallel
+    tasks, large ones one after the other in row bands: the same result either way."""
+    import ssaopost.dof_lens as dl
+
+    img = texture(48, 70, seed=8, c=3)
+    coc = np.random.default_rng(9).uniform(-30, 30, (48, 70)).astype(np.float32)
+    s = lens(lens_base_coc_px=3.0)
+    with threads(2):
+        side_by_side = apply_lens_dof(img, depth_like(coc), coc, s)
+        monkeypatch.setattr(dl, "TASK_PARALLEL_MAX_PIXELS", 0)
+        in_turn = apply_lens_dof(img, depth_like(coc), coc, s)
+    np.testing.assert_array_equal(side_by_side, in_turn)
+
+
 def _bilinear_half(img, y, x):
     hc, wc = img.shape[:2]
     v, u = (y + 0.5) * 0.5 - 0.5, (x + 0.5) * 0.5 - 0.5

@@ -6,7 +6,8 @@ import threading
 import numpy as np
 import pytest
 
-from ssaopost._kernels._jit import get_num_threads, launch_rows, row_parallel, rows_of, threads
+from ssaopost._kernels._jit import (get_num_threads, launch_rows, row_parallel, rows_of,
+                                   run_tasks, threads)
 
 
 @row_parallel(rows_of(0, 0))
@@ -104,3 +105,41 @@ def test_rows_of_measures_work_on_the_named_array():
     small, big = np.zeros((2, 10, 4)), np.zeros((100, 100))
     assert rows(small, big) == (10, 2 * big.size, 3)
     assert rows_of(0, 1)(small, big) == (10, small.size, 1)
+
+
+def test_run_tasks_returns_results_in_order_each_task_on_one_thread():
+    seen = []
+
+    def task(i):
+        def run():
+            out = np.zeros((40, 5))
+            _mark_rows(out)          # a row launcher inside a task runs on that task's thread
+            seen.append((threading.current_thread().name, get_num_threads()))
+            return i, out
+        return run
+    with threads(2):
+        results = run_tasks([task(i) for i in range(7)])
+    assert [r[0] for r in results] == list(range(7))
+    for _i, out in results:
+        np.testing.assert_array_equal(out, _expected(40, 5))
+    assert all(n == 1 for _name, n in seen)
+    assert get_num_threads() >= 1
+
+
+def test_run_tasks_on_one_thread_runs_them_in_the_caller_with_its_setting():
+    names = []
+
+    def task():
+        names.append((threading.current_thread().name, get_num_threads()))
+    with threads(1):
+        run_tasks([task, task])
+    assert names == [(threading.current_thread().name, 1)] * 2
+    assert run_tasks([]) == []
+
+
+def test_run_tasks_error_reaches_the_caller():
+    def bad():
+        raise RuntimeError("task failed")
+    with threads(2):
+        with pytest.raises(RuntimeError, match="task failed"):
+            run_tasks([lambda: 1, bad, lambda: 3])
