@@ -115,14 +115,19 @@ def launch_rows(fn, n_rows: int, args: tuple, elements: int | None = None,
             if b >= n_bands:
                 return
             fn(edges[b], edges[b + 1], *args)
+    _run_on_threads(work, n_threads)
 
+
+def _run_on_threads(work, n_threads: int) -> None:
+    """``work()`` on the calling thread and on n_threads - 1 pool threads; waits for all of
+    them, and an exception raised in any of them reaches the caller."""
     pool = _get_pool()
     futures = [pool.submit(work) for _ in range(n_threads - 1)]
     try:
         work()
     finally:
         for f in futures:
-            f.result()   # re-raises a band's exception
+            f.result()
 
 
 def run_tasks(tasks) -> list:
@@ -147,14 +152,7 @@ def run_tasks(tasks) -> list:
                 if i >= len(tasks):
                     return
                 results[i] = tasks[i]()
-
-    pool = _get_pool()
-    futures = [pool.submit(work) for _ in range(n_threads - 1)]
-    try:
-        work()
-    finally:
-        for f in futures:
-            f.result()
+    _run_on_threads(work, n_threads)
     return results
 
 
