@@ -3,6 +3,7 @@ not depend on the thread count, errors propagate, the thread setting is per call
 
 import threading
 
+import numba
 import numpy as np
 import pytest
 
@@ -118,12 +119,14 @@ def test_run_tasks_returns_results_in_order_each_task_on_one_thread():
             return i, out
         return run
     with threads(2):
+        callers = get_num_threads()
         results = run_tasks([task(i) for i in range(7)])
     assert [r[0] for r in results] == list(range(7))
     for _i, out in results:
         np.testing.assert_array_equal(out, _expected(40, 5))
-    assert all(n == 1 for _name, n in seen)
-    assert get_num_threads() >= 1
+    # several tasks on two threads: each on one; with the JIT off they run in turn on the caller
+    expected = callers if numba.config.DISABLE_JIT else 1
+    assert all(n == expected for _name, n in seen)
 
 
 def test_run_tasks_on_one_thread_runs_them_in_the_caller_with_its_setting():

@@ -136,7 +136,9 @@ def run_tasks(tasks) -> list:
 
     For passes too small to gain from row bands (each launch on two threads costs a wake-up
     and a join) but independent of each other, such as the pyramid levels of a small frame.
-    A task's result does not depend on which thread runs it or when.
+    A task's result does not depend on which thread runs it or when. With one task, one
+    thread, or the JIT disabled, the tasks run in turn on the calling thread with its own
+    thread setting (a single task's launches may then still use row bands).
     """
     tasks = list(tasks)
     n_threads = min(get_num_threads(), len(tasks))
