@@ -142,11 +142,14 @@ def span_tables(blades: int, rotation_deg: float, base: float):
 
 
 #: Largest frame (pixels) whose pyramid levels and full-resolution sources are computed side
-#: by side on the kernel threads (one task each) instead of one after the other in row bands.
-#: On 640x360 each of those passes takes 0.02-0.6 ms, too little for row bands to pay on two
-#: threads; up to 4K they add little memory (level 1 holds a quarter of the frame's layers).
-#: Above it (8K) the levels run in turn, each freed before the next.
-TASK_PARALLEL_MAX_PIXELS = 3840 * 2160
+#: by side on the kernel threads (one task each, each on one thread) instead of one after the
+#: other in row bands. On 640x360 each of those passes takes 0.02-0.6 ms, too little for row
+#: bands to pay on two threads. Measured on two threads at 64 px (scratch/s5/taskscale.py,
+#: pixel-repeated bench frames): side by side 0.92-0.93x the time in turn at 640x360,
+#: 0.90-1.02x at 1280x720, 0.96-0.98x at 1920x1080; larger frames gain nothing and would hold
+#: several levels' buffers at once (at 1280x720, RGBA with 8 far layers: peak +14 % on two
+#: threads, +23 % on eight), and a level's passes on one thread would cap more cores.
+TASK_PARALLEL_MAX_PIXELS = 1280 * 720
 
 
 def own_pixel_radius(lut_off, lut_len, lut_reach, rmax: int, base: float) -> int:
@@ -335,8 +338,9 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
     tasks = [functools.partial(scatter_level, lev) for lev in range(1, nlev)]
     sources = None
     if h * w <= TASK_PARALLEL_MAX_PIXELS:
-        # levels and sources side by side: each pass is too small for row bands to pay
-        sources = run_tasks(tasks + [full_sources])[-1]
+        # levels and sources side by side: each pass is too small for row bands to pay (the
+        # sources, the second-largest task, queued right after level 1)
+        sources = run_tasks(tasks[:1] + [full_sources] + tasks[1:])[min(1, len(tasks))]
     else:
         # one after the other in row bands (each level's buffers freed before the next, the
         # sources made once the coarse levels are freed)

@@ -245,11 +245,25 @@ def test_levels_side_by_side_or_in_turn_give_the_same_frame(monkeypatch):
     img = texture(48, 70, seed=8, c=3)
     coc = np.random.default_rng(9).uniform(-30, 30, (48, 70)).astype(np.float32)
     s = lens(lens_base_coc_px=3.0)
+    from ssaopost._kernels import _jit
+
     with threads(2):
         side_by_side = apply_lens_dof(img, depth_like(coc), coc, s)
         monkeypatch.setattr(dl, "TASK_PARALLEL_MAX_PIXELS", 0)
+        monkeypatch.setattr(_jit, "MIN_PARALLEL_ELEMENTS", 0)   # every pass in row bands
         in_turn = apply_lens_dof(img, depth_like(coc), coc, s)
     np.testing.assert_array_equal(side_by_side, in_turn)
+
+
+def test_quantised_radius_is_clamped_before_the_integer_conversion():
+    from ssaopost._kernels import dof_lens as kd
+
+    nq = 200
+    for r in (0.0, 0.01, 0.5, 1.0, 3.21, 6.2, 6.25, 100.0):
+        expected = min(max(int(r * 32.0 + 0.5), 1), nq - 1)
+        assert kd.quantise_radius(r, 32.0, nq) == expected
+    for r in (2.0 ** 58, 1e18, 1e300, math.inf, math.nan):   # int() would overflow
+        assert kd.quantise_radius(r, 32.0, nq) == nq - 1
 
 
 def _bilinear_half(img, y, x):

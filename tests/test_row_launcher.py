@@ -114,7 +114,7 @@ def test_run_tasks_returns_results_in_order_each_task_on_one_thread():
     def task(i):
         def run():
             out = np.zeros((40, 5))
-            _mark_rows(out)          # a row launcher inside a task runs on that task's thread
+            _mark_rows(out)          # (a launch inside a task: its rows still all done)
             seen.append((threading.current_thread().name, get_num_threads()))
             return i, out
         return run

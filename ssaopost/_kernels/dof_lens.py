@@ -48,7 +48,8 @@ MIN_COARSE_RADIUS = 0.3
 # on one and on two threads): the count, fill, spread and upsampling passes of the coarse
 # levels, the full-resolution source count, the push-pull levels and the downsample took
 # 0.02-0.6 ms and ran no faster, most slower, on two threads (1.1-1.4 ms lost per frame at
-# 64 px, 0.2-0.6 ms at 4 px); at 1080p each is 9x the work and still runs in parallel.
+# 64 px, 0.2-0.6 ms at 4 px). At 1080p each is 9x the work and runs in row bands (frames up
+# to ssaopost.dof_lens.TASK_PARALLEL_MAX_PIXELS run the levels' passes as one-thread tasks).
 
 #: Width (octaves of CoC) of the blend between two pyramid levels, at the start of each
 #: octave: a CoC of base * 2^(L + u), 0 <= u < 1, puts min(u / blend, 1) of its weight on level
@@ -100,11 +101,14 @@ def level0_share(l0, f):
 
 @kernel
 def quantise_radius(r, rq_per_px, nq):
-    q = int(r * rq_per_px + 0.5)
+    """The table index of radius r, clamped to 1 .. nq - 1 (before the conversion to an
+    integer: a radius over 2^58 px would overflow it)."""
+    v = r * rq_per_px + 0.5
+    if not (v < nq - 1.0):
+        return nq - 1
+    q = int(v)
     if q < 1:
         q = 1
-    if q > nq - 1:
-        q = nq - 1
     return q
 
 
