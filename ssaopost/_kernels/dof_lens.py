@@ -680,13 +680,15 @@ def composite_full(y0, y1, color, coc, far_edges, rq_per_px, nq, q_self, row_sta
     h, w = coc.shape
     nchan = out_near.shape[2]
     nc = nchan + 1
+    acc = np.empty((nlayers, w + 2, nc))      # row buffers, reused (a layer is cleared on
+    used = np.zeros(nlayers, dtype=np.int8)   # its first use in each row)
+    tmp = np.empty((w // 2 + 2) * nc)
+    fxs = np.empty(w)
+    x0s = np.empty(w, dtype=np.int64)
+    x1s = np.empty(w, dtype=np.int64)
     for y in range(y0, y1):
-        acc = np.empty((nlayers, w + 2, nc))
-        used = np.zeros(nlayers, dtype=np.int8)
-        tmp = np.empty((w // 2 + 2) * nc)
-        fxs = np.empty(w)
-        x0s = np.empty(w, dtype=np.int64)
-        x1s = np.empty(w, dtype=np.int64)
+        for k in range(nlayers):
+            used[k] = 0
         spread_row(np.int64(y), h, row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, lut_off, lut_len,
                    acc, used)
         prefix_row(acc, used, w)
