@@ -169,6 +169,13 @@ def own_pixel_radius(lut_off, lut_len, lut_reach, rmax: int, base: float) -> int
     return min(q, int(math.floor(base * RADIUS_STEPS_PER_PX / 2.0 - 0.5)))
 
 
+@functools.lru_cache(maxsize=16)
+def _own_pixel_q(blades: int, rotation_deg: float, base: float) -> int:
+    """:func:`own_pixel_radius` of the (cached) span tables: computed once per lens."""
+    rmax, _nq, lut_off, lut_len, lut_reach, _area = span_tables(blades, rotation_deg, base)
+    return own_pixel_radius(lut_off, lut_len, lut_reach, rmax, base)
+
+
 def _far_edges(c_far: float, n_far: int) -> np.ndarray:
     if n_far <= 1 or c_far <= 0.5:
         return np.zeros(0, dtype=np.float64)
@@ -273,7 +280,7 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
     rmax, nq, lut_off, lut_len, lut_reach, lut_area = span_tables(
         int(settings.blades), float(settings.blade_rotation_deg), base)
     rq = float(RADIUS_STEPS_PER_PX)
-    q_self = own_pixel_radius(lut_off, lut_len, lut_reach, rmax, base)
+    q_self = _own_pixel_q(int(settings.blades), float(settings.blade_rotation_deg), base)
 
     # coarse levels: block sums per layer, scatter at level resolution
     up_h = np.zeros(nlev, dtype=np.int64)
@@ -307,6 +314,7 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
         lev0 = np.zeros((0, 0), dtype=np.int8)     # no coarse level: every level-0 share is 1
         levf = np.zeros((0, 0), dtype=np.float32)
         row_mask = None
+
     def scatter_level(lev):
         # block sums of the level's share, its sources, their spans (into level_view(lev))
         hl, wl = int(up_h[lev]), int(up_w[lev])

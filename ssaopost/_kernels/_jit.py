@@ -179,13 +179,14 @@ def row_parallel(rows):
 def rows_of(arg_index: int, axis: int = 0, weight: float = 1, work_index: int | None = None,
             min_band_rows: int = 1):
     """``rows`` for :func:`row_parallel`: the launch covers ``args[arg_index].shape[axis]``
-    rows of that array (the one the kernel's row loop sweeps); returns (rows, work) with work
-    = its size times ``weight`` (the kernel's relative cost per element, a float: many samples
-    per pixel count for many elements in the serial-launch threshold, a cheap pass for few). ``work_index``: the array
-    whose size measures the work instead (a pass that writes a small array but reads a large
-    one, such as a pyramid level made from the full-resolution frame). ``min_band_rows``: the
-    fewest rows per band (a kernel that reads a margin of input rows around its band does that
-    extra work once per band). Returns (rows, work, min_band_rows)."""
+    rows of that array (the one the kernel's row loop sweeps); its work is that array's size
+    times ``weight`` (the kernel's relative cost per element, a float: many samples per pixel
+    count for many elements in the serial-launch threshold, a cheap pass for few).
+    ``work_index``: the array whose size measures the work instead (a pass that writes a
+    small array but reads a large one, such as a pyramid level made from the full-resolution
+    frame). ``min_band_rows``: the fewest rows per band (a kernel that reads a margin of input
+    rows around its band does that extra work once per band). Returns (rows, work,
+    min_band_rows)."""
     def rows(*args):
         a = args[arg_index]
         b = a if work_index is None else args[work_index]
