@@ -251,7 +251,7 @@ def _spec_for(part: ExrPart):
     return spec
 
 
-def _write_pixels(out, part: ExrPart):
+def _write_pixels(out, part: ExrPart, compression: str | None):
     if "uint" in part.channel_formats:
         if not all(f == "uint" for f in part.channel_formats):
             raise OutputError(out.geterror() or "output",
@@ -259,7 +259,22 @@ def _write_pixels(out, part: ExrPart):
         data = np.stack([part.uint_channels[n] for n in part.channel_names], axis=-1)
         return out.write_image(np.ascontiguousarray(data, dtype=np.uint32))
     # Note: OpenImageIO 3.2 writes garbage from a 2-D buffer; always pass (H, W, C).
-    return out.write_image(np.ascontiguousarray(part.pixels, dtype=np.float32))
+    pixels = np.ascontiguousarray(part.pixels, dtype=np.float32)
+    h, w, nc = pixels.shape
+    band_rows = _band_rows(w, nc, compression)
+    if part.tile_width or h <= band_rows:
+        return out.write_image(pixels)
+    # A scanline part goes in the read's bands (whole compression chunks), one write_scanlines
+    # each: faster on two threads than one write_image call, which OpenImageIO passes on to
+    # OpenEXR in pieces of about 16 MB, at 4K not whole ZIP chunks (OpenEXR's two compression
+    # threads were about 80 % busy). 3840x2160, 10 float channels, ZIP: 1.22-1.34 s in one
+    # call, 1.05-1.17 s in bands of 96-192 rows; 1.85-2.03 s on one thread either way
+    # (scratch/s6/wr5.py, 5-9 interleaved rounds; 1920x1080: 0.31 -> 0.28 s).
+    for y0 in range(0, h, band_rows):
+        y1 = min(h, y0 + band_rows)
+        if not out.write_scanlines(part.y + y0, part.y + y1, 0, pixels[y0:y1]):
+            return False
+    return True
 
 
 @contextlib.contextmanager
@@ -305,7 +320,7 @@ def write_exr(path, parts: list[ExrPart], *, overwrite: bool = False) -> None:
             for k, part in enumerate(parts):
                 if k > 0 and not out.open(tmp, specs[k], "AppendSubimage"):
                     raise OutputError(path, f"cannot add part {k}: {_explain_write_error(out)}")
-                if not _write_pixels(out, part):
+                if not _write_pixels(out, part, specs[k].getattribute("compression")):
                     raise OutputError(path, f"cannot write pixels: {_explain_write_error(out)}")
         finally:
             closed = out.close()

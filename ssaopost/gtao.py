@@ -149,7 +149,7 @@ def multibounce(ao: np.ndarray, albedo: np.ndarray) -> np.ndarray:
 
 def compute_gtao(depth_view: np.ndarray, normal_view: np.ndarray | None, camera: Camera,
                  settings: AOSettings, radius_world: float, *, valid_rect=None,
-                 albedo: np.ndarray | None = None) -> GTAOResult:
+                 albedo: np.ndarray | None = None, prepared_normals: bool = False) -> GTAOResult:
     """Ground-truth-style ambient occlusion of one frame.
 
     Parameters
@@ -159,7 +159,8 @@ def compute_gtao(depth_view: np.ndarray, normal_view: np.ndarray | None, camera:
     normal_view : (H, W, 3) camera-space normals, or None. Zero, NaN or infinite vectors mean
         "unknown": the normal is rebuilt from depth there (always, when None).
     camera : the resolved camera (f_px, cx, cy in array pixels).
-    settings : ``quality`` (preset, see :data:`QUALITY_PRESETS`), ``thickness`` (slab depth of
+    settings : ``quality`` (preset, see :data:`QUALITY_PRESETS`), ``grid`` (None: by frame
+        size, :func:`grid_divisor`), ``thickness`` (slab depth of
         each depth sample as a fraction of the radius), ``denoise``, ``seed``,
         ``bent_normals``, ``multibounce``.
     radius_world : AO distance in scene units (hard cut-off).
@@ -169,6 +170,9 @@ def compute_gtao(depth_view: np.ndarray, normal_view: np.ndarray | None, camera:
         not fade toward the border).
     albedo : (H, W) or (H, W, 3) diffuse albedo for the multi-bounce term (used only when
         ``settings.multibounce``).
+    prepared_normals : ``normal_view`` is already what :func:`ssaopost.normals.prepare_normals`
+        returns for this depth (unit, facing the camera, rebuilt where unusable): used as it
+        is, without the copy and repair pass (the pipeline's case).
 
     Returns
     -------
@@ -200,9 +204,14 @@ def compute_gtao(depth_view: np.ndarray, normal_view: np.ndarray | None, camera:
                 bent = _normals(depth, normal_view, camera)
         return GTAOResult(np.ones((h, w), np.float32), bent)
 
-    normals = _normals(depth, normal_view, camera)
+    if prepared_normals and normal_view is not None:
+        normals = np.ascontiguousarray(normal_view, dtype=np.float32)
+        if normals.shape != (h, w, 3):
+            raise ValueError(f"normal_view must be {(h, w, 3)}, got {normals.shape}")
+    else:
+        normals = _normals(depth, normal_view, camera)
     slices, steps, _ = QUALITY_PRESETS[settings.quality]
-    div = grid_divisor(settings.quality, h, w)
+    div = grid_divisor(settings.quality, h, w) if settings.grid is None else int(settings.grid)
     n_levels = int(min(MAX_PYRAMID_LEVELS, max(0, math.floor(math.log2(max(min(h, w), 1))) - 1)))
     pyramid = _k.build_min_pyramid(depth, n_levels)
     thickness_world = float(settings.thickness) * radius_world

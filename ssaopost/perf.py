@@ -4,8 +4,10 @@ CLI prints them.
 
 Frames: the ``fence`` reference scene (:mod:`ssaopost.scenes`) rendered at 1920x1080 with few
 rays (colour quality is irrelevant here, geometry is exact), written as a ZIP EXR with 10 float
-channels (R,G,B,A, Z, N.X/Y/Z and two pass-through channels); 4K is that frame pixel-repeated
-2x, 8K (optional) 4x. The colour carries a path tracer's sample noise (:func:`render_noise`,
+channels (R,G,B,A, Z, N.X/Y/Z and two pass-through channels); 4K is the same scene rendered at
+3840x2160 (a 1080p frame pixel-repeated 2x compresses better than a real 4K render: its depth
+and normals come in 2x2 blocks), 8K (optional, for the memory figure only) is the 4K frame
+pixel-repeated 2x. The colour carries a path tracer's sample noise (:func:`render_noise`,
 added per pixel at each size): the renderer's flat shading alone gives a frame that compresses
 to 0.095 of its raw size, where the Cycles renders of ``../shared/refscenes`` compress to
 0.30-0.35 and the noisy frame to 0.34, so its I/O floor would be one no real render has (the
@@ -36,8 +38,12 @@ PERF_SCENE = "fence"
 #: moderately sampled, undenoised path-traced frame).
 RENDER_NOISE = 0.03
 
+#: Rounds of the 4K section at least: its figures are ratios of two timings on a VM whose
+#: speed drifts by tens of percent, and a median of 3 moved them by 0.1-0.2.
+SCALING_ROUNDS = 5
+
 #: Version of the perf frames; a frames folder made by another version is made again.
-FRAMES_VERSION = 2
+FRAMES_VERSION = 3
 
 
 def render_noise(values: np.ndarray, seed: int) -> np.ndarray:
@@ -66,32 +72,38 @@ def make_frames(folder, *, with_8k: bool = False) -> dict:
         same = False
     if same and all(p.exists() for p in paths.values()):
         return paths
-    r = scenes.render_scene(PERF_SCENE, 1920, 1080, ao_rays=1, dof_rays=1, aa_rays=1,
-                            measure_noise=False)
-    depth = np.where(np.isfinite(r.depth_view), r.depth_view, scenes.SKY_DEPTH_VALUE)
-    base = {"R": r.colour_pinhole[..., 0], "G": r.colour_pinhole[..., 1],
-            "B": r.colour_pinhole[..., 2], "A": np.ones_like(depth), "Z": depth,
-            "N.X": r.normal_view[..., 0], "N.Y": r.normal_view[..., 1],
-            "N.Z": r.normal_view[..., 2], "mask.R": r.ao, "mask.G": r.ao * 0.5}
-    cam = r.camera
-    attrs = {"pinholeFocalLength": float(cam.focal_length_mm),
-             "sensorOverallDimensions": (float(cam.sensor_width_mm), float(cam.sensor_width_mm * 9 / 16)),
-             "aperture": float(r.spec.fstop), "focus": float(r.focus_distance)}
+    def render(w, h):
+        r = scenes.render_scene(PERF_SCENE, w, h, ao_rays=1, dof_rays=1, aa_rays=1,
+                                measure_noise=False)
+        depth = np.where(np.isfinite(r.depth_view), r.depth_view, scenes.SKY_DEPTH_VALUE)
+        channels = {"R": r.colour_pinhole[..., 0], "G": r.colour_pinhole[..., 1],
+                    "B": r.colour_pinhole[..., 2], "A": np.ones_like(depth), "Z": depth,
+                    "N.X": r.normal_view[..., 0], "N.Y": r.normal_view[..., 1],
+                    "N.Z": r.normal_view[..., 2], "mask.R": r.ao, "mask.G": r.ao * 0.5}
+        cam = r.camera
+        attrs = {"pinholeFocalLength": float(cam.focal_length_mm),
+                 "sensorOverallDimensions": (float(cam.sensor_width_mm),
+                                             float(cam.sensor_width_mm * h / w)),
+                 "aperture": float(r.spec.fstop), "focus": float(r.focus_distance)}
+        return channels, attrs
 
-    def write(path, factor, noise=True):
+    def write(path, channels, attrs, seed, factor=1, noise=True):
         ch = {k: (np.repeat(np.repeat(v, factor, 0), factor, 1) if factor > 1 else v)
-              for k, v in base.items()}
+              for k, v in channels.items()}
         if noise:
             for i, k in enumerate("RGB"):
-                ch[k] = render_noise(ch[k], 10 * factor + i)
+                ch[k] = render_noise(ch[k], 10 * seed + i)
         write_channels(path, ch, attributes=attrs, overwrite=True)
         return ch
 
-    noisy = write(paths["1080p"], 1)
-    write(paths["1080p_flat"], 1, noise=False)
-    write(paths["4k"], 2)
+    base, attrs = render(1920, 1080)
+    noisy = write(paths["1080p"], base, attrs, 1)
+    write(paths["1080p_flat"], base, attrs, 1, noise=False)
+    base_4k, attrs_4k = render(3840, 2160)
+    write(paths["4k"], base_4k, attrs_4k, 2)
     if with_8k:
-        write(paths["8k"], 4)
+        write(paths["8k"], base_4k, attrs_4k, 4, factor=2)
+    del base_4k
     # a 64x64 crop around the image centre for the start-up figures
     crop = {k: v[508:572, 928:992] for k, v in noisy.items()}
     write_channels(paths["64px"], crop, attributes=attrs, overwrite=True)
@@ -273,6 +285,9 @@ def batch_runner(path, out_dir, settings, n_frames: int, jobs_n: int,
 
 def run_perf(folder, *, repeats: int = 3, with_8k: bool = False, progress=None) -> dict:
     """Every figure of the perf section, measured side by side in one run."""
+    import dataclasses
+
+    from .gtao import grid_divisor
     from .settings import Settings
 
     def step(text):
@@ -322,13 +337,23 @@ def run_perf(folder, *, repeats: int = 3, with_8k: bool = False, progress=None) 
     res["batch_360p_speedup_1x1"] = (res["batch_360p_n"]["frames_per_s"]
                                      / res["batch_360p_1x1"]["frames_per_s"])
     step("small-frame batch")
+    # GTAO's grid is coarser at 4K than at 1080p by default (less AO work per pixel, see
+    # gtao.UHD_GRID_MIN_PIXELS); the same-work ratio holds the 4K frame to the 1080p grid
+    grid_1080p = grid_divisor(settings.ao.quality, 1080, 1920)
+    same_grid = dataclasses.replace(settings, ao=dataclasses.replace(settings.ao, grid=grid_1080p))
     r = _rounds({"1080p": frame_1080p,
                  "4k": frame_runner(paths["4k"], folder, settings),
-                 "4k_1": frame_runner(paths["4k"], folder, settings, threads=1)}, repeats)
+                 "4k_1": frame_runner(paths["4k"], folder, settings, threads=1),
+                 "4k_grid": frame_runner(paths["4k"], folder, same_grid)},
+                max(repeats, SCALING_ROUNDS))
     res["frame_1080p_scaling"] = _median_by(r["1080p"], total)
     res["frame_4k"] = _median_by(r["4k"], total)
     res["frame_4k_1thread"] = _median_by(r["4k_1"], total)
+    res["frame_4k_same_grid"] = _median_by(r["4k_grid"], total)
+    res["ao_grid"] = {"1080p": grid_1080p, "4k": grid_divisor(settings.ao.quality, 2160, 3840)}
     res["ratio_4k_over_1080p"] = res["frame_4k"]["total"] / res["frame_1080p_scaling"]["total"]
+    res["ratio_4k_over_1080p_same_grid"] = (res["frame_4k_same_grid"]["total"]
+                                            / res["frame_1080p_scaling"]["total"])
     res["speedup_2_cores_4k"] = res["frame_4k_1thread"]["total"] / res["frame_4k"]["total"]
     step("4K frame on 1 and all threads, 1080p beside it")
     res["startup"] = startup(paths, folder, repeats)
@@ -345,6 +370,7 @@ def perf_markdown(res: dict) -> str:
     b = res["batch_1080p"]
     bn = res["batch_360p_n"]
     s1 = res["batch_360p_1"]
+    g = res["ao_grid"]
     rows = [
         ("1080p frame through apply (default AO + DOF), warm, per frame", f"{f['total']:.3f} s",
          f"read {f.get('read', 0):.3f} / AO {f.get('ao', 0):.3f} / DOF {f.get('dof', 0):.3f} / write {f.get('write', 0):.3f} s"),
@@ -370,9 +396,14 @@ def perf_markdown(res: dict) -> str:
          f"{res['batch_360p_1x1']['frames_per_s']:.2f} frames/s", ""),
         (f"speed-up of {bn['jobs']} parallel frames over 1 one-thread job",
          f"{res['batch_360p_speedup_1x1']:.2f}", ""),
-        ("4K frame (2x pixel repeat), warm", f"{res['frame_4k']['total']:.3f} s", ""),
-        ("ratio 4K / 1080p (target 3.6-4.4)", f"{res['ratio_4k_over_1080p']:.2f}",
+        ("4K frame (the scene rendered at 3840x2160), warm", f"{res['frame_4k']['total']:.3f} s", ""),
+        (f"ratio 4K / 1080p, default settings (AO grid {g['4k']} at 4K, {g['1080p']} at 1080p)",
+         f"{res['ratio_4k_over_1080p']:.2f}",
          f"1080p in the same rounds: {res['frame_1080p_scaling']['total']:.3f} s"),
+        (f"4K frame with the 1080p AO grid (`--ao-grid {g['1080p']}`), warm",
+         f"{res['frame_4k_same_grid']['total']:.3f} s", ""),
+        ("ratio 4K / 1080p at the same work per pixel (target 3.6-4.4)",
+         f"{res['ratio_4k_over_1080p_same_grid']:.2f}", ""),
         ("4K frame on 1 thread (kernels and EXR coding)", f"{res['frame_4k_1thread']['total']:.3f} s", ""),
         ("speed-up of the 2nd core on 4K (target >= 1.7)", f"{res['speedup_2_cores_4k']:.2f}", ""),
         ("`ssaopost --help` (target <= 0.3 s)", f"{res['startup']['help_s']:.3f} s", ""),
@@ -383,7 +414,8 @@ def perf_markdown(res: dict) -> str:
     ]
     if "peak_8k" in res:
         rows.append(("peak memory, 8K 7680x4320 (target <= 4 GiB)",
-                     f"{res['peak_8k']['peak_gib']:.2f} GiB", f"frame {res['peak_8k']['total_s']:.1f} s"))
+                     f"{res['peak_8k']['peak_gib']:.2f} GiB",
+                     f"the 4K frame pixel-repeated 2x; frame {res['peak_8k']['total_s']:.1f} s"))
     lines = ["| figure | value | detail |", "|---|---|---|"]
     lines += [f"| {a} | {b} | {c} |" for a, b, c in rows]
     return "\n".join(lines)

@@ -170,7 +170,7 @@ def load_frame(image: ExrImage, roles: Roles, settings: Settings, camera_header:
     _complete_header(camera_header, settings)
     target = image.parts[roles.color_part]
     color = _stacked(image, roles.color, target, 0.0)
-    depth_raw = _aligned(image, roles.depth, target, np.nan)
+    depth_raw = _stacked(image, [roles.depth], target, np.nan)[:, :, 0]   # (a parallel copy)
     normals = None
     if roles.normals is not None:
         normals = _stacked(image, roles.normals, target, 0.0)
@@ -238,13 +238,15 @@ def sanitize_color(frame: Frame) -> None:
     Such values (a renderer's firefly, a damaged file) would spread through every blur.
     Negative and HDR values are kept as they are.
     """
-    for arr in (frame.color, frame.ao_pass):
+    from ._kernels.image import zero_nonfinite
+
+    for arr in (frame.color, frame.ao_pass):   # (H, W, C) float32, as load_frame stacks them
         if arr is None:
             continue
-        bad = ~np.isfinite(arr)
-        if bad.any():
-            n = int(bad.reshape(-1, arr.shape[-1]).any(axis=1).sum())
-            arr[bad] = 0.0
+        bad_per_row = np.empty(arr.shape[0], np.int64)
+        zero_nonfinite(arr, bad_per_row)
+        n = int(bad_per_row.sum())
+        if n:
             warnings.warn(f"{n} pixels had NaN or infinite colour; set to 0", SsaoPostWarning,
                           stacklevel=2)
 
@@ -340,7 +342,7 @@ def process_file(input_path, output_path, settings: Settings, *,
                                           overwrite_input=True)
             frame.normal_view = None
             ao_res = compute_ao(frame.depth_view, normal_view, camera, settings.ao,
-                                valid_rect=frame.valid_rect)
+                                valid_rect=frame.valid_rect, prepared_normals=True)
             del normal_view
             ao = ao_res.ao  # the AO pass quantity, reported as is in the debug outputs
             bent = ao_res.bent_normals if settings.output.debug_dir else None
@@ -416,8 +418,12 @@ def build_output_parts(image: ExrImage, roles: Roles, composite, ao, coc, settin
         part = parts[roles.color[0].part]
         idx = [part.channel_names.index(r.name) if r.part == roles.color[0].part else -1
                for r in roles.color]
-        if idx == list(range(idx[0], idx[0] + len(idx))) and idx[0] >= 0:
-            part.pixels[:, :, idx[0]:idx[0] + len(idx)] = composite   # one pass, same values
+        if min(idx) >= 0 and part.pixels.dtype == np.float32 and part.pixels.flags.c_contiguous:
+            from ._kernels.image import put_channels
+
+            # one parallel pass (numpy's strided assignment runs on one thread)
+            put_channels(part.pixels, np.asarray(idx, np.int64),
+                         np.ascontiguousarray(composite, dtype=np.float32))
         else:
             for c, ref in enumerate(roles.color):
                 part = parts[ref.part]

@@ -114,6 +114,10 @@ class AOSettings(_FromMapping):
     power : exponent applied to AO before compositing (artistic contrast). Debug AO is unaffected.
     samples : hemisphere kernel size (method 'hemisphere').
     quality : preset of the GTAO sampling (slices and steps); see :mod:`ssaopost.gtao`.
+    grid : GTAO computes AO on every ``grid``-th pixel (1: every pixel) and upsamples it
+        edge-aware; None: the preset's, one step coarser from 1200x1200 pixels and two from
+        2400x2400 (:func:`ssaopost.gtao.grid_divisor`). A fixed grid gives frames of any size
+        the same work per pixel (and a 1080p preview the 4K final's AO pattern).
     thickness : assumed thickness of depth-buffer surfaces in scene units, as a fraction of the
         radius (GTAO; limited near curved silhouettes); thin occluders stop occluding behind it.
     denoise : run the edge-aware blur of the AO buffer.
@@ -128,6 +132,7 @@ class AOSettings(_FromMapping):
     power: float = 1.0
     samples: int = 64
     quality: str = "high"
+    grid: int | None = None
     thickness: float = 0.75
     denoise: bool = True
     seed: int = 0
@@ -142,6 +147,8 @@ class AOSettings(_FromMapping):
         _finite("--ao-power", self.power, 0, 16, lo_open=True)
         _integer("--ao-samples", self.samples, 1, 4096)
         _choice("--ao-quality", self.quality, AO_QUALITIES)
+        if self.grid is not None:
+            _integer("--ao-grid", self.grid, 1, 8)
         _finite("--ao-thickness", self.thickness, 0, lo_open=True)
         _integer("--ao-seed", self.seed, 0, 2**31 - 1)
 

@@ -76,7 +76,7 @@ def compute_hemisphere_ao(depth_view: np.ndarray, normal_view: np.ndarray, camer
 
 
 def compute_ao(depth_view: np.ndarray, normal_view: np.ndarray, camera: Camera,
-               settings: AOSettings, *, valid_rect=None) -> AOResult:
+               settings: AOSettings, *, valid_rect=None, prepared_normals: bool = False) -> AOResult:
     """Ambient occlusion of one frame.
 
     Parameters
@@ -86,6 +86,8 @@ def compute_ao(depth_view: np.ndarray, normal_view: np.ndarray, camera: Camera,
     camera : the resolved camera.
     settings : AO settings; ``settings.radius`` None picks :func:`auto_radius`.
     valid_rect : (x0, y0, x1, y1) of the display window inside the array (overscan outside).
+    prepared_normals : ``normal_view`` comes from :func:`ssaopost.normals.prepare_normals` for
+        this depth; GTAO then skips its own copy and repair of it.
 
     Returns
     -------
@@ -105,7 +107,7 @@ def compute_ao(depth_view: np.ndarray, normal_view: np.ndarray, camera: Camera,
         from .gtao import compute_gtao
 
         res = compute_gtao(depth_view, normal_view, camera, settings, radius,
-                           valid_rect=valid_rect)
+                           valid_rect=valid_rect, prepared_normals=prepared_normals)
         ao, bent = res.ao, res.bent_normals
     from ._kernels.image import finish_ao
 

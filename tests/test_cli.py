@@ -50,6 +50,7 @@ def test_output_equal_to_input_is_refused(runner, frame_file):
     (["--fov", "180"], "--fov"),
     (["--focus-distance", "0.01", "--focal-length", "50"], "--focus-distance"),
     (["--ao-quality", "best"], "--ao-quality"),
+    (["--ao-grid", "0"], "--ao-grid"),
 ])
 def test_invalid_settings_exit_2_before_reading(runner, tmp_path, args, option):
     # the input does not even exist: settings are checked first

@@ -1,6 +1,7 @@
-"""Scanline parts are read in row bands (issue 9, peak memory): the result must equal a
-whole-part read, for any band size, with offset data windows, mixed half/float channels
-and several parts."""
+"""Scanline parts are read and written in row bands (issue 9: peak memory, write threads).
+A banded read must equal a whole-part read, and a banded write the file of one write_image
+call, for any band size, with offset data windows, mixed half/float channels and several
+parts."""
 
 import numpy as np
 import OpenImageIO as oiio
@@ -24,22 +25,25 @@ def _whole_read(path):
     return out
 
 
+def _two_parts(seed, h, w, compression):
+    """A half/float part with offset windows, NaN and inf, and a float part beside it."""
+    rng = np.random.default_rng(seed)
+    a = rng.normal(size=(h, w, 3)).astype(np.float32)
+    a[3, 4, 0] = np.inf
+    a[h - 7, 6, 1] = np.nan
+    b = rng.normal(size=(h - 6, w, 2)).astype(np.float32)
+    attrs = [("compression", "string", compression)]
+    return [ExrPart("beauty", a, ("R", "G", "B"), ("half", "half", "float"), x=-3, y=-5,
+                    full_width=w, full_height=h - 10, attributes=list(attrs)),
+            ExrPart("aux", b, ("Z", "V"), ("float", "float"), x=2, y=7,
+                    full_width=w, full_height=h - 10, attributes=list(attrs))]
+
+
 @pytest.mark.parametrize("compression", ["zips", "piz"])   # 1-row and 32-row chunks
 @pytest.mark.parametrize("band", [1, 7, 16, 33, 1000])
 def test_banded_read_equals_whole_read(tmp_path, monkeypatch, band, compression):
-    rng = np.random.default_rng(3)
-    h, w = 45, 38
-    a = rng.normal(size=(h, w, 3)).astype(np.float32)
-    a[3, 4, 0] = np.inf
-    a[5, 6, 1] = np.nan
-    b = rng.normal(size=(h - 6, w, 2)).astype(np.float32)
-    attrs = [("compression", "string", compression)]
-    parts = [ExrPart("beauty", a, ("R", "G", "B"), ("half", "half", "float"), x=-3, y=-5,
-                     full_width=w, full_height=h - 10, attributes=list(attrs)),
-             ExrPart("aux", b, ("Z", "V"), ("float", "float"), x=2, y=7,
-                     full_width=w, full_height=h - 10, attributes=list(attrs))]
     path = tmp_path / "mixed.exr"
-    write_exr(path, parts, overwrite=True)
+    write_exr(path, _two_parts(3, 45, 38, compression), overwrite=True)
     monkeypatch.setattr(exr, "READ_BAND_ROWS", band)
     img = read_exr(path)
     ref = _whole_read(path)
@@ -67,3 +71,22 @@ def test_band_rows_bounded_by_bytes_in_whole_chunks():
             rows = exr._band_rows(w, c, comp)
             assert rows * w * c * 4 <= exr.READ_BAND_BYTES
             assert rows % exr.CHUNK_ROWS.get(comp or "piz", 32) == 0
+
+
+@pytest.mark.parametrize("compression", ["zips", "zip", "piz"])   # 1-, 16- and 32-row chunks
+@pytest.mark.parametrize("band", [1, 16, 40])
+def test_banded_write_equals_one_call_write(tmp_path, monkeypatch, band, compression):
+    """Scanline parts are written in row bands: the file must be byte for byte the one
+    OpenImageIO's write_image makes (offset data windows, half and float, two parts)."""
+    h, w = 77, 29
+    parts = _two_parts(5, h, w, compression)
+    monkeypatch.setattr(exr, "READ_BAND_ROWS", 10 ** 6)    # whole parts: one write_image each
+    write_exr(tmp_path / "whole.exr", parts)
+    monkeypatch.setattr(exr, "READ_BAND_ROWS", band)
+    assert exr._band_rows(w, 3, compression) < h              # the banded path is taken
+    write_exr(tmp_path / "banded.exr", parts)
+    assert (tmp_path / "banded.exr").read_bytes() == (tmp_path / "whole.exr").read_bytes()
+    back = read_exr(tmp_path / "banded.exr")
+    np.testing.assert_array_equal(back.parts[1].pixels, parts[1].pixels)
+    np.testing.assert_array_equal(back.parts[0].pixels[..., 2], parts[0].pixels[..., 2])
+    assert (back.parts[0].x, back.parts[0].y, back.parts[1].x, back.parts[1].y) == (-3, -5, 2, 7)

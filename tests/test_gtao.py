@@ -148,6 +148,22 @@ def test_grid_divisor_coarser_only_on_large_frames():
         assert grid_divisor(q, 2400, 2400) == div + 2
 
 
+def test_fixed_grid_overrides_the_frame_size_rule():
+    """``grid`` fixes the divisor: the preset's own value reproduces the default on a small
+    frame exactly, other values change the AO (1: every pixel, no upsampling)."""
+    h, w, f = 40, 48, 50.0
+    z, n, _dist, _floor = _crease(w, h, f, wall_x=0.6)
+    cam = _camera(w, h, f)
+    default = compute_gtao(z, n, cam, _settings(), 0.5).ao
+    assert grid_divisor("high", h, w) == 2
+    np.testing.assert_array_equal(compute_gtao(z, n, cam, _settings(grid=2), 0.5).ao, default)
+    for grid in (1, 3):
+        other = compute_gtao(z, n, cam, _settings(grid=grid), 0.5).ao
+        assert other.shape == default.shape and np.all((other >= 0) & (other <= 1))
+        assert not np.array_equal(other, default)
+        assert abs(float(other.mean()) - float(default.mean())) < 0.05   # the same occlusion
+
+
 def test_sky_is_one_and_radius_under_a_pixel_is_exactly_one():
     z = np.full((32, 32), np.inf, np.float32)
     z[8:24, 8:24] = 2.0
@@ -474,3 +490,26 @@ def test_bent_normals_on_the_coarse_grid(size, monkeypatch):
     inner[:, 1:] &= geo[:, :-1]
     inner[:, :-1] &= geo[:, 1:]
     assert np.all(b[inner][:, 2] > 0.0)
+
+
+def test_prepared_normals_skip_the_repair_and_give_the_same_ao():
+    """The pipeline passes normals prepare_normals already repaired: GTAO uses them as they
+    are, and the AO equals the one from the raw normals (which GTAO repairs itself)."""
+    from ssaopost.normals import prepare_normals
+
+    h, w, f = 40, 48, 50.0
+    z, n, _dist, _floor = _crease(w, h, f, wall_x=0.6)
+    rng = np.random.default_rng(4)
+    n = (n * rng.uniform(0.6, 1.0, size=(h, w, 1))).astype(np.float32)  # short normals
+    n[5:9, 10:20] = 0.0                                                   # and missing ones
+    n[20, 30] = np.nan
+    cam = _camera(w, h, f)
+    raw = compute_gtao(z, n, cam, _settings(), 0.5).ao
+    with pytest.warns(Warning, match="rebuilt those from depth"):
+        prepared = prepare_normals(n, z, cam)
+    given = compute_gtao(z, prepared, cam, _settings(), 0.5, prepared_normals=True).ao
+    np.testing.assert_allclose(given, raw, atol=1e-6)
+    assert np.any(raw < 0.9)
+    # the raw normals are not usable as prepared ones: the flag really skips the repair
+    unrepaired = compute_gtao(z, n, cam, _settings(), 0.5, prepared_normals=True).ao
+    assert not np.allclose(unrepaired, raw, atol=1e-3)

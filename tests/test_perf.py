@@ -37,7 +37,9 @@ def _fake_result():
             "ratio_batch_frame_over_io_flat": 2.0, "file_mb": {"1080p": 28.2, "1080p_flat": 7.8},
             "batch_360p_1": b, "batch_360p_n": b, "batch_360p_1x1": b, "batch_360p_speedup": 1.3,
             "batch_360p_speedup_1x1": 1.6, "frame_4k": t, "frame_1080p_scaling": t,
-            "ratio_4k_over_1080p": 4.0, "frame_4k_1thread": t, "speedup_2_cores_4k": 1.6,
+            "ratio_4k_over_1080p": 3.3, "frame_4k_1thread": t, "speedup_2_cores_4k": 1.6,
+            "frame_4k_same_grid": t, "ratio_4k_over_1080p_same_grid": 3.9,
+            "ao_grid": {"1080p": 3, "4k": 4},
             "startup": {"help_s": 0.1, "warm_64px_s": 0.8, "cold_64px_s": 11.0,
                         "cold_run_says_compiling": True},
             "peak_1080p": {"peak_gib": 0.4, "total_s": 1.0}}
@@ -48,5 +50,8 @@ def test_perf_table_reports_both_frames_and_every_target():
     assert "| ratio batch frame / I/O (target <= 2) | 1.60 | frame with sample noise, 28.2 MB |" in table
     assert "0.400 s, 0.800 s" in table
     assert "ratio 2.00; 7.8 MB, 3.6x smaller than the noisy frame" in table
+    assert "| ratio 4K / 1080p, default settings (AO grid 4 at 4K, 3 at 1080p) | 3.30 |" in table
+    assert "| ratio 4K / 1080p at the same work per pixel (target 3.6-4.4) | 3.90 |" in table
+    assert "`--ao-grid 3`" in table
     for target in ("<= 2", "3.6-4.4", ">= 1.7", "<= 0.3 s", "<= 1.5 s", "<= 15 s", "<= 1 GiB"):
         assert f"target {target}" in table

@@ -702,6 +702,20 @@ def _gtao_rows(y0, y1, depth_view, normals, depth_thick, lev_off, lev_w, lev_idx
                         bent_out, slice_prior)
 
 
+@row_parallel(rows_of(0, 0))  # entries of lev_idx
+def _gather_depth_thick(i0, i1, lev_idx, depth_thick_flat, lev_dt):
+    """lev_dt[i] = depth_thick_flat[lev_idx[i]], the depth and slab depth of each packed
+    pyramid entry; (inf, 0) for an all-sky entry (-1)."""
+    for i in range(i0, i1):
+        j = lev_idx[i]
+        if j >= 0:
+            lev_dt[i, 0] = depth_thick_flat[j, 0]
+            lev_dt[i, 1] = depth_thick_flat[j, 1]
+        else:
+            lev_dt[i, 0] = np.inf
+            lev_dt[i, 1] = 0.0
+
+
 def gtao_main(depth_view, normals, depth_thick, pyramid, n_levels, f_px, cx, cy, radius_world,
               thickness_world, slices, steps, div, max_search_px, min_known_fraction, seed,
               want_bent, ao_out, bent_out, slice_prior=False):
@@ -724,10 +738,10 @@ def gtao_main(depth_view, normals, depth_thick, pyramid, n_levels, f_px, cx, cy,
         lev_w[lv] = wl
         total += hl * wl
         idx_parts.append(pyramid[lv].ravel())
-    lev_idx = np.concatenate(idx_parts).astype(np.int32) if idx_parts else np.full(1, -1, np.int32)
-    known = (lev_idx >= 0)[:, None]
-    lev_dt = np.where(known, depth_thick.reshape(-1, 2)[np.maximum(lev_idx, 0)],
-                      np.array([np.inf, 0.0], np.float32))
+    lev_idx = (np.concatenate(idx_parts).astype(np.int32, copy=False) if idx_parts
+               else np.full(1, -1, np.int32))
+    lev_dt = np.empty((lev_idx.size, 2), np.float32)
+    _gather_depth_thick(lev_idx, depth_thick.reshape(-1, 2), lev_dt)
     _gtao_rows(depth_view, normals, depth_thick, lev_off, lev_w, lev_idx, lev_dt, int(n_levels),
                float(f_px), float(cx), float(cy), float(radius_world), float(thickness_world),
                int(slices), int(steps), int(div), ao_out, float(max_search_px),

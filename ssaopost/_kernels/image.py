@@ -18,6 +18,38 @@ def take_channels(y0, y1, src, index, out):
                 out[y, x, k] = src[y, x, index[k]]
 
 
+@row_parallel(rows_of(0, 0))  # rows of dst
+def put_channels(y0, y1, dst, index, src):
+    """dst[y, x, index[k]] = src[y, x, k] for the rows y0..y1 (a scatter into the channel
+    axis: the composite written back into the part's interleaved pixels)."""
+    w = dst.shape[1]
+    nk = index.shape[0]
+    for y in range(y0, y1):
+        for x in range(w):
+            for k in range(nk):
+                dst[y, x, index[k]] = src[y, x, k]
+
+
+@row_parallel(rows_of(0, 0))  # rows of arr
+def zero_nonfinite(y0, y1, arr, bad_per_row):
+    """In place: NaN and infinite values of (H, W, C) ``arr`` become 0; bad_per_row[y] = the
+    number of pixels of row y that had one."""
+    w = arr.shape[1]
+    nc = arr.shape[2]
+    inf = np.inf
+    for y in range(y0, y1):
+        n = 0
+        for x in range(w):
+            bad = False
+            for c in range(nc):
+                if not (abs(arr[y, x, c]) < inf):   # NaN compares false too
+                    arr[y, x, c] = 0.0
+                    bad = True
+            if bad:
+                n += 1
+        bad_per_row[y] = n
+
+
 @row_parallel(rows_of(0, 0))  # rows of raw
 def planar_depth(y0, y1, raw, sky_depth, out, row_min):
     """out = raw where it is a real depth (finite, > 0, < sky_depth), else +inf (sky);
