@@ -171,6 +171,27 @@ def frame_runner(path, out_dir, settings, threads=None):
     return run
 
 
+#: Rows and sines per row of the compute-bound reference loop (about 0.3 s on one thread here).
+SPIN_ROWS, SPIN_ITER = 64, 500_000
+
+
+def cpu_runner(threads=None):
+    """A callable timing :func:`ssaopost._kernels.calibrate.spin_rows` (compute only, no
+    memory traffic) on ``threads`` kernel threads; warmed up once (compiles on first use)."""
+    from ._kernels._jit import threads as use_threads
+    from ._kernels.calibrate import spin_rows
+
+    out = np.empty(SPIN_ROWS)
+
+    def run():
+        with use_threads(threads):
+            t = time.perf_counter()
+            spin_rows(out, SPIN_ITER)
+            return time.perf_counter() - t
+    spin_rows(out, 10)
+    return run
+
+
 def _overwriting(settings):
     import dataclasses
 
@@ -344,7 +365,8 @@ def run_perf(folder, *, repeats: int = 3, with_8k: bool = False, progress=None) 
     r = _rounds({"1080p": frame_1080p,
                  "4k": frame_runner(paths["4k"], folder, settings),
                  "4k_1": frame_runner(paths["4k"], folder, settings, threads=1),
-                 "4k_grid": frame_runner(paths["4k"], folder, same_grid)},
+                 "4k_grid": frame_runner(paths["4k"], folder, same_grid),
+                 "cpu_1": cpu_runner(1), "cpu": cpu_runner()},
                 max(repeats, SCALING_ROUNDS))
     res["frame_1080p_scaling"] = _median_by(r["1080p"], total)
     res["frame_4k"] = _median_by(r["4k"], total)
@@ -355,6 +377,8 @@ def run_perf(folder, *, repeats: int = 3, with_8k: bool = False, progress=None) 
     res["ratio_4k_over_1080p_same_grid"] = (res["frame_4k_same_grid"]["total"]
                                             / res["frame_1080p_scaling"]["total"])
     res["speedup_2_cores_4k"] = res["frame_4k_1thread"]["total"] / res["frame_4k"]["total"]
+    # the machine itself, in the same rounds: each round's one-thread over all-thread time
+    res["speedup_cpu_loop"] = sorted(a / b for a, b in zip(r["cpu_1"], r["cpu"]))
     step("4K frame on 1 and all threads, 1080p beside it")
     res["startup"] = startup(paths, folder, repeats)
     step("start-up")
@@ -363,6 +387,13 @@ def run_perf(folder, *, repeats: int = 3, with_8k: bool = False, progress=None) 
         res["peak_8k"] = peak_memory(paths["8k"], folder)
     step("memory")
     return res
+
+
+def _span(values) -> str:
+    if not values:
+        return "(not measured)"
+    lo, hi = min(values), max(values)
+    return f"{lo:.2f}x" if round(lo, 2) == round(hi, 2) else f"{lo:.2f}-{hi:.2f}x"
 
 
 def perf_markdown(res: dict) -> str:
@@ -405,7 +436,9 @@ def perf_markdown(res: dict) -> str:
         ("ratio 4K / 1080p at the same work per pixel (target 3.6-4.4)",
          f"{res['ratio_4k_over_1080p_same_grid']:.2f}", ""),
         ("4K frame on 1 thread (kernels and EXR coding)", f"{res['frame_4k_1thread']['total']:.3f} s", ""),
-        ("speed-up of the 2nd core on 4K (target >= 1.7)", f"{res['speedup_2_cores_4k']:.2f}", ""),
+        ("speed-up of the 2nd core on 4K (target >= 1.7)", f"{res['speedup_2_cores_4k']:.2f}",
+         "the machine in the same rounds: a compute-only loop gained "
+         + _span(res.get("speedup_cpu_loop")) + " from its 2nd core"),
         ("`ssaopost --help` (target <= 0.3 s)", f"{res['startup']['help_s']:.3f} s", ""),
         ("warm run, 64x64, AO + DOF (target <= 1.5 s)", f"{res['startup']['warm_64px_s']:.3f} s", ""),
         ("cold run, 64x64, AO + DOF, empty numba cache (target <= 15 s)", f"{res['startup']['cold_64px_s']:.2f} s",

@@ -39,7 +39,7 @@ def _fake_result():
             "batch_360p_speedup_1x1": 1.6, "frame_4k": t, "frame_1080p_scaling": t,
             "ratio_4k_over_1080p": 3.3, "frame_4k_1thread": t, "speedup_2_cores_4k": 1.6,
             "frame_4k_same_grid": t, "ratio_4k_over_1080p_same_grid": 3.9,
-            "ao_grid": {"1080p": 3, "4k": 4},
+            "ao_grid": {"1080p": 3, "4k": 4}, "speedup_cpu_loop": [1.62, 1.95],
             "startup": {"help_s": 0.1, "warm_64px_s": 0.8, "cold_64px_s": 11.0,
                         "cold_run_says_compiling": True},
             "peak_1080p": {"peak_gib": 0.4, "total_s": 1.0}}
@@ -53,5 +53,25 @@ def test_perf_table_reports_both_frames_and_every_target():
     assert "| ratio 4K / 1080p, default settings (AO grid 4 at 4K, 3 at 1080p) | 3.30 |" in table
     assert "| ratio 4K / 1080p at the same work per pixel (target 3.6-4.4) | 3.90 |" in table
     assert "`--ao-grid 3`" in table
+    assert "a compute-only loop gained 1.62-1.95x from its 2nd core" in table
     for target in ("<= 2", "3.6-4.4", ">= 1.7", "<= 0.3 s", "<= 1.5 s", "<= 15 s", "<= 1 GiB"):
         assert f"target {target}" in table
+
+
+def test_reference_loop_matches_python_on_any_thread_count():
+    import math
+
+    from ssaopost._kernels._jit import threads
+    from ssaopost._kernels.calibrate import spin_rows
+
+    want = np.empty(9)
+    for y in range(9):
+        x = 0.0
+        for k in range(50):
+            x = x * 0.999999 + math.sin(k * 1e-3 + y)
+        want[y] = x
+    for n in (1, 2):
+        got = np.empty(9)
+        with threads(n):
+            spin_rows(got, 50)
+        np.testing.assert_allclose(got, want, rtol=1e-9)
