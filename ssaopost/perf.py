@@ -163,7 +163,13 @@ def frame_runner(path, out_dir, settings, threads=None):
             set_io_threads(threads)
         try:
             with use_threads(threads):
-                return {k: float(v) for k, v in process_file(path, out, settings).timings.items()}
+                before = os.times()
+                timings = process_file(path, out, settings).timings
+                after = os.times()
+            res = {k: float(v) for k, v in timings.items()}
+            # CPU seconds of the whole process (kernel, OpenEXR and Python threads)
+            res["cpu"] = (after.user - before.user) + (after.system - before.system)
+            return res
         finally:
             if threads is not None:
                 set_io_threads(io_before if io_before > 0 else machine_cores())
@@ -389,6 +395,12 @@ def run_perf(folder, *, repeats: int = 3, with_8k: bool = False, progress=None) 
     return res
 
 
+def _busy(t: dict) -> str:
+    if "cpu" not in t:
+        return ""
+    return f"{t['cpu'] / t['total']:.2f} cores busy, CPU {t['cpu']:.2f} s"
+
+
 def _span(values) -> str:
     if not values:
         return "(not measured)"
@@ -427,7 +439,8 @@ def perf_markdown(res: dict) -> str:
          f"{res['batch_360p_1x1']['frames_per_s']:.2f} frames/s", ""),
         (f"speed-up of {bn['jobs']} parallel frames over 1 one-thread job",
          f"{res['batch_360p_speedup_1x1']:.2f}", ""),
-        ("4K frame (the scene rendered at 3840x2160), warm", f"{res['frame_4k']['total']:.3f} s", ""),
+        ("4K frame (the scene rendered at 3840x2160), warm", f"{res['frame_4k']['total']:.3f} s",
+         _busy(res["frame_4k"])),
         (f"ratio 4K / 1080p, default settings (AO grid {g['4k']} at 4K, {g['1080p']} at 1080p)",
          f"{res['ratio_4k_over_1080p']:.2f}",
          f"1080p in the same rounds: {res['frame_1080p_scaling']['total']:.3f} s"),
@@ -435,7 +448,8 @@ def perf_markdown(res: dict) -> str:
          f"{res['frame_4k_same_grid']['total']:.3f} s", ""),
         ("ratio 4K / 1080p at the same work per pixel (target 3.6-4.4)",
          f"{res['ratio_4k_over_1080p_same_grid']:.2f}", ""),
-        ("4K frame on 1 thread (kernels and EXR coding)", f"{res['frame_4k_1thread']['total']:.3f} s", ""),
+        ("4K frame on 1 thread (kernels and EXR coding)", f"{res['frame_4k_1thread']['total']:.3f} s",
+         _busy(res["frame_4k_1thread"])),
         ("speed-up of the 2nd core on 4K (target >= 1.7)", f"{res['speedup_2_cores_4k']:.2f}",
          "the machine in the same rounds: a compute-only loop gained "
          + _span(res.get("speedup_cpu_loop")) + " from its 2nd core"),

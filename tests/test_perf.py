@@ -54,6 +54,8 @@ def test_perf_table_reports_both_frames_and_every_target():
     assert "| ratio 4K / 1080p at the same work per pixel (target 3.6-4.4) | 3.90 |" in table
     assert "`--ao-grid 3`" in table
     assert "a compute-only loop gained 1.62-1.95x from its 2nd core" in table
+    busy = perf.perf_markdown(dict(_fake_result(), frame_4k=dict(_fake_result()["frame_4k"], cpu=1.8)))
+    assert "| 1.000 s | 1.80 cores busy, CPU 1.80 s |" in busy
     for target in ("<= 2", "3.6-4.4", ">= 1.7", "<= 0.3 s", "<= 1.5 s", "<= 15 s", "<= 1 GiB"):
         assert f"target {target}" in table
 
