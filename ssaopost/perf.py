@@ -379,12 +379,17 @@ def run_perf(folder, *, repeats: int = 3, with_8k: bool = False, progress=None) 
     res["frame_4k_1thread"] = _median_by(r["4k_1"], total)
     res["frame_4k_same_grid"] = _median_by(r["4k_grid"], total)
     res["ao_grid"] = {"1080p": grid_1080p, "4k": grid_divisor(settings.ao.quality, 2160, 3840)}
-    res["ratio_4k_over_1080p"] = res["frame_4k"]["total"] / res["frame_1080p_scaling"]["total"]
-    res["ratio_4k_over_1080p_same_grid"] = (res["frame_4k_same_grid"]["total"]
-                                            / res["frame_1080p_scaling"]["total"])
-    res["speedup_2_cores_4k"] = res["frame_4k_1thread"]["total"] / res["frame_4k"]["total"]
-    # the machine itself, in the same rounds: each round's one-thread over all-thread time
-    res["speedup_cpu_loop"] = sorted(a / b for a, b in zip(r["cpu_1"], r["cpu"]))
+    # ratios are taken within each round (the two timings a few seconds apart), then the median
+    def per_round(num, den, key=total):
+        return sorted(key(a) / key(b) for a, b in zip(r[num], r[den]))
+    res["ratio_4k_over_1080p_rounds"] = per_round("4k", "1080p")
+    res["ratio_4k_over_1080p"] = statistics.median(res["ratio_4k_over_1080p_rounds"])
+    res["ratio_4k_over_1080p_same_grid_rounds"] = per_round("4k_grid", "1080p")
+    res["ratio_4k_over_1080p_same_grid"] = statistics.median(res["ratio_4k_over_1080p_same_grid_rounds"])
+    res["speedup_2_cores_4k_rounds"] = per_round("4k_1", "4k")
+    res["speedup_2_cores_4k"] = statistics.median(res["speedup_2_cores_4k_rounds"])
+    # the machine itself, in the same rounds: the compute-only loop on one and all threads
+    res["speedup_cpu_loop"] = per_round("cpu_1", "cpu", key=float)
     step("4K frame on 1 and all threads, 1080p beside it")
     res["startup"] = startup(paths, folder, repeats)
     step("start-up")
@@ -399,6 +404,10 @@ def _busy(t: dict) -> str:
     if "cpu" not in t:
         return ""
     return f"{t['cpu'] / t['total']:.2f} cores busy, CPU {t['cpu']:.2f} s"
+
+
+def _rounds_text(values) -> str:
+    return f"median of {len(values)} rounds (per round {_span(values)})" if values else ""
 
 
 def _span(values) -> str:
@@ -443,16 +452,18 @@ def perf_markdown(res: dict) -> str:
          _busy(res["frame_4k"])),
         (f"ratio 4K / 1080p, default settings (AO grid {g['4k']} at 4K, {g['1080p']} at 1080p)",
          f"{res['ratio_4k_over_1080p']:.2f}",
-         f"1080p in the same rounds: {res['frame_1080p_scaling']['total']:.3f} s"),
+         f"1080p in the same rounds: {res['frame_1080p_scaling']['total']:.3f} s; "
+         + _rounds_text(res.get("ratio_4k_over_1080p_rounds"))),
         (f"4K frame with the 1080p AO grid (`--ao-grid {g['1080p']}`), warm",
          f"{res['frame_4k_same_grid']['total']:.3f} s", ""),
         ("ratio 4K / 1080p at the same work per pixel (target 3.6-4.4)",
-         f"{res['ratio_4k_over_1080p_same_grid']:.2f}", ""),
+         f"{res['ratio_4k_over_1080p_same_grid']:.2f}",
+         _rounds_text(res.get("ratio_4k_over_1080p_same_grid_rounds"))),
         ("4K frame on 1 thread (kernels and EXR coding)", f"{res['frame_4k_1thread']['total']:.3f} s",
          _busy(res["frame_4k_1thread"])),
         ("speed-up of the 2nd core on 4K (target >= 1.7)", f"{res['speedup_2_cores_4k']:.2f}",
-         "the machine in the same rounds: a compute-only loop gained "
-         + _span(res.get("speedup_cpu_loop")) + " from its 2nd core"),
+         _rounds_text(res.get("speedup_2_cores_4k_rounds")) + "; the machine in the same rounds: "
+         "a compute-only loop gained " + _span(res.get("speedup_cpu_loop")) + " from its 2nd core"),
         ("`ssaopost --help` (target <= 0.3 s)", f"{res['startup']['help_s']:.3f} s", ""),
         ("warm run, 64x64, AO + DOF (target <= 1.5 s)", f"{res['startup']['warm_64px_s']:.3f} s", ""),
         ("cold run, 64x64, AO + DOF, empty numba cache (target <= 15 s)", f"{res['startup']['cold_64px_s']:.2f} s",

@@ -40,6 +40,7 @@ def _fake_result():
             "ratio_4k_over_1080p": 3.3, "frame_4k_1thread": t, "speedup_2_cores_4k": 1.6,
             "frame_4k_same_grid": t, "ratio_4k_over_1080p_same_grid": 3.9,
             "ao_grid": {"1080p": 3, "4k": 4}, "speedup_cpu_loop": [1.62, 1.95],
+            "speedup_2_cores_4k_rounds": [1.5, 1.6, 1.8],
             "startup": {"help_s": 0.1, "warm_64px_s": 0.8, "cold_64px_s": 11.0,
                         "cold_run_says_compiling": True},
             "peak_1080p": {"peak_gib": 0.4, "total_s": 1.0}}
@@ -53,7 +54,8 @@ def test_perf_table_reports_both_frames_and_every_target():
     assert "| ratio 4K / 1080p, default settings (AO grid 4 at 4K, 3 at 1080p) | 3.30 |" in table
     assert "| ratio 4K / 1080p at the same work per pixel (target 3.6-4.4) | 3.90 |" in table
     assert "`--ao-grid 3`" in table
-    assert "a compute-only loop gained 1.62-1.95x from its 2nd core" in table
+    assert ("| 1.60 | median of 3 rounds (per round 1.50-1.80x); the machine in the same rounds: a "
+            "compute-only loop gained 1.62-1.95x from its 2nd core |") in table
     busy = perf.perf_markdown(dict(_fake_result(), frame_4k=dict(_fake_result()["frame_4k"], cpu=1.8)))
     assert "| 1.000 s | 1.80 cores busy, CPU 1.80 s |" in busy
     for target in ("<= 2", "3.6-4.4", ">= 1.7", "<= 0.3 s", "<= 1.5 s", "<= 15 s", "<= 1 GiB"):
