@@ -4,7 +4,8 @@ numba compiles one kernel at a time per process (a global compiler lock), and a 
 compiles two independent sets: the AO kernels and the DOF kernels. :func:`start_background_compile`
 starts ``python -m ssaopost.warmup``, which runs the DOF on a small synthetic frame built to take
 every code path of the lens method (near and far field, coarse pyramid levels, hidden background
-for the push-pull fill) with the array types the pipeline uses; its compiled kernels land in
+for the push-pull fill) with the array types the pipeline uses, then the write-back of the
+composite that follows it; its compiled kernels land in
 numba's on-disk cache, where the main process finds them when it gets to its own DOF (a kernel
 compiled meanwhile by both is harmless: numba writes cache entries atomically). On a machine
 with two or more cores a cold run then costs about the longer of the two compiles instead of
@@ -45,11 +46,15 @@ def synthetic_dof_inputs():
 
 
 def warm_up_dof() -> None:
-    """Compile (or load) every DOF kernel the pipeline uses."""
+    """Compile (or load) every DOF kernel the pipeline uses, and the pass that follows the DOF
+    (the composite written back into the part's pixels, about 0.2 s to compile)."""
+    from ._kernels.image import put_channels
     from .dof import apply_dof
 
     colour, depth, camera, settings = synthetic_dof_inputs()
     apply_dof(colour, depth, camera, settings, overwrite_input=True)
+    pixels = np.zeros(colour.shape[:2] + (6,), np.float32)
+    put_channels(pixels, np.arange(4, dtype=np.int64), colour)
 
 
 def start_background_compile():
