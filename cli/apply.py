@@ -31,7 +31,7 @@ def apply_cmd(ctx, input_path, output_path, effect_kw):
     try:
         with threads(obj.get("threads")):
             result = process_file(input_path, output_path, settings,
-                                  before_dof=lambda: warmup.finish(helper))
+                                  before_dof=lambda: warmup.before_dof(helper))
     except SsaoPostError as exc:
         raise click.ClickException(str(exc)) from None
     finally:

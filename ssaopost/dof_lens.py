@@ -381,6 +381,16 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
                       FILL_FULL_COVERAGE, near, tn, bgp, bgw)
     del up_data, up_flag, row_start, reach_ge, sx, sk, sq, sv
 
+    # final_composite reads only the layers, never the colour: it may write into it
+    out = col if overwrite_input and col is color else np.empty((h, w, nout), dtype=np.float32)
+    return finish_layers(near, tn, bgp, bgw, const_alpha, out)
+
+
+def finish_layers(near, tn, bgp, bgw, const_alpha: float, out):
+    """The last passes: fill the hidden background (push-pull from half resolution where the
+    far layers left holes) and composite near over far into ``out`` (H, W, nout) float32.
+    near, bgp: (H, W, nchan) float32; tn, bgw: (H, W) float32."""
+    h, w, nchan = bgp.shape
     has_background = bool(bgw.max() > 0.0)
     if has_background and h * w > 1 and bgw.min() < 1.0:
         p1 = np.empty(((h + 1) // 2, (w + 1) // 2, nchan), dtype=np.float64)
@@ -389,8 +399,6 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
         filled_half = _push_pull(p1, w1)   # p1 is overwritten (filled in place)
         del p1, w1
     else:
-        filled_half = np.zeros((1, 1, nchan), dtype=np.float32)
-    # final_composite reads only the layers, never the colour: it may write into it
-    out = col if overwrite_input and col is color else np.empty((h, w, nout), dtype=np.float32)
-    _k.final_composite(near, tn, bgp, bgw, filled_half, has_background, const_alpha, out)
+        filled_half = np.zeros((1, 1, nchan))   # float64 like push-pull's: one signature
+    _k.final_composite(near, tn, bgp, bgw, filled_half, has_background, float(const_alpha), out)
     return out

@@ -57,6 +57,32 @@ def warm_up_dof() -> None:
     put_channels(pixels, np.arange(4, dtype=np.int64), colour)
 
 
+def warm_up_dof_tail() -> None:
+    """Compile (or load) the DOF's last passes, :func:`ssaopost.dof_lens.finish_layers` (the
+    push-pull fill of the hidden background and the final composite), with the pipeline's
+    array types; see :func:`before_dof`."""
+    from .dof_lens import finish_layers
+
+    n, nchan = 8, 4
+    near = np.zeros((n, n, nchan), np.float32)
+    tn = np.ones((n, n), np.float32)
+    bgp = np.full((n, n, nchan), 0.25, np.float32)
+    bgw = np.full((n, n), 0.5, np.float32)
+    bgw[:2] = 0.0                                   # holes: the push-pull path
+    finish_layers(near, tn, bgp, bgw, 1.0, np.empty((n, n, nchan), np.float32))
+
+
+def before_dof(helper) -> None:
+    """Called by the main process when it reaches the DOF on a cold start. The helper compiles
+    the DOF kernels in the order the DOF calls them; while it is still at it, this process
+    compiles the last passes (:func:`warm_up_dof_tail`), so the two meet in the middle instead
+    of this one idling (measured: the main process reached the DOF 8.4-8.9 s into a cold run
+    and waited 2.7-5.0 s; those passes take about 1.8 s to compile). Then it waits."""
+    if helper is not None and helper.poll() is None:
+        warm_up_dof_tail()
+    finish(helper)
+
+
 def start_background_compile():
     """Start the DOF warm-up in a helper process when numba's cache is cold, there is a spare
     core and the JIT is on; returns the process (``wait()`` on it before exiting) or None."""

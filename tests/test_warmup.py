@@ -41,3 +41,35 @@ def test_warm_up_compiles_the_write_back_with_the_pipeline_types(tmp_path, frame
     warmup.warm_up_dof()
     process_file(frame_file, tmp_path / "out.exr", Settings())
     assert len(put_channels.rows.signatures) == 1, put_channels.rows.signatures
+
+
+_SIGNATURES = r"""
+import json, numpy as np
+from ssaopost import warmup
+from ssaopost._kernels import dof_lens as K
+from ssaopost.dof import apply_dof
+warmup.warm_up_dof_tail()
+tail = {k: len(getattr(K, k).rows.signatures) for k in ("pull_level", "push_level", "final_composite")}
+warmup.warm_up_dof()
+# and a frame with no hidden background (no push-pull) through the lens DOF
+colour, depth, camera, s = warmup.synthetic_dof_inputs()
+apply_dof(colour, np.full_like(depth, 0.5), camera, s, overwrite_input=True)   # all near
+after = {k: len(getattr(K, k).rows.signatures) for k in tail}
+print(json.dumps([tail, after]))
+"""
+
+
+@pytest.mark.skipif(numba.config.DISABLE_JIT, reason="no compiled signatures without the JIT")
+def test_main_process_tail_warm_up_uses_the_helpers_signatures():
+    """On a cold start the main process compiles the DOF's last passes while the helper
+    compiles from the start: that only helps if both compile the same signatures. In a fresh
+    process (kernels loaded from the suite's cache), the tail warm-up, the helper's warm-up and
+    a frame without background holes must not add signatures to each other."""
+    import json
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", _SIGNATURES], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr[-2000:]
+    tail, after = json.loads(out.stdout.strip().splitlines()[-1])
+    assert tail == after == {"pull_level": 2, "push_level": 1, "final_composite": 1}
