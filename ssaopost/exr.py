@@ -13,13 +13,14 @@ import contextlib
 import dataclasses
 import os
 import tempfile
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import OpenImageIO as oiio
 
-from .errors import InputError, OutputError, OutputExistsError
+from .errors import InputError, OutputError, OutputExistsError, SsaoPostWarning
 
 #: Rows per read of a scanline part (a multiple of ZIP's 16-row and PIZ's 32-row chunks): the
 #: read buffer is a band, not a second copy of the frame (at 8K with 10 channels, 1.2 GiB).
@@ -251,7 +252,7 @@ def _spec_for(part: ExrPart):
     return spec
 
 
-def _write_pixels(out, part: ExrPart, compression: str | None):
+def _write_pixels(out, part: ExrPart, spec):
     if "uint" in part.channel_formats:
         if not all(f == "uint" for f in part.channel_formats):
             raise OutputError(out.geterror() or "output",
@@ -261,8 +262,11 @@ def _write_pixels(out, part: ExrPart, compression: str | None):
     # Note: OpenImageIO 3.2 writes garbage from a 2-D buffer; always pass (H, W, C).
     pixels = np.ascontiguousarray(part.pixels, dtype=np.float32)
     h, w, nc = pixels.shape
-    band_rows = _band_rows(w, nc, compression)
-    if part.tile_width or h <= band_rows:
+    band_rows = _band_rows(w, nc, spec.getattribute("compression"))
+    line_order = spec.getattribute("openexr:lineOrder") or "increasingY"
+    if part.tile_width or h <= band_rows or line_order != "increasingY":
+        # (a decreasingY file written in top-down bands came out garbled where it had half
+        # channels; write_image orders its rows itself)
         return out.write_image(pixels)
     # A scanline part goes in the read's bands (whole compression chunks), one write_scanlines
     # each: faster on two threads than one write_image call, which OpenImageIO passes on to
@@ -308,6 +312,13 @@ def atomic_path(path, *, overwrite: bool, suffix: str = ".exr"):
 def write_exr(path, parts: list[ExrPart], *, overwrite: bool = False) -> None:
     """Write ``parts`` (one or more) to ``path`` atomically. Raises :class:`OutputError`."""
     path = os.fspath(path)
+    if len({bool(p.tile_width) for p in parts}) > 1:
+        # OpenImageIO 3.2 cannot write parts that mix tiles and scanlines into one file (it
+        # failed with a double free, or refused the second part): all go out as scanlines,
+        # the same pixels in another storage layout
+        warnings.warn("the file's parts mix tiled and scanline storage; all parts are written "
+                      "as scanlines", SsaoPostWarning, stacklevel=2)
+        parts = [dataclasses.replace(p, tile_width=0, tile_height=0) for p in parts]
     with atomic_path(path, overwrite=overwrite) as tmp:
         specs = [_spec_for(p) for p in parts]
         out = oiio.ImageOutput.create(tmp)
@@ -320,7 +331,7 @@ def write_exr(path, parts: list[ExrPart], *, overwrite: bool = False) -> None:
             for k, part in enumerate(parts):
                 if k > 0 and not out.open(tmp, specs[k], "AppendSubimage"):
                     raise OutputError(path, f"cannot add part {k}: {_explain_write_error(out)}")
-                if not _write_pixels(out, part, specs[k].getattribute("compression")):
+                if not _write_pixels(out, part, specs[k]):
                     raise OutputError(path, f"cannot write pixels: {_explain_write_error(out)}")
         finally:
             closed = out.close()

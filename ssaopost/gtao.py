@@ -172,7 +172,9 @@ def compute_gtao(depth_view: np.ndarray, normal_view: np.ndarray | None, camera:
         ``settings.multibounce``).
     prepared_normals : ``normal_view`` is already what :func:`ssaopost.normals.prepare_normals`
         returns for this depth (unit, facing the camera, rebuilt where unusable): used as it
-        is, without the copy and repair pass (the pipeline's case).
+        is, without the copy and repair pass (the pipeline's case). Only for a depth whose
+        non-geometry pixels are already +inf (:func:`ssaopost.camera.linearize_depth`'s
+        output): with 0, negative or NaN depths the two repairs see different sky.
 
     Returns
     -------

@@ -418,7 +418,8 @@ def build_output_parts(image: ExrImage, roles: Roles, composite, ao, coc, settin
         part = parts[roles.color[0].part]
         idx = [part.channel_names.index(r.name) if r.part == roles.color[0].part else -1
                for r in roles.color]
-        if min(idx) >= 0 and part.pixels.dtype == np.float32 and part.pixels.flags.c_contiguous:
+        if (min(idx) >= 0 and part.pixels.dtype == np.float32 and part.pixels.flags.c_contiguous
+                and composite.shape == part.pixels.shape[:2] + (len(idx),)):
             from ._kernels.image import put_channels
 
             # one parallel pass (numpy's strided assignment runs on one thread)

@@ -87,7 +87,8 @@ def compute_ao(depth_view: np.ndarray, normal_view: np.ndarray, camera: Camera,
     settings : AO settings; ``settings.radius`` None picks :func:`auto_radius`.
     valid_rect : (x0, y0, x1, y1) of the display window inside the array (overscan outside).
     prepared_normals : ``normal_view`` comes from :func:`ssaopost.normals.prepare_normals` for
-        this depth; GTAO then skips its own copy and repair of it.
+        this depth, and the depth is +inf wherever it is not geometry (as ``linearize_depth``
+        makes it); GTAO then skips its own copy and repair of the normals.
 
     Returns
     -------

@@ -64,3 +64,23 @@ def test_bad_files_are_input_errors(tmp_path, content):
 def test_missing_file(tmp_path):
     with pytest.raises(InputError, match="no such file"):
         read_exr(tmp_path / "nope.exr")
+
+
+@pytest.mark.parametrize("tiled_first", [True, False])
+def test_parts_mixing_tiles_and_scanlines_are_written_as_scanlines(tmp_path, tiled_first):
+    """OpenImageIO cannot write such a file (a crash with the tiled part first, an error with
+    it second): the parts go out as scanlines, same pixels, with a warning."""
+    from ssaopost.errors import SsaoPostWarning
+
+    a = np.arange(40 * 20 * 2, dtype=np.float32).reshape(40, 20, 2)
+    tiled = ExrPart("t", a, ("R", "G"), ("float", "float"), tile_width=16, tile_height=16)
+    flat = ExrPart("s", a + 1, ("Z", "V"), ("half", "float"))
+    parts = [tiled, flat] if tiled_first else [flat, tiled]
+    with pytest.warns(SsaoPostWarning, match="mix tiled and scanline"):
+        write_exr(tmp_path / "mixed.exr", parts)
+    back = read_exr(tmp_path / "mixed.exr")
+    assert [p.name for p in back.parts] == [p.name for p in parts]
+    assert all(p.tile_width == 0 for p in back.parts)
+    for got, want in zip(back.parts, parts):
+        np.testing.assert_array_equal(got.pixels, want.pixels)
+    assert tiled.tile_width == 16              # the caller's parts are not modified

@@ -25,14 +25,17 @@ def _whole_read(path):
     return out
 
 
-def _two_parts(seed, h, w, compression):
+def _two_parts(seed, h, w, compression, line_order=None):
     """A half/float part with offset windows, NaN and inf, and a float part beside it."""
     rng = np.random.default_rng(seed)
     a = rng.normal(size=(h, w, 3)).astype(np.float32)
     a[3, 4, 0] = np.inf
     a[h - 7, 6, 1] = np.nan
     b = rng.normal(size=(h - 6, w, 2)).astype(np.float32)
-    attrs = [("compression", "string", compression)]
+    # a fixed capture date: OpenImageIO stamps the time of writing otherwise (seconds apart)
+    attrs = [("compression", "string", compression), ("DateTime", "string", "2026:01:02 03:04:05")]
+    if line_order:
+        attrs.append(("openexr:lineOrder", "string", line_order))
     return [ExrPart("beauty", a, ("R", "G", "B"), ("half", "half", "float"), x=-3, y=-5,
                     full_width=w, full_height=h - 10, attributes=list(attrs)),
             ExrPart("aux", b, ("Z", "V"), ("float", "float"), x=2, y=7,
@@ -73,13 +76,15 @@ def test_band_rows_bounded_by_bytes_in_whole_chunks():
             assert rows % exr.CHUNK_ROWS.get(comp or "piz", 32) == 0
 
 
+@pytest.mark.parametrize("line_order", [None, "increasingY", "decreasingY"])
 @pytest.mark.parametrize("compression", ["zips", "zip", "piz"])   # 1-, 16- and 32-row chunks
 @pytest.mark.parametrize("band", [1, 16, 40])
-def test_banded_write_equals_one_call_write(tmp_path, monkeypatch, band, compression):
+def test_banded_write_equals_one_call_write(tmp_path, monkeypatch, band, compression, line_order):
     """Scanline parts are written in row bands: the file must be byte for byte the one
-    OpenImageIO's write_image makes (offset data windows, half and float, two parts)."""
+    OpenImageIO's write_image makes (offset data windows, half and float, two parts, either
+    line order), and read back as written."""
     h, w = 77, 29
-    parts = _two_parts(5, h, w, compression)
+    parts = _two_parts(5, h, w, compression, line_order)
     monkeypatch.setattr(exr, "READ_BAND_ROWS", 10 ** 6)    # whole parts: one write_image each
     write_exr(tmp_path / "whole.exr", parts)
     monkeypatch.setattr(exr, "READ_BAND_ROWS", band)
@@ -89,4 +94,7 @@ def test_banded_write_equals_one_call_write(tmp_path, monkeypatch, band, compres
     back = read_exr(tmp_path / "banded.exr")
     np.testing.assert_array_equal(back.parts[1].pixels, parts[1].pixels)
     np.testing.assert_array_equal(back.parts[0].pixels[..., 2], parts[0].pixels[..., 2])
+    half = parts[0].pixels[..., :2].astype(np.float16).astype(np.float32)
+    np.testing.assert_array_equal(back.parts[0].pixels[..., :2], half)
+    assert back.parts[0].attribute("openexr:lineOrder") == (line_order or "increasingY")
     assert (back.parts[0].x, back.parts[0].y, back.parts[1].x, back.parts[1].y) == (-3, -5, 2, 7)
