@@ -117,7 +117,7 @@ class AOSettings(_FromMapping):
     grid : GTAO computes AO on every ``grid``-th pixel (1: every pixel) and upsamples it
         edge-aware; None: the preset's, one step coarser from 1200x1200 pixels and two from
         2400x2400 (:func:`ssaopost.gtao.grid_divisor`). A fixed grid gives frames of any size
-        the same work per pixel (and a 1080p preview the 4K final's AO pattern).
+        the same AO work per pixel.
     thickness : assumed thickness of depth-buffer surfaces in scene units, as a fraction of the
         radius (GTAO; limited near curved silhouettes); thin occluders stop occluding behind it.
     denoise : run the edge-aware blur of the AO buffer.
