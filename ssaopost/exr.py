@@ -297,9 +297,13 @@ def atomic_path(path, *, overwrite: bool, suffix: str = ".exr"):
         raise OutputError(path, f"output folder {folder} is not writable")
     fd, tmp = tempfile.mkstemp(prefix="." + Path(path).stem + ".", suffix=".tmp" + suffix, dir=folder)
     os.close(fd)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; outputs get the usual permissions
+    # mkstemp only picks the name: the writer creates the file anew, with the usual
+    # permissions (mkstemp's are 0600). Had it opened mkstemp's empty file with truncation,
+    # ext4 would write the whole new file back in close(), serially in this thread (its
+    # auto_da_alloc safeguard for truncate-and-rewrite): close() of a 3840x2160 10-channel
+    # ZIP file took 0.037 s that way, 0.000 s on a file the writer created (medians of 6,
+    # scratch/s7/wtrunc.py). Renaming over an existing output triggers the same write-back.
+    os.unlink(tmp)
     try:
         yield tmp
         os.replace(tmp, path)

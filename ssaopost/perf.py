@@ -13,11 +13,14 @@ to 0.095 of its raw size, where the Cycles renders of ``../shared/refscenes`` co
 0.30-0.35 and the noisy frame to 0.34, so its I/O floor would be one no real render has (the
 flat frame is kept beside it, and its floor reported too). Timings in a batch share the
 start-up, so "per frame" is measured warm, in process, median of ``repeats`` rounds; the
-figures of one comparison are measured in interleaved rounds. Start-up and memory are measured in fresh subprocesses.
+figures of one comparison are measured in interleaved rounds. Every timed write creates its
+output file (the previous round's is deleted first, untimed), as a batch over a sequence does.
+Start-up and memory are measured in fresh subprocesses.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -135,6 +138,7 @@ def io_runner(path, out_dir):
     out = Path(out_dir) / "io_floor.exr"
 
     def run():
+        _remove(out)
         t = time.perf_counter()
         image = read_exr(path)
         write_exr(out, image.parts, overwrite=True)
@@ -162,6 +166,7 @@ def frame_runner(path, out_dir, settings, threads=None):
         if threads is not None:
             set_io_threads(threads)
         try:
+            _remove(out)
             with use_threads(threads):
                 before = os.times()
                 timings = process_file(path, out, settings).timings
@@ -196,6 +201,14 @@ def cpu_runner(threads=None):
             return time.perf_counter() - t
     spin_rows(out, 10)
     return run
+
+
+def _remove(path) -> None:
+    """Delete a previous round's output before the timed run: every timed write creates its
+    file, as a batch over a sequence does. (A rename over an existing output makes ext4 write
+    the new file back at once, in the renaming thread: 0.06-0.11 s for a 3840x2160 frame.)"""
+    with contextlib.suppress(FileNotFoundError):
+        os.unlink(path)
 
 
 def _overwriting(settings):
@@ -296,6 +309,8 @@ def batch_runner(path, out_dir, settings, n_frames: int, jobs_n: int,
     n, per_job = plan_workers(n_frames, jobs_n, threads)
 
     def run():
+        for job in jobs:
+            _remove(job.output)
         t = time.perf_counter()
         cpu = time.process_time()
         results = list(process_frames(jobs, settings, jobs_n=n, threads_per_job=per_job))

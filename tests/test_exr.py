@@ -52,6 +52,25 @@ def test_refuses_existing_and_leaves_no_temporary(tmp_path):
     assert sorted(os.listdir(tmp_path)) == ["y.exr"]
 
 
+def test_the_writer_creates_its_temporary_and_outputs_get_umask_permissions(tmp_path):
+    # The temporary's name is reserved but the file is left for the writer to create: an
+    # existing file opened with truncation makes ext4 write the whole output back in close().
+    from ssaopost.batch import _TEMP_NAME
+    from ssaopost.exr import atomic_path
+
+    with atomic_path(tmp_path / "shot.0001.exr", overwrite=False) as tmp:
+        assert not os.path.exists(tmp)
+        assert os.path.dirname(tmp) == str(tmp_path)
+        assert _TEMP_NAME.match(os.path.basename(tmp))   # batch still recognises stale ones
+        with open(tmp, "wb") as f:
+            f.write(b"x")
+    assert sorted(os.listdir(tmp_path)) == ["shot.0001.exr"]
+    umask = os.umask(0)
+    os.umask(umask)
+    write_channels(tmp_path / "y.exr", {"Y": np.zeros((2, 2))})
+    assert os.stat(tmp_path / "y.exr").st_mode & 0o777 == 0o666 & ~umask
+
+
 @pytest.mark.parametrize("content", [b"", b"hello world, not an exr", b"\x76\x2f\x31\x01garbage"])
 def test_bad_files_are_input_errors(tmp_path, content):
     p = tmp_path / "bad.exr"
