@@ -132,13 +132,15 @@ def _median_by(results: list, key):
     return sorted(results, key=key)[len(results) // 2]
 
 
-def io_runner(path, out_dir):
+def io_runner(path, out_dir, *, fresh: bool = True):
     """A callable timing one OpenImageIO read + write of ``path`` (all parts, same channels
-    and compression); warmed up once."""
-    out = Path(out_dir) / "io_floor.exr"
+    and compression); warmed up once. ``fresh``: the write creates its file (else it replaces
+    the previous call's)."""
+    out = Path(out_dir) / ("io_floor.exr" if fresh else "io_floor_over.exr")
 
     def run():
-        _remove(out)
+        if fresh:
+            _remove(out)
         t = time.perf_counter()
         image = read_exr(path)
         write_exr(out, image.parts, overwrite=True)
@@ -293,23 +295,24 @@ def peak_memory(path, out_dir) -> dict:
 
 
 def batch_runner(path, out_dir, settings, n_frames: int, jobs_n: int,
-                 threads: int | None = None):
+                 threads: int | None = None, *, fresh: bool = True):
     """A callable timing ``n_frames`` copies of ``path`` through
     :func:`ssaopost.batch.process_frames` with ``jobs_n`` parallel frames (kernel threads shared
     as ``ssaopost batch`` shares them, or ``threads`` per frame as ``--threads``); warmed up
     once (kernels loaded, pages touched). Each call returns per-frame and per-second figures
     and ``cores_used``: CPU time over wall time (the frame workers are threads of this
-    process, so the process CPU time counts them all)."""
+    process, so the process CPU time counts them all). ``fresh``: each call's frames create
+    their outputs (else they replace the previous call's, as a re-run with --overwrite)."""
     from .batch import FrameJob, plan_workers, process_frames
 
-    folder = Path(out_dir) / f"batch_{Path(path).stem}"
+    folder = Path(out_dir) / f"batch_{Path(path).stem}{'' if fresh else '_over'}"
     folder.mkdir(parents=True, exist_ok=True)
     settings = _overwriting(settings)
     jobs = [FrameJob(str(path), str(folder / f"f{k:03d}.exr"), k) for k in range(n_frames)]
     n, per_job = plan_workers(n_frames, jobs_n, threads)
 
     def run():
-        for job in jobs:
+        for job in jobs if fresh else ():
             _remove(job.output)
         t = time.perf_counter()
         cpu = time.process_time()
@@ -349,24 +352,43 @@ def run_perf(folder, *, repeats: int = 3, with_8k: bool = False, progress=None) 
     def fps(b):
         return b["frames_per_s"]
 
-    def batch(path, n_frames, jobs_n, threads=None):
-        return batch_runner(path, folder, settings, n_frames, jobs_n, threads)
+    def batch(path, n_frames, jobs_n, threads=None, fresh=True):
+        return batch_runner(path, folder, settings, n_frames, jobs_n, threads, fresh=fresh)
+
+    def per_frame(b):
+        return b["per_frame_s"]
+
+    def ratios(r, num, den, key_num=float, key_den=float):
+        # taken within each round (the two timings seconds apart), then the median
+        return sorted(key_num(a) / key_den(b) for a, b in zip(r[num], r[den]))
 
     # each comparison is measured in interleaved rounds (see _rounds)
     frame_1080p = frame_runner(paths["1080p"], folder, settings)
+    cores = machine_cores()
     r = _rounds({"io": io_runner(paths["1080p"], folder), "frame": frame_1080p,
-                 "batch": batch(paths["1080p"], 4, machine_cores()),
+                 "batch": batch(paths["1080p"], 4, cores),
+                 "io_over": io_runner(paths["1080p"], folder, fresh=False),
+                 "batch_over": batch(paths["1080p"], 4, cores, fresh=False),
                  "io_flat": io_runner(paths["1080p_flat"], folder),
-                 "batch_flat": batch(paths["1080p_flat"], 4, machine_cores())}, repeats)
+                 "batch_flat": batch(paths["1080p_flat"], 4, cores)},
+                max(repeats, SCALING_ROUNDS))
     res["io_1080p_s"] = statistics.median(r["io"])
     res["frame_1080p"] = _median_by(r["frame"], total)
-    res["ratio_frame_over_io"] = res["frame_1080p"]["total"] / res["io_1080p_s"]
-    res["batch_1080p"] = _median_by(r["batch"], lambda b: b["per_frame_s"])
-    res["ratio_batch_frame_over_io"] = res["batch_1080p"]["per_frame_s"] / res["io_1080p_s"]
+    res["ratio_frame_over_io_rounds"] = ratios(r, "frame", "io", key_num=total)
+    res["ratio_frame_over_io"] = statistics.median(res["ratio_frame_over_io_rounds"])
+    res["batch_1080p"] = _median_by(r["batch"], per_frame)
+    res["ratio_batch_frame_over_io_rounds"] = ratios(r, "batch", "io", key_num=per_frame)
+    res["ratio_batch_frame_over_io"] = statistics.median(res["ratio_batch_frame_over_io_rounds"])
+    res["io_1080p_over_s"] = statistics.median(r["io_over"])
+    res["batch_1080p_over"] = _median_by(r["batch_over"], per_frame)
+    res["ratio_batch_frame_over_io_over_rounds"] = ratios(r, "batch_over", "io_over",
+                                                          key_num=per_frame)
+    res["ratio_batch_frame_over_io_over"] = statistics.median(
+        res["ratio_batch_frame_over_io_over_rounds"])
     res["io_1080p_flat_s"] = statistics.median(r["io_flat"])
-    res["batch_1080p_flat"] = _median_by(r["batch_flat"], lambda b: b["per_frame_s"])
-    res["ratio_batch_frame_over_io_flat"] = (res["batch_1080p_flat"]["per_frame_s"]
-                                             / res["io_1080p_flat_s"])
+    res["batch_1080p_flat"] = _median_by(r["batch_flat"], per_frame)
+    res["ratio_batch_frame_over_io_flat"] = statistics.median(
+        ratios(r, "batch_flat", "io_flat", key_num=per_frame))
     res["file_mb"] = {k: os.path.getsize(paths[k]) / 1e6 for k in ("1080p", "1080p_flat")}
     step("1080p frame and batch against the I/O floor")
     r = _rounds({"1": batch(paths["360p"], 8, 1), "n": batch(paths["360p"], 8, machine_cores()),
@@ -442,11 +464,18 @@ def perf_markdown(res: dict) -> str:
         ("1080p frame through apply (default AO + DOF), warm, per frame", f"{f['total']:.3f} s",
          f"read {f.get('read', 0):.3f} / AO {f.get('ao', 0):.3f} / DOF {f.get('dof', 0):.3f} / write {f.get('write', 0):.3f} s"),
         ("OpenImageIO read + write of the same file", f"{res['io_1080p_s']:.3f} s", ""),
-        ("ratio frame / I/O, one frame at a time", f"{res['ratio_frame_over_io']:.2f}", ""),
+        ("ratio frame / I/O, one frame at a time", f"{res['ratio_frame_over_io']:.2f}",
+         _rounds_text(res.get("ratio_frame_over_io_rounds"))),
         ("1080p frame in a batch of 4 (default jobs), per frame", f"{b['per_frame_s']:.3f} s",
          f"{b['jobs']} jobs x {b['threads_per_job']} kernel threads"),
         ("ratio batch frame / I/O (target <= 2)", f"{res['ratio_batch_frame_over_io']:.2f}",
-         f"frame with sample noise, {res['file_mb']['1080p']:.1f} MB"),
+         f"frame with sample noise, {res['file_mb']['1080p']:.1f} MB; "
+         + _rounds_text(res.get("ratio_batch_frame_over_io_rounds"))),
+        ("the same, each write replacing the last round's file (a re-run with `--overwrite`): "
+         "I/O, batch frame",
+         f"{res['io_1080p_over_s']:.3f} s, {res['batch_1080p_over']['per_frame_s']:.3f} s",
+         f"ratio {res['ratio_batch_frame_over_io_over']:.2f}; "
+         + _rounds_text(res.get("ratio_batch_frame_over_io_over_rounds"))),
         ("the same without the sample noise (flat shading): I/O, batch frame",
          f"{res['io_1080p_flat_s']:.3f} s, {res['batch_1080p_flat']['per_frame_s']:.3f} s",
          f"ratio {res['ratio_batch_frame_over_io_flat']:.2f}; {res['file_mb']['1080p_flat']:.1f} MB, "

@@ -35,6 +35,9 @@ def _fake_result():
     return {"frame_1080p": t, "io_1080p_s": 0.5, "ratio_frame_over_io": 2.0, "batch_1080p": b,
             "ratio_batch_frame_over_io": 1.6, "io_1080p_flat_s": 0.4, "batch_1080p_flat": b,
             "ratio_batch_frame_over_io_flat": 2.0, "file_mb": {"1080p": 28.2, "1080p_flat": 7.8},
+            "ratio_batch_frame_over_io_rounds": [1.5, 1.6, 1.9], "io_1080p_over_s": 0.55,
+            "batch_1080p_over": dict(b, per_frame_s=0.85), "ratio_batch_frame_over_io_over": 1.55,
+            "ratio_batch_frame_over_io_over_rounds": [1.4, 1.55, 1.7],
             "batch_360p_1": b, "batch_360p_n": b, "batch_360p_1x1": b, "batch_360p_speedup": 1.3,
             "batch_360p_speedup_1x1": 1.6, "frame_4k": t, "frame_1080p_scaling": t,
             "ratio_4k_over_1080p": 3.3, "frame_4k_1thread": t, "speedup_2_cores_4k": 1.6,
@@ -48,7 +51,10 @@ def _fake_result():
 
 def test_perf_table_reports_both_frames_and_every_target():
     table = perf.perf_markdown(_fake_result())
-    assert "| ratio batch frame / I/O (target <= 2) | 1.60 | frame with sample noise, 28.2 MB |" in table
+    assert ("| ratio batch frame / I/O (target <= 2) | 1.60 | frame with sample noise, 28.2 MB; "
+            "median of 3 rounds (per round 1.50-1.90x) |") in table
+    assert ("(a re-run with `--overwrite`): I/O, batch frame | 0.550 s, 0.850 s | ratio 1.55; "
+            "median of 3 rounds (per round 1.40-1.70x) |") in table
     assert "0.400 s, 0.800 s" in table
     assert "ratio 2.00; 7.8 MB, 3.6x smaller than the noisy frame" in table
     assert "| ratio 4K / 1080p, default settings (AO grid 4 at 4K, 3 at 1080p) | 3.30 |" in table
