@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import os
+import stat
 import tempfile
 import warnings
 from dataclasses import dataclass, field
@@ -297,20 +298,36 @@ def atomic_path(path, *, overwrite: bool, suffix: str = ".exr"):
         raise OutputError(path, f"output folder {folder} is not writable")
     fd, tmp = tempfile.mkstemp(prefix="." + Path(path).stem + ".", suffix=".tmp" + suffix, dir=folder)
     os.close(fd)
-    # mkstemp only picks the name: the writer creates the file anew, with the usual
-    # permissions (mkstemp's are 0600). Had it opened mkstemp's empty file with truncation,
-    # ext4 would write the whole new file back in close(), serially in this thread (its
-    # auto_da_alloc safeguard for truncate-and-rewrite): close() of a 3840x2160 10-channel
-    # ZIP file took 0.037 s that way, 0.000 s on a file the writer created (medians of 6,
-    # scratch/s7/wtrunc.py). Renaming over an existing output triggers the same write-back.
-    os.unlink(tmp)
     try:
+        if _shared_sticky(folder):
+            # /tmp and the like: other users may create names here but not replace ours, so
+            # the writer gets mkstemp's file (with the usual permissions, not 0600)
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(tmp, 0o666 & ~umask)
+        else:
+            # Elsewhere mkstemp only picks the name (whoever could swap the file for a link
+            # here could do so between mkstemp and the writer's open anyway) and the writer
+            # creates the file, with the usual permissions. Had it opened mkstemp's empty file
+            # with truncation, ext4 would write the whole new file back in close(), serially
+            # in this thread (its auto_da_alloc safeguard for truncate-and-rewrite): close()
+            # of a 3840x2160 10-channel ZIP file took 0.037 s that way, 0.000 s on a file the
+            # writer created (medians of 6, scratch/s7/wtrunc.py). Renaming over an existing
+            # output triggers the same write-back.
+            os.unlink(tmp)
         yield tmp
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+
+
+def _shared_sticky(folder: str) -> bool:
+    """Whether ``folder`` is writable by others with the sticky bit (/tmp): there a file only
+    its owner may remove or rename."""
+    mode = os.stat(folder).st_mode
+    return bool(mode & stat.S_ISVTX) and bool(mode & (stat.S_IWOTH | stat.S_IWGRP))
 
 
 def write_exr(path, parts: list[ExrPart], *, overwrite: bool = False) -> None:
@@ -389,6 +406,27 @@ def write_png(path, rgb: np.ndarray, *, overwrite: bool = True) -> None:
         out = oiio.ImageOutput.create(tmp)
         if out is None or not out.open(tmp, spec) or not out.write_image(data) or not out.close():
             raise OutputError(path, f"cannot write PNG: {_oiio_error(out)}")
+        if not png_complete(tmp):
+            # OpenImageIO 3.2's PNG writer reports success when the disk fills up mid-file
+            raise OutputError(path, "the PNG came out incomplete (is the disk full?); free space "
+                                    "or choose another folder")
+
+
+#: The last 12 bytes of every PNG file: the IEND chunk (length 0, type, CRC).
+_PNG_END = b"\x00\x00\x00\x00IEND\xaeB`\x82"
+
+
+def png_complete(path) -> bool:
+    """Whether the file at ``path`` ends with a PNG's closing IEND chunk."""
+    try:
+        with open(path, "rb") as fh:
+            fh.seek(0, os.SEEK_END)
+            if fh.tell() < len(_PNG_END):
+                return False
+            fh.seek(-len(_PNG_END), os.SEEK_END)
+            return fh.read() == _PNG_END
+    except OSError:
+        return False
 
 
 def linear_to_srgb(rgb: np.ndarray) -> np.ndarray:

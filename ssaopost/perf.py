@@ -245,12 +245,14 @@ def startup(paths, out_dir, repeats=3) -> dict:
     _run_timed(apply)  # make sure the normal cache is warm
     warm = []
     for _ in range(repeats):
+        _remove(out)
         t, proc = _run_timed(apply)
         if proc.returncode != 0:
             raise RuntimeError(f"bug: warm run failed: {proc.stderr.strip()}")
         warm.append(t)
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        _remove(out)
         cold, proc = _run_timed(apply, env)
         if proc.returncode != 0:
             raise RuntimeError(f"bug: cold run failed: {proc.stderr.strip()}")
@@ -286,6 +288,7 @@ print(json.dumps({"maxrss_kb": peak_kb, "total_s": r.timings["total"]}))
 def peak_memory(path, out_dir) -> dict:
     """Peak resident memory (GiB) of a fresh process running ``process_file`` on ``path``."""
     out = str(Path(out_dir) / ("peak_" + Path(path).name))
+    _remove(out)
     proc = subprocess.run([sys.executable, "-c", _PEAK_SCRIPT, str(path), out],
                           capture_output=True, text=True)
     if proc.returncode != 0:
@@ -324,7 +327,8 @@ def batch_runner(path, out_dir, settings, n_frames: int, jobs_n: int,
             raise RuntimeError(f"bug: batch perf frame failed: {failed[0].error}")
         return {"per_frame_s": dt / n_frames, "frames_per_s": n_frames / dt, "jobs": n,
                 "threads_per_job": per_job, "cores_used": cpu / dt}
-    list(process_frames(jobs[:1], settings))
+    # warm-up: kernels loaded, pages touched; writing over outputs needs them all there first
+    list(process_frames(jobs[:1] if fresh else jobs, settings))
     return run
 
 

@@ -38,6 +38,9 @@ class AOResult:
 
 def auto_radius(depth_view: np.ndarray) -> float:
     """Default AO distance: 10 % of the median depth of the geometry pixels (1.0 if none)."""
+    # Single-threaded (0.05 s of a 3840x2160 frame). Tried and dropped: an exact parallel
+    # radix select (four 8-bit histogram passes over the float bits) took 0.048-0.071 s on two
+    # threads against numpy's 0.055-0.069 s in the same runs: no faster, for twice the CPU.
     finite = depth_view[np.isfinite(depth_view)]
     if finite.size == 0:
         return 1.0

@@ -71,6 +71,25 @@ def test_the_writer_creates_its_temporary_and_outputs_get_umask_permissions(tmp_
     assert os.stat(tmp_path / "y.exr").st_mode & 0o777 == 0o666 & ~umask
 
 
+def test_in_a_shared_sticky_folder_the_temporary_stays_reserved(tmp_path):
+    # In /tmp-like folders others may create names but not replace our file: the writer gets
+    # mkstemp's file itself, so nobody can put a link under the temporary's name meanwhile.
+    from ssaopost.exr import atomic_path
+
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    os.chmod(shared, 0o1777)
+    umask = os.umask(0)
+    os.umask(umask)
+    with atomic_path(shared / "a.exr", overwrite=False) as tmp:
+        st = os.lstat(tmp)
+        assert not os.path.islink(tmp) and st.st_size == 0
+        assert st.st_mode & 0o777 == 0o666 & ~umask
+    write_channels(shared / "y.exr", {"Y": np.zeros((2, 2))})
+    assert os.stat(shared / "y.exr").st_mode & 0o777 == 0o666 & ~umask
+    assert sorted(os.listdir(shared)) == ["a.exr", "y.exr"]
+
+
 @pytest.mark.parametrize("content", [b"", b"hello world, not an exr", b"\x76\x2f\x31\x01garbage"])
 def test_bad_files_are_input_errors(tmp_path, content):
     p = tmp_path / "bad.exr"
@@ -103,3 +122,32 @@ def test_parts_mixing_tiles_and_scanlines_are_written_as_scanlines(tmp_path, til
     for got, want in zip(back.parts, parts):
         np.testing.assert_array_equal(got.pixels, want.pixels)
     assert tiled.tile_width == 16              # the caller's parts are not modified
+
+
+def test_a_png_cut_short_is_an_error_and_not_published(tmp_path, monkeypatch):
+    # OpenImageIO's PNG writer reports success when the disk fills mid-file: the file's end is
+    # checked instead (a real full disk needs a tiny mount, so the cut is simulated here).
+    from ssaopost import exr
+    from ssaopost.errors import OutputError
+
+    rgb = np.random.default_rng(3).random((9, 13, 3)).astype(np.float32)
+    exr.write_png(tmp_path / "ok.png", rgb)
+    assert exr.png_complete(tmp_path / "ok.png")
+    data = (tmp_path / "ok.png").read_bytes()
+    (tmp_path / "cut.png").write_bytes(data[:-5])
+    assert not exr.png_complete(tmp_path / "cut.png")
+    assert not exr.png_complete(tmp_path / "missing.png")
+
+    real_close = exr.oiio.ImageOutput.close
+
+    def close_and_lose_the_tail(self):
+        ok = real_close(self)
+        name = [n for n in os.listdir(tmp_path) if n.endswith(".tmp.png")][0]
+        with open(tmp_path / name, "r+b") as fh:
+            fh.truncate(len(data) // 2)
+        return ok
+    monkeypatch.setattr(exr.oiio.ImageOutput, "close", close_and_lose_the_tail)
+    with pytest.raises(OutputError) as err:
+        exr.write_png(tmp_path / "full.png", rgb)
+    assert "disk full" in str(err.value) and "\n" not in str(err.value)
+    assert sorted(os.listdir(tmp_path)) == ["cut.png", "ok.png"]

@@ -85,3 +85,41 @@ def test_reference_loop_matches_python_on_any_thread_count():
         with threads(n):
             spin_rows(got, 50)
         np.testing.assert_allclose(got, want, rtol=1e-9)
+
+
+def _record_replaces(monkeypatch):
+    """Patch the EXR writer's final rename to record (destination name, whether it existed)."""
+    import os
+
+    from ssaopost import exr
+
+    seen = []
+    real = os.replace
+
+    def replace(src, dst):
+        seen.append((os.path.basename(dst), os.path.exists(dst)))
+        return real(src, dst)
+    monkeypatch.setattr(exr.os, "replace", replace)
+    return seen
+
+
+def test_timed_writes_create_their_files_unless_asked_to_overwrite(frame_file, tmp_path,
+                                                                  monkeypatch):
+    from ssaopost.settings import Settings
+
+    seen = _record_replaces(monkeypatch)
+    fresh_io = perf.io_runner(frame_file, tmp_path)
+    over_io = perf.io_runner(frame_file, tmp_path, fresh=False)
+    fresh_batch = perf.batch_runner(frame_file, tmp_path, Settings(), 3, 1)
+    over_batch = perf.batch_runner(frame_file, tmp_path, Settings(), 3, 1, fresh=False)
+    del seen[:]                       # the warm-ups
+    for run in (fresh_io, over_io, fresh_batch, over_batch):
+        run()
+    existed = {}
+    for name, was in seen:
+        existed.setdefault(name, []).append(was)
+    assert existed["io_floor.exr"] == [False]
+    assert existed["io_floor_over.exr"] == [True]
+    assert len(seen) == 2 + 3 + 3
+    batch_calls = seen[2:]
+    assert [was for _name, was in batch_calls] == [False] * 3 + [True] * 3   # every frame
