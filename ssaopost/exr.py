@@ -324,8 +324,8 @@ def atomic_path(path, *, overwrite: bool, suffix: str = ".exr"):
 
 
 def _shared_sticky(folder: str) -> bool:
-    """Whether ``folder`` is writable by others with the sticky bit (/tmp): there a file only
-    its owner may remove or rename."""
+    """Whether ``folder`` is writable by others (group or world) and has the sticky bit, as
+    /tmp: there a file only its owner may remove or rename."""
     mode = os.stat(folder).st_mode
     return bool(mode & stat.S_ISVTX) and bool(mode & (stat.S_IWOTH | stat.S_IWGRP))
 

@@ -12,8 +12,9 @@ added per pixel at each size): the renderer's flat shading alone gives a frame t
 to 0.095 of its raw size, where the Cycles renders of ``../shared/refscenes`` compress to
 0.30-0.35 and the noisy frame to 0.34, so its I/O floor would be one no real render has (the
 flat frame is kept beside it, and its floor reported too). Timings in a batch share the
-start-up, so "per frame" is measured warm, in process, median of ``repeats`` rounds; the
-figures of one comparison are measured in interleaved rounds. Every timed write creates its
+start-up, so "per frame" is measured warm, in process, median of interleaved rounds (at least
+``SCALING_ROUNDS`` for the 1080p and 4K comparisons, whose ratios are taken within each round
+and then the median; ``repeats`` for the rest). Every timed write creates its
 output file (the previous round's is deleted first, untimed), as a batch over a sequence does.
 Start-up and memory are measured in fresh subprocesses.
 """
@@ -41,8 +42,8 @@ PERF_SCENE = "fence"
 #: moderately sampled, undenoised path-traced frame).
 RENDER_NOISE = 0.03
 
-#: Rounds of the 4K section at least: its figures are ratios of two timings on a VM whose
-#: speed drifts by tens of percent, and a median of 3 moved them by 0.1-0.2.
+#: Rounds of the 1080p and 4K sections at least: their figures are ratios of two timings on a
+#: VM whose speed drifts by tens of percent, and a median of 3 moved them by 0.1-0.2.
 SCALING_ROUNDS = 5
 
 #: Version of the perf frames; a frames folder made by another version is made again.

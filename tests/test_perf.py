@@ -110,8 +110,8 @@ def test_timed_writes_create_their_files_unless_asked_to_overwrite(frame_file, t
     seen = _record_replaces(monkeypatch)
     fresh_io = perf.io_runner(frame_file, tmp_path)
     over_io = perf.io_runner(frame_file, tmp_path, fresh=False)
-    fresh_batch = perf.batch_runner(frame_file, tmp_path, Settings(), 3, 1)
-    over_batch = perf.batch_runner(frame_file, tmp_path, Settings(), 3, 1, fresh=False)
+    fresh_batch = perf.batch_runner(frame_file, tmp_path, Settings(), 2, 1)
+    over_batch = perf.batch_runner(frame_file, tmp_path, Settings(), 2, 1, fresh=False)
     del seen[:]                       # the warm-ups
     for run in (fresh_io, over_io, fresh_batch, over_batch):
         run()
@@ -120,6 +120,6 @@ def test_timed_writes_create_their_files_unless_asked_to_overwrite(frame_file, t
         existed.setdefault(name, []).append(was)
     assert existed["io_floor.exr"] == [False]
     assert existed["io_floor_over.exr"] == [True]
-    assert len(seen) == 2 + 3 + 3
+    assert len(seen) == 2 + 2 + 2
     batch_calls = seen[2:]
-    assert [was for _name, was in batch_calls] == [False] * 3 + [True] * 3   # every frame
+    assert [was for _name, was in batch_calls] == [False] * 2 + [True] * 2   # every frame
