@@ -97,11 +97,26 @@ def start_background_compile():
     if cores < 2 or cache_is_warm() or os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0"):
         return None
     try:
-        return subprocess.Popen([sys.executable, "-m", "ssaopost.warmup"],
+        return subprocess.Popen(helper_argv("from ssaopost.warmup import warm_up_dof; "
+                                            "warm_up_dof()"),
                                 stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                                 stderr=subprocess.DEVNULL)
     except OSError:
         return None
+
+
+def helper_argv(code: str) -> list[str]:
+    """A command running ``code`` in a fresh interpreter that imports this very ``ssaopost``.
+
+    numba files a kernel's cache under its source file's folder, so a helper that imported
+    another copy compiles for nobody. ``python -m ssaopost.warmup`` did: it puts the working
+    folder first on ``sys.path``, and the README's ``pip install . && ssaopost apply ...`` runs
+    in the checkout, beside the installed copy (a cold run took 19-21 s instead of 10.5-12 s).
+    """
+    import os
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    return [sys.executable, "-c", f"import sys; sys.path.insert(0, {root!r}); {code}"]
 
 
 def finish(helper, timeout: float = 120.0) -> None:

@@ -73,3 +73,23 @@ def test_main_process_tail_warm_up_uses_the_helpers_signatures():
     assert out.returncode == 0, out.stderr[-2000:]
     tail, after = json.loads(out.stdout.strip().splitlines()[-1])
     assert tail == after == {"pull_level": 2, "push_level": 1, "final_composite": 1}
+
+
+def test_the_helper_imports_this_very_package_whatever_the_working_folder(tmp_path):
+    # From a checkout beside an installed copy (the README's `pip install . && ssaopost apply`),
+    # `python -m` put the checkout first and the helper compiled the other copy's cache.
+    import os
+    import subprocess
+
+    import ssaopost
+    from ssaopost.warmup import helper_argv
+
+    decoy = tmp_path / "ssaopost"
+    decoy.mkdir()
+    (decoy / "__init__.py").write_text("")
+    argv = helper_argv("import ssaopost; print(ssaopost.__file__)")
+    out = subprocess.run(argv, cwd=tmp_path, capture_output=True, text=True, check=True)
+    assert os.path.samefile(out.stdout.strip(), ssaopost.__file__)
+    naive = subprocess.run([argv[0], "-c", "import ssaopost; print(ssaopost.__file__)"],
+                           cwd=tmp_path, capture_output=True, text=True, check=True)
+    assert os.path.samefile(naive.stdout.strip(), decoy / "__init__.py")   # what -m/-c do
