@@ -363,8 +363,8 @@ def run_perf(folder, *, repeats: int = 3, with_8k: bool = False, progress=None) 
     def per_frame(b):
         return b["per_frame_s"]
 
-    def ratios(r, num, den, key_num=float, key_den=float):
-        # taken within each round (the two timings seconds apart), then the median
+    def ratios(r, num, den, key_num=total, key_den=total):
+        # taken within each round (the two timings seconds apart); callers take the median
         return sorted(key_num(a) / key_den(b) for a, b in zip(r[num], r[den]))
 
     # each comparison is measured in interleaved rounds (see _rounds)
@@ -379,21 +379,21 @@ def run_perf(folder, *, repeats: int = 3, with_8k: bool = False, progress=None) 
                 max(repeats, SCALING_ROUNDS))
     res["io_1080p_s"] = statistics.median(r["io"])
     res["frame_1080p"] = _median_by(r["frame"], total)
-    res["ratio_frame_over_io_rounds"] = ratios(r, "frame", "io", key_num=total)
+    res["ratio_frame_over_io_rounds"] = ratios(r, "frame", "io", key_den=float)
     res["ratio_frame_over_io"] = statistics.median(res["ratio_frame_over_io_rounds"])
     res["batch_1080p"] = _median_by(r["batch"], per_frame)
-    res["ratio_batch_frame_over_io_rounds"] = ratios(r, "batch", "io", key_num=per_frame)
+    res["ratio_batch_frame_over_io_rounds"] = ratios(r, "batch", "io", per_frame, float)
     res["ratio_batch_frame_over_io"] = statistics.median(res["ratio_batch_frame_over_io_rounds"])
     res["io_1080p_over_s"] = statistics.median(r["io_over"])
     res["batch_1080p_over"] = _median_by(r["batch_over"], per_frame)
     res["ratio_batch_frame_over_io_over_rounds"] = ratios(r, "batch_over", "io_over",
-                                                          key_num=per_frame)
+                                                          per_frame, float)
     res["ratio_batch_frame_over_io_over"] = statistics.median(
         res["ratio_batch_frame_over_io_over_rounds"])
     res["io_1080p_flat_s"] = statistics.median(r["io_flat"])
     res["batch_1080p_flat"] = _median_by(r["batch_flat"], per_frame)
     res["ratio_batch_frame_over_io_flat"] = statistics.median(
-        ratios(r, "batch_flat", "io_flat", key_num=per_frame))
+        ratios(r, "batch_flat", "io_flat", per_frame, float))
     res["file_mb"] = {k: os.path.getsize(paths[k]) / 1e6 for k in ("1080p", "1080p_flat")}
     step("1080p frame and batch against the I/O floor")
     r = _rounds({"1": batch(paths["360p"], 8, 1), "n": batch(paths["360p"], 8, machine_cores()),
@@ -421,17 +421,14 @@ def run_perf(folder, *, repeats: int = 3, with_8k: bool = False, progress=None) 
     res["frame_4k_1thread"] = _median_by(r["4k_1"], total)
     res["frame_4k_same_grid"] = _median_by(r["4k_grid"], total)
     res["ao_grid"] = {"1080p": grid_1080p, "4k": grid_divisor(settings.ao.quality, 2160, 3840)}
-    # ratios are taken within each round (the two timings a few seconds apart), then the median
-    def per_round(num, den, key=total):
-        return sorted(key(a) / key(b) for a, b in zip(r[num], r[den]))
-    res["ratio_4k_over_1080p_rounds"] = per_round("4k", "1080p")
+    res["ratio_4k_over_1080p_rounds"] = ratios(r, "4k", "1080p")
     res["ratio_4k_over_1080p"] = statistics.median(res["ratio_4k_over_1080p_rounds"])
-    res["ratio_4k_over_1080p_same_grid_rounds"] = per_round("4k_grid", "1080p")
+    res["ratio_4k_over_1080p_same_grid_rounds"] = ratios(r, "4k_grid", "1080p")
     res["ratio_4k_over_1080p_same_grid"] = statistics.median(res["ratio_4k_over_1080p_same_grid_rounds"])
-    res["speedup_2_cores_4k_rounds"] = per_round("4k_1", "4k")
+    res["speedup_2_cores_4k_rounds"] = ratios(r, "4k_1", "4k")
     res["speedup_2_cores_4k"] = statistics.median(res["speedup_2_cores_4k_rounds"])
     # the machine itself, in the same rounds: the compute-only loop on one and all threads
-    res["speedup_cpu_loop"] = per_round("cpu_1", "cpu", key=float)
+    res["speedup_cpu_loop"] = ratios(r, "cpu_1", "cpu", float, float)
     step("4K frame on 1 and all threads, 1080p beside it")
     res["startup"] = startup(paths, folder, repeats)
     step("start-up")

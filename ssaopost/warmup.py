@@ -1,15 +1,16 @@
 """Cold start: compile the depth-of-field kernels in a helper process.
 
 numba compiles one kernel at a time per process (a global compiler lock), and a first run
-compiles two independent sets: the AO kernels and the DOF kernels. :func:`start_background_compile`
-starts ``python -m ssaopost.warmup``, which runs the DOF on a small synthetic frame built to take
-every code path of the lens method (near and far field, coarse pyramid levels, hidden background
-for the push-pull fill) with the array types the pipeline uses, then the write-back of the
-composite that follows it. Its compiled kernels land in numba's on-disk cache, where the main
-process finds them when it gets to its own DOF (a kernel compiled meanwhile by both is harmless:
-numba writes cache entries atomically); see :func:`before_dof` for the main process's share. On a machine
-with two or more cores a cold run then costs about the longer of the two compiles instead of
-their sum.
+compiles two independent sets: the AO kernels and the DOF kernels.
+:func:`start_background_compile` starts a helper interpreter on this same package
+(:func:`helper_argv`) running :func:`warm_up_dof`: the DOF on a small synthetic frame built to
+take every code path of the lens method (near and far field, coarse pyramid levels, hidden
+background for the push-pull fill) with the array types the pipeline uses, then the write-back
+of the composite that follows it. Its compiled kernels land in numba's on-disk cache, where the
+main process finds them when it gets to its own DOF (a kernel compiled meanwhile by both is
+harmless: numba writes cache entries atomically); see :func:`before_dof` for the main process's
+share. On a machine with two or more cores a cold run then costs about the longer of the two
+compiles instead of their sum.
 """
 
 from __future__ import annotations

@@ -4,8 +4,10 @@ report table (the timings themselves live in ``ssaopost bench --perf``, never in
 from __future__ import annotations
 
 import zlib
+from pathlib import Path
 
 import numpy as np
+import pytest
 
 from ssaopost import perf
 
@@ -123,3 +125,67 @@ def test_timed_writes_create_their_files_unless_asked_to_overwrite(frame_file, t
     assert len(seen) == 2 + 2 + 2
     batch_calls = seen[2:]
     assert [was for _name, was in batch_calls] == [False] * 2 + [True] * 2   # every frame
+
+
+def test_run_perf_takes_each_ratio_within_its_round(tmp_path, monkeypatch):
+    # Fake runners whose timings double every round (the machine drifting): a ratio of two
+    # figures of the same round stays constant, so any mix-up of rounds (or of numerator and
+    # denominator) shows.
+    speed = [1.0]
+    real_rounds = perf._rounds
+
+    def rounds(measures, n):
+        first = next(iter(measures))
+        fn = measures[first]
+
+        def slower():
+            speed[0] *= 2.0          # each round starts with its first measurement
+            return fn()
+        return real_rounds(dict(measures, **{first: slower}), n)
+
+    def growing(value, make=lambda t: t):
+        return lambda: make(value * speed[0])
+
+    def frame(path, out_dir, settings, threads=None):
+        base = {"1080p": 1.0, "4k": 4.0 if threads is None else 7.0}[Path(path).stem]
+        if settings.ao.grid is not None:
+            base *= 1.1
+        return growing(base, lambda t: {"total": t, "read": t / 4, "ao": t / 4, "dof": t / 4,
+                                        "write": t / 4, "cpu": 1.8 * t})
+
+    def batch(path, out_dir, settings, n_frames, jobs_n, threads=None, *, fresh=True):
+        per = {"1080p": 0.8 if fresh else 0.9, "1080p_flat": 0.6, "360p": 0.1}[Path(path).stem]
+        return growing(per, lambda t: {"per_frame_s": t, "frames_per_s": 1 / t, "jobs": 2,
+                                       "threads_per_job": 1, "cores_used": 1.9})
+
+    def io(path, out_dir, *, fresh=True):
+        return growing({"1080p": 0.4 if fresh else 0.5, "1080p_flat": 0.3}[Path(path).stem])
+
+    def frames(folder, with_8k=False):
+        Path(folder).mkdir(parents=True, exist_ok=True)
+        paths = {k: Path(folder) / f"{k}.exr" for k in ("1080p", "1080p_flat", "4k", "360p", "64px")}
+        for p in paths.values():
+            p.write_bytes(b"x")     # only their sizes are read
+        return paths
+    monkeypatch.setattr(perf, "make_frames", frames)
+    monkeypatch.setattr(perf, "_rounds", rounds)
+    monkeypatch.setattr(perf, "frame_runner", frame)
+    monkeypatch.setattr(perf, "batch_runner", batch)
+    monkeypatch.setattr(perf, "io_runner", io)
+    monkeypatch.setattr(perf, "cpu_runner",
+                        lambda threads=None: growing(0.3 if threads == 1 else 0.16))
+    monkeypatch.setattr(perf, "startup", lambda paths, folder, repeats: {})
+    monkeypatch.setattr(perf, "peak_memory", lambda path, folder: {})
+    res = perf.run_perf(tmp_path, repeats=3)
+    expect = {"ratio_frame_over_io_rounds": 1.0 / 0.4,
+              "ratio_batch_frame_over_io_rounds": 0.8 / 0.4,
+              "ratio_batch_frame_over_io_over_rounds": 0.9 / 0.5,
+              "ratio_4k_over_1080p_rounds": 4.0,
+              "ratio_4k_over_1080p_same_grid_rounds": 4.4 / 1.0,
+              "speedup_2_cores_4k_rounds": 7.0 / 4.0,
+              "speedup_cpu_loop": 0.3 / 0.16}
+    for key, value in expect.items():
+        assert len(res[key]) == perf.SCALING_ROUNDS
+        np.testing.assert_allclose(res[key], value, rtol=1e-12, err_msg=key)
+    assert res["ratio_batch_frame_over_io_flat"] == pytest.approx(0.6 / 0.3)
+    assert res["ratio_batch_frame_over_io"] == pytest.approx(2.0)
