@@ -513,3 +513,11 @@ def test_prepared_normals_skip_the_repair_and_give_the_same_ao():
     # the raw normals are not usable as prepared ones: the flag really skips the repair
     unrepaired = compute_gtao(z, n, cam, _settings(), 0.5, prepared_normals=True).ao
     assert not np.allclose(unrepaired, raw, atol=1e-3)
+
+
+def test_frames_too_wide_for_the_packed_pyramid_coordinates_are_refused():
+    # the pyramid's entries hold their pixel's column and row as float32 (exact below 2^24)
+    wide = np.broadcast_to(np.float32(1.0), (1, 1 << 24))    # no memory behind it
+    with pytest.raises(ValueError, match="pixels a side"):
+        K.gtao_main(wide, None, None, [], 0, 10.0, 0.0, 0.0, 1.0, 0.5, 2, 4, 1, 8.0, 0.25, 0,
+                    False, np.empty((1, 1), np.float32), np.empty((1, 1, 3), np.float32))

@@ -52,12 +52,18 @@ def test_zero_nonfinite_zeroes_and_counts_pixels(n_threads):
 @pytest.mark.parametrize("n_threads", [1, 2])
 def test_gather_depth_thick_matches_fancy_indexing(n_threads):
     rng = np.random.default_rng(3)
-    depth_thick = rng.uniform(0.1, 9.0, size=(17, 19, 2)).astype(np.float32)
-    idx = rng.integers(-1, 17 * 19, size=5000).astype(np.int32)   # -1: an all-sky entry
-    want = np.where((idx >= 0)[:, None], depth_thick.reshape(-1, 2)[np.maximum(idx, 0)],
-                    np.array([np.inf, 0.0], np.float32))
-    got = np.empty((idx.size, 2), np.float32)
+    h, w = 17, 19
+    depth_thick = rng.uniform(0.1, 9.0, size=(h, w, 2)).astype(np.float32)
+    idx = rng.integers(-1, h * w, size=5000).astype(np.int32)   # -1: an all-sky entry
+    sky = idx < 0
+    j = np.maximum(idx, 0)
+    want = np.empty((idx.size, 4), np.float32)
+    want[:, :2] = depth_thick.reshape(-1, 2)[j]
+    want[:, 2] = j % w      # column and row of the entry's pixel
+    want[:, 3] = j // w
+    want[sky] = [np.inf, 0.0, -1.0, -1.0]
+    got = np.empty((idx.size, 4), np.float32)
     with threads(n_threads):
-        _gather_depth_thick(idx, depth_thick.reshape(-1, 2), got)
+        _gather_depth_thick(idx, depth_thick.reshape(-1, 2), w, got)
     np.testing.assert_array_equal(got, want)
-    assert np.any(idx < 0) and np.all(got[idx < 0, 0] == np.inf)
+    assert np.any(sky) and np.all(got[sky, 0] == np.inf)

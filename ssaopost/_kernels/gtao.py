@@ -241,8 +241,8 @@ def _mark_u(mask, u0, u1):
 
 
 @kernel
-def _mark_segment(mask, ax_, ay_, az_, bx_, by_, bz_, r2, min_height, nx, ny, nz, wx, wy, wz,
-                  inv_pn, gamma, sg, cg, f_mid, g_lo, g_mid, inv_total):
+def _mark_segment(mask, ax_, ay_, az_, bx_, by_, bz_, ha, hb, r2, min_height, nx, ny, nz, wx,
+                  wy, wz, inv_pn, gamma, sg, cg, f_mid, g_lo, g_mid, inv_total):
     """Mark the arc subtended from P by the part of segment A..B (offsets from P) within R.
 
     Each end's slice angle keeps its true elevation over P's 3D tangent plane (samples sit up to
@@ -250,14 +250,11 @@ def _mark_segment(mask, ax_, ay_, az_, bx_, by_, bz_, r2, min_height, nx, ny, nz
     points of the tangent plane above the horizon): a = +-acos((n . e / |e|) / |n_proj|), on the
     side given by e . W, W the slice direction at gamma + pi/2. A straight segment subtends less
     than pi, so when the two ends are more than pi apart the arc wraps round behind P.
+
+    ha, hb: the ends' heights over the tangent plane (A . n, B . n). The caller skips segments
+    with both at or below ``min_height`` (no square root needed to reject them, and most
+    samples of flat ground make no call).
     """
-    ha = ax_ * nx + ay_ * ny + az_ * nz
-    hb = bx_ * nx + by_ * ny + bz_ * nz
-    # both ends below (or within the bias of) the tangent plane: the segment cannot occlude.
-    # (The common case on flat ground; the height test needs no square root, so the lengths
-    # are taken only when it does not decide.)
-    if ha <= min_height and hb <= min_height:
-        return mask
     la = math.sqrt(ax_ * ax_ + ay_ * ay_ + az_ * az_)
     lb = math.sqrt(bx_ * bx_ + by_ * by_ + bz_ * bz_)
     if ((ha <= HORIZON_BIAS_RAD * la or ha <= min_height)
@@ -437,16 +434,20 @@ def thickness_map(y0, y1, depth_view, normals, f_px, cx, cy, thickness_world, cu
 
 
 @kernel
-def _gtao_pixel(xo, yo, depth_view, normals, depth_thick, lev_off, lev_w, lev_idx, lev_dt,
-                n_levels, f_px, cx, cy, radius_world, thickness_world, slices, steps, div,
-                max_search_px, min_known_fraction, seed, seed_shift, want_bent, ao_out, bent_out,
-                slice_prior):
+def _gtao_pixel(xo, yo, depth_view, normals, depth_thick, lev_off, lev_w, lev_dt, n_levels,
+                f_px, cx, cy, radius_world, thickness_world, slices, steps, div, max_search_px,
+                min_known_fraction, seed, seed_shift, want_bent, ao_out, bent_out, slice_prior,
+                c_rot, s_rot, step_off, step_lvl):
     """AO of grid pixel (xo, yo) into ao_out (and bent_out): the body of :func:`gtao_main`.
 
     Compile time: a numba helper is compiled once per argument signature, and this is the
     largest function of the package. Callers pass int64 indices and the helpers below get
     float64 scalars and int64 masks, never float32 reads or literals (each mix was a full extra
     compile of the helper).
+
+    c_rot, s_rot: cos and sin of pi / slices (slice s + 1's screen direction is slice s's turned
+    by that angle). step_off, step_lvl: scratch arrays of ``steps`` entries (the offsets and
+    pyramid levels of one slice's steps, shared by its two sides).
     """
     h, w = depth_view.shape
     r2 = radius_world * radius_world
@@ -486,10 +487,14 @@ def _gtao_pixel(xo, yo, depth_view, normals, depth_thick, lev_off, lev_w, lev_id
     bx = 0.0
     by = 0.0
     bz = 0.0
+    phi0 = noise_slice * math.pi / slices
+    dsx_next = math.cos(phi0)
+    dsy_next = math.sin(phi0)
     for s in range(slices):
-        phi = (s + noise_slice) * math.pi / slices
-        dsx = math.cos(phi)          # screen direction, +x right, +y down (pixels)
-        dsy = math.sin(phi)
+        dsx = dsx_next          # screen direction, +x right, +y down (pixels)
+        dsy = dsy_next
+        dsx_next = dsx * c_rot - dsy * s_rot
+        dsy_next = dsx * s_rot + dsy * c_rot
         # the same direction in view space (+y up); samples along it lie in the slice
         # plane spanned by V and the component of (dsx, -dsy, 0) orthogonal to V
         d0 = dsx
@@ -513,10 +518,18 @@ def _gtao_pixel(xo, yo, depth_view, normals, depth_thick, lev_off, lev_w, lev_id
         pn_len = math.sqrt(pnx * pnx + pny * pny + pnz * pnz)
         if not (pn_len > 1e-6):
             continue
-        gamma = math.atan2(pnx * ox + pny * oy + pnz * oz, pnx * vx + pny * vy + pnz * vz)
-        gamma = min(max(gamma, -_HALF_PI), _HALF_PI)
-        cg = math.cos(gamma)
-        sg = math.sin(gamma)
+        g_y = pnx * ox + pny * oy + pnz * oz
+        g_x = pnx * vx + pny * vy + pnz * vz
+        gamma = math.atan2(g_y, g_x)
+        if g_x > 0.0:
+            # gamma within (-pi/2, pi/2): its cosine and sine are g_x / r and g_y / r
+            g_r = math.sqrt(g_x * g_x + g_y * g_y)
+            cg = g_x / g_r
+            sg = g_y / g_r
+        else:
+            gamma = min(max(gamma, -_HALF_PI), _HALF_PI)
+            cg = math.cos(gamma)
+            sg = math.sin(gamma)
         f_total = cg + gamma * sg
         if not (f_total > 1e-9):
             continue
@@ -532,6 +545,22 @@ def _gtao_pixel(xo, yo, depth_view, normals, depth_thick, lev_off, lev_w, lev_id
         mask = np.int64(0)
         unknown = np.int64(0)
         step_jit = (noise_step + 0.6180339887498949 * s) % 1.0
+        # the steps' offsets and pyramid levels, shared by the two sides
+        for k in range(steps):
+            t = (k + step_jit) / steps
+            # quadratic step distribution (power 2, as XeGTAO): dense near P
+            off = t * t * search_px
+            if off < 1.0:
+                off = 1.0
+            step_off[k] = off
+            # local spacing of the steps decides the pyramid level
+            spacing = 2.0 * t * search_px / steps
+            lvl = 0
+            thr = 2.0 * MIP_SPACING_PX
+            while lvl < n_levels and spacing >= thr:
+                lvl += 1
+                thr *= 2.0
+            step_lvl[k] = lvl
         for side in range(2):
             sgn = 1.0 if side == 0 else -1.0
             last_i = y * w + x
@@ -539,14 +568,11 @@ def _gtao_pixel(xo, yo, depth_view, normals, depth_thick, lev_off, lev_w, lev_id
             pfx = 0.0
             pfy = 0.0
             pfz = 0.0
+            pfh = 0.0
             pzs = 0.0
             pj = 0
             for k in range(steps):
-                t = (k + step_jit) / steps
-                # quadratic step distribution (power 2, as XeGTAO): dense near P
-                off = t * t * search_px
-                if off < 1.0:
-                    off = 1.0
+                off = step_off[k]
                 sx = x + 0.5 + sgn * dsx * off
                 sy = y + 0.5 + sgn * dsy * off
                 if sx < 0.0 or sy < 0.0 or sx >= w or sy >= h:
@@ -567,10 +593,15 @@ def _gtao_pixel(xo, yo, depth_view, normals, depth_thick, lev_off, lev_w, lev_id
                         if den_r != 0.0:
                             tr = num_r / den_r
                             if tr > 0.0 and tr < np.inf:
-                                mask = _mark_segment(
-                                    mask, pfx, pfy, pfz, tr * rx - px, tr * ry - py,
-                                    -tr - pz, r2, min_h, nx, ny, nz, wx, wy, wz, inv_pn,
-                                    gamma, sg, cg, f_mid, g_lo, g_mid, inv_total)
+                                ex_x = tr * rx - px
+                                ex_y = tr * ry - py
+                                ex_z = -tr - pz
+                                h_ext = ex_x * nx + ex_y * ny + ex_z * nz
+                                if pfh > min_h or h_ext > min_h:
+                                    mask = _mark_segment(
+                                        mask, pfx, pfy, pfz, ex_x, ex_y, ex_z, pfh, h_ext, r2,
+                                        min_h, nx, ny, nz, wx, wy, wz, inv_pn, gamma, sg, cg,
+                                        f_mid, g_lo, g_mid, inv_total)
                                 extended = True
                     if not extended:
                         # directions whose end point P + R w projects beyond the border
@@ -582,13 +613,7 @@ def _gtao_pixel(xo, yo, depth_view, normals, depth_thick, lev_off, lev_w, lev_id
                     break
                 ix = int(sx)
                 iy = int(sy)
-                # local spacing of the steps decides the pyramid level
-                spacing = 2.0 * t * search_px / steps
-                lvl = 0
-                thr = 2.0 * MIP_SPACING_PX
-                while lvl < n_levels and spacing >= thr:
-                    lvl += 1
-                    thr *= 2.0
+                lvl = step_lvl[k]
                 if lvl == 0:
                     si = iy * w + ix
                     if si == last_i or si == y * w + x:
@@ -599,13 +624,14 @@ def _gtao_pixel(xo, yo, depth_view, normals, depth_thick, lev_off, lev_w, lev_id
                     th_s = np.float64(depth_thick[jy, jx, 1])
                 else:
                     e = lev_off[lvl - 1] + (iy >> lvl) * lev_w[lvl - 1] + (ix >> lvl)
-                    si = lev_idx[e]
-                    if si < 0:
+                    jx_f = lev_dt[e, 2]
+                    if jx_f < 0.0:
                         continue
+                    jx = int(jx_f)
+                    jy = int(lev_dt[e, 3])
+                    si = jy * w + jx
                     if si == last_i or si == y * w + x:
                         continue
-                    jy = si // w
-                    jx = si - jy * w
                     zs = np.float64(lev_dt[e, 0])
                     th_s = np.float64(lev_dt[e, 1])
                 last_i = si
@@ -618,21 +644,31 @@ def _gtao_pixel(xo, yo, depth_view, normals, depth_thick, lev_off, lev_w, lev_id
                 fx = rjx * zs - px
                 fy = rjy * zs - py
                 fz = -zs - pz
-                mask = _mark_segment(mask, fx, fy, fz, fx + th_s * rjx, fy + th_s * rjy,
-                                     fz - th_s, r2, min_h, nx, ny, nz, wx, wy, wz,
-                                     inv_pn, gamma, sg, cg, f_mid, g_lo, g_mid,
-                                     inv_total)
+                kx = fx + th_s * rjx
+                ky = fy + th_s * rjy
+                kz = fz - th_s
+                fh = fx * nx + fy * ny + fz * nz
+                kh = kx * nx + ky * ny + kz * nz
+                # both ends below (or within the bias of) the tangent plane: the segment
+                # cannot occlude (the common case on flat ground; tested here, as it needs no
+                # square root, so most samples make no call)
+                if fh > min_h or kh > min_h:
+                    mask = _mark_segment(mask, fx, fy, fz, kx, ky, kz, fh, kh, r2, min_h,
+                                         nx, ny, nz, wx, wy, wz, inv_pn, gamma, sg, cg,
+                                         f_mid, g_lo, g_mid, inv_total)
                 # the depth-buffer surface between this sample and the previous one,
                 # when their depths differ by less than the thickness: sparse steps
                 # otherwise leave gaps between slabs (walls seen edge-on stop occluding)
-                if have_prev and abs(zs - pzs) <= thickness_world:
-                    mask = _mark_segment(mask, pfx, pfy, pfz, fx, fy, fz, r2, min_h,
+                if have_prev and abs(zs - pzs) <= thickness_world and (pfh > min_h
+                                                                       or fh > min_h):
+                    mask = _mark_segment(mask, pfx, pfy, pfz, fx, fy, fz, pfh, fh, r2, min_h,
                                          nx, ny, nz, wx, wy, wz, inv_pn, gamma, sg, cg,
                                          f_mid, g_lo, g_mid, inv_total)
                 have_prev = True
                 pfx = fx
                 pfy = fy
                 pfz = fz
+                pfh = fh
                 pzs = zs
                 pj = si       # its normal is read only if the border extension needs it
         weight = pn_len * f_total
@@ -688,32 +724,40 @@ def _gtao_pixel(xo, yo, depth_view, normals, depth_thick, lev_off, lev_w, lev_id
             bent_out[yo, xo, 2] = bz / bl
 
 
-@row_parallel(rows_of(16, 0, weight=64))  # rows of ao_out
-def _gtao_rows(y0, y1, depth_view, normals, depth_thick, lev_off, lev_w, lev_idx, lev_dt,
-               n_levels, f_px, cx, cy, radius_world, thickness_world, slices, steps, div, ao_out,
+@row_parallel(rows_of(15, 0, weight=64))  # rows of ao_out
+def _gtao_rows(y0, y1, depth_view, normals, depth_thick, lev_off, lev_w, lev_dt, n_levels, f_px,
+               cx, cy, radius_world, thickness_world, slices, steps, div, ao_out,
                max_search_px, min_known_fraction, seed, seed_shift, want_bent, bent_out,
                slice_prior):
     wo = ao_out.shape[1]
+    c_rot = math.cos(math.pi / slices)
+    s_rot = math.sin(math.pi / slices)
+    step_off = np.empty(steps, np.float64)
+    step_lvl = np.empty(steps, np.int64)
     for yo in range(y0, y1):
         for xo in range(wo):
-            _gtao_pixel(xo, yo, depth_view, normals, depth_thick, lev_off, lev_w, lev_idx, lev_dt,
+            _gtao_pixel(xo, yo, depth_view, normals, depth_thick, lev_off, lev_w, lev_dt,
                         n_levels, f_px, cx, cy, radius_world, thickness_world, slices, steps, div,
                         max_search_px, min_known_fraction, seed, seed_shift, want_bent, ao_out,
-                        bent_out, slice_prior)
+                        bent_out, slice_prior, c_rot, s_rot, step_off, step_lvl)
 
 
 @row_parallel(rows_of(0, 0))  # entries of lev_idx
-def _gather_depth_thick(i0, i1, lev_idx, depth_thick_flat, lev_dt):
+def _gather_depth_thick(i0, i1, lev_idx, depth_thick_flat, w, lev_dt):
     """lev_dt[i] = depth_thick_flat[lev_idx[i]], the depth and slab depth of each packed
-    pyramid entry; (inf, 0) for an all-sky entry (-1)."""
+    pyramid entry, and its pixel's column and row; (inf, 0, -1, -1) for an all-sky entry (-1)."""
     for i in range(i0, i1):
         j = lev_idx[i]
         if j >= 0:
             lev_dt[i, 0] = depth_thick_flat[j, 0]
             lev_dt[i, 1] = depth_thick_flat[j, 1]
+            lev_dt[i, 2] = j % w
+            lev_dt[i, 3] = j // w
         else:
             lev_dt[i, 0] = np.inf
             lev_dt[i, 1] = 0.0
+            lev_dt[i, 2] = -1.0
+            lev_dt[i, 3] = -1.0
 
 
 def gtao_main(depth_view, normals, depth_thick, pyramid, n_levels, f_px, cx, cy, radius_world,
@@ -725,8 +769,12 @@ def gtao_main(depth_view, normals, depth_thick, pyramid, n_levels, f_px, cx, cy,
     for the sample loop, then runs :func:`_gtao_pixel` over the grid rows.
     """
     seed_shift = float(pixel_random(np.int64(0), np.int64(0), np.int64(7), np.int64(seed)))
-    # the pyramid levels packed without padding, each entry's depth and slab depth beside
-    # it: a far sample then costs two independent reads instead of two dependent misses
+    # the pyramid levels packed without padding, each entry's depth, slab depth, column and row
+    # in one 16-byte record: a far sample then costs one read instead of two dependent misses
+    # (and no division of the flat index). float32 holds the coordinates exactly below 2^24.
+    h, w = depth_view.shape
+    if max(h, w) >= 1 << 24:
+        raise ValueError(f"frames up to {(1 << 24) - 1} pixels a side, got {w}x{h}")
     nl = max(n_levels, 1)
     lev_off = np.zeros(nl, np.int64)
     lev_w = np.zeros(nl, np.int64)
@@ -740,9 +788,9 @@ def gtao_main(depth_view, normals, depth_thick, pyramid, n_levels, f_px, cx, cy,
         idx_parts.append(pyramid[lv].ravel())
     lev_idx = (np.concatenate(idx_parts).astype(np.int32, copy=False) if idx_parts
                else np.full(1, -1, np.int32))
-    lev_dt = np.empty((lev_idx.size, 2), np.float32)
-    _gather_depth_thick(lev_idx, depth_thick.reshape(-1, 2), lev_dt)
-    _gtao_rows(depth_view, normals, depth_thick, lev_off, lev_w, lev_idx, lev_dt, int(n_levels),
+    lev_dt = np.empty((lev_idx.size, 4), np.float32)
+    _gather_depth_thick(lev_idx, depth_thick.reshape(-1, 2), w, lev_dt)
+    _gtao_rows(depth_view, normals, depth_thick, lev_off, lev_w, lev_dt, int(n_levels),
                float(f_px), float(cx), float(cy), float(radius_world), float(thickness_world),
                int(slices), int(steps), int(div), ao_out, float(max_search_px),
                float(min_known_fraction), int(seed), seed_shift, bool(want_bent), bent_out,
