@@ -15,6 +15,7 @@ import os
 import stat
 import tempfile
 import warnings
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -32,6 +33,14 @@ READ_BAND_ROWS = 256
 #: Smaller bands reuse the same heap block.
 READ_BAND_BYTES = 16 << 20
 
+
+#: A scanline part of at least this many bands is read by two readers at once (two ImageInputs
+#: on the file, one per half of the bands) when OpenImageIO may use two or more threads. One
+#: reader leaves the decoding threads idle at the end of every band (its last chunks) and while
+#: the band is copied into the part; two keep them busy. Measured (``scratch/s8/rd2.py``, the
+#: perf frames, 10 float channels, ZIP, 2 threads, medians of 7-9 interleaved rounds): 3840x2160
+#: 0.422 -> 0.394 s, 1920x1080 0.105 -> 0.094 s, for 5 % more CPU time at 4K.
+TWO_READERS_MIN_BANDS = 4
 
 #: Scanlines per compressed chunk of each EXR compression (OpenEXR's table); a band that splits
 #: a chunk would make OpenImageIO decode that chunk once per band.
@@ -187,12 +196,19 @@ def _read_part(inp, path, sub) -> ExrPart:
             # holds its own frame-sized buffer besides the array it returns)
             if pixels is None:
                 pixels = np.empty((spec.height, spec.width, spec.nchannels), np.float32)
-            for y0 in range(0, spec.height, band_rows):
-                y1 = min(spec.height, y0 + band_rows)
-                band = inp.read_scanlines(sub, 0, spec.y + y0, spec.y + y1, 0, c, e, "float")
-                if band is None or not isinstance(band, np.ndarray):
-                    raise InputError(path, f"cannot read pixels of part {sub}: {_oiio_error(inp)}{DAMAGED_HINT}")
-                pixels[y0:y1, :, c:e] = band.reshape(y1 - y0, spec.width, e - c)
+            starts = list(range(0, spec.height, band_rows))
+            second = _second_reader(path, sub, spec) if _two_readers(len(starts)) else None
+            if second is None:
+                _read_bands(inp, path, sub, spec, c, e, band_rows, starts, pixels)
+            else:
+                half = len(starts) // 2
+                with second, ThreadPoolExecutor(1, thread_name_prefix="ssaopost-read") as ex:
+                    lower = ex.submit(_read_bands, second.inp, path, sub, spec, c, e, band_rows,
+                                      starts[half:], pixels)
+                    try:
+                        _read_bands(inp, path, sub, spec, c, e, band_rows, starts[:half], pixels)
+                    finally:
+                        lower.result()   # waits; the second reader's error is raised here
             c = e
             continue
         if formats[c] == "uint":
@@ -225,6 +241,49 @@ def _read_part(inp, path, sub) -> ExrPart:
         channel_formats=formats, x=spec.x, y=spec.y, full_x=spec.full_x, full_y=spec.full_y,
         full_width=spec.full_width, full_height=spec.full_height, tile_width=spec.tile_width,
         tile_height=spec.tile_height, attributes=attrs, uint_channels=uints)
+
+
+def _read_bands(inp, path, sub, spec, c, e, band_rows, starts, pixels):
+    """Read channels c..e of the bands of ``band_rows`` rows starting at ``starts`` into
+    ``pixels``."""
+    for y0 in starts:
+        y1 = min(spec.height, y0 + band_rows)
+        band = inp.read_scanlines(sub, 0, spec.y + y0, spec.y + y1, 0, c, e, "float")
+        if band is None or not isinstance(band, np.ndarray):
+            raise InputError(path, f"cannot read pixels of part {sub}: {_oiio_error(inp)}{DAMAGED_HINT}")
+        pixels[y0:y1, :, c:e] = band.reshape(y1 - y0, spec.width, e - c)
+
+
+def _two_readers(n_bands: int) -> bool:
+    """Whether a part of ``n_bands`` bands is read by two readers (TWO_READERS_MIN_BANDS)."""
+    return n_bands >= TWO_READERS_MIN_BANDS and (get_io_threads() or os.cpu_count() or 1) >= 2
+
+
+class _SecondReader(contextlib.AbstractContextManager):
+    """Another ImageInput on the file, at part ``sub``; closed on exit."""
+
+    def __init__(self, inp):
+        self.inp = inp
+
+    def __exit__(self, *exc):
+        self.inp.close()
+
+
+def _second_reader(path, sub, spec):
+    """A second reader of part ``sub`` with the same layout, or None (then one reader reads
+    every band, as before)."""
+    try:
+        inp = oiio.ImageInput.open(path)
+    except _OIIO_READ_ERRORS:
+        return None
+    if inp is None:
+        return None
+    s2 = inp.spec() if inp.seek_subimage(sub, 0) else None
+    if s2 is None or (s2.width, s2.height, s2.nchannels, s2.y) != (spec.width, spec.height,
+                                                                 spec.nchannels, spec.y):
+        inp.close()
+        return None
+    return _SecondReader(inp)
 
 
 def _spec_for(part: ExrPart):

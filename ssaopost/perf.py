@@ -43,8 +43,11 @@ PERF_SCENE = "fence"
 RENDER_NOISE = 0.03
 
 #: Rounds of the 1080p and 4K sections at least: their figures are ratios of two timings on a
-#: VM whose speed drifts by tens of percent, and a median of 3 moved them by 0.1-0.2.
-SCALING_ROUNDS = 5
+#: VM whose speed drifts by tens of percent, and a median of 3 moved them by 0.1-0.2. With 5,
+#: seven runs (2026-12-13) still gave medians of 1.62-1.95 for the second core's speed-up: the
+#: rounds fell into quiet ones (1.86-1.88 in one run) and disturbed ones (1.48, 1.59), up to
+#: two of five disturbed. The median of 9 holds until five rounds are disturbed.
+SCALING_ROUNDS = 9
 
 #: Version of the perf frames; a frames folder made by another version is made again.
 FRAMES_VERSION = 3

@@ -60,6 +60,54 @@ def test_banded_read_equals_whole_read(tmp_path, monkeypatch, band, compression)
     assert (img.parts[0].x, img.parts[0].y, img.parts[1].x, img.parts[1].y) == (-3, -5, 2, 7)
 
 
+
+def _recording_second_reader(monkeypatch):
+    calls = []
+    real = exr._second_reader
+
+    def record(path, sub, spec):
+        calls.append(sub)
+        return real(path, sub, spec)
+    monkeypatch.setattr(exr, "_second_reader", record)
+    return calls
+
+
+def test_two_readers_split_the_bands_and_one_io_thread_keeps_one(tmp_path, monkeypatch):
+    path = tmp_path / "mixed.exr"
+    write_exr(path, _two_parts(5, 45, 38, "zips"), overwrite=True)
+    monkeypatch.setattr(exr, "READ_BAND_ROWS", 4)    # 12 and 10 bands
+    monkeypatch.setattr(exr, "get_io_threads", lambda: 2)
+    calls = _recording_second_reader(monkeypatch)
+    ref = _whole_read(path)
+    img = read_exr(path)
+    assert calls == [0, 1]                           # each part read by two readers
+    for part, want in zip(img.parts, ref):
+        np.testing.assert_array_equal(part.pixels, want)
+    calls.clear()
+    monkeypatch.setattr(exr, "get_io_threads", lambda: 1)    # --threads 1, batch workers
+    img = read_exr(path)
+    assert calls == []
+    for part, want in zip(img.parts, ref):
+        np.testing.assert_array_equal(part.pixels, want)
+
+
+def test_damage_in_the_second_readers_half_is_one_clear_error(tmp_path, monkeypatch):
+    rng = np.random.default_rng(9)
+    part = ExrPart(None, rng.normal(size=(64, 40, 3)).astype(np.float32), ("R", "G", "B"),
+                   ("float",) * 3, attributes=[("compression", "string", "zips")])
+    path = tmp_path / "cut.exr"
+    write_exr(path, [part], overwrite=True)
+    data = path.read_bytes()
+    path.write_bytes(data[:int(len(data) * 0.8)])    # the last rows' chunks are missing
+    monkeypatch.setattr(exr, "READ_BAND_ROWS", 4)
+    monkeypatch.setattr(exr, "get_io_threads", lambda: 2)
+    calls = _recording_second_reader(monkeypatch)
+    with pytest.raises(exr.InputError) as err:
+        read_exr(path)
+    assert calls == [0]
+    msg = str(err.value)
+    assert str(path) in msg and "\n" not in msg and exr.DAMAGED_HINT.strip() in msg
+
 def test_band_rows_bounded_by_bytes_in_whole_chunks():
     assert exr._band_rows(1920, 10, "zip") == 208           # 16 MiB / (1920 px x 10 ch x 4 B)
     assert exr._band_rows(3840, 10, "zip") == 96
