@@ -430,6 +430,12 @@ def run_perf(folder, *, repeats: int = 3, with_8k: bool = False, progress=None) 
     res["ratio_4k_over_1080p_same_grid"] = statistics.median(res["ratio_4k_over_1080p_same_grid_rounds"])
     res["speedup_2_cores_4k_rounds"] = ratios(r, "4k_1", "4k")
     res["speedup_2_cores_4k"] = statistics.median(res["speedup_2_cores_4k_rounds"])
+    # the fastest round of each (interference only ever adds time): what the second core gives
+    # when neither timing was disturbed; reported beside the median, not instead of it
+    res["frame_4k_fastest_s"] = min(total(x) for x in r["4k"])
+    res["frame_4k_1thread_fastest_s"] = min(total(x) for x in r["4k_1"])
+    res["speedup_2_cores_4k_fastest"] = (res["frame_4k_1thread_fastest_s"]
+                                         / res["frame_4k_fastest_s"])
     # the machine itself, in the same rounds: the compute-only loop on one and all threads
     res["speedup_cpu_loop"] = ratios(r, "cpu_1", "cpu", float, float)
     step("4K frame on 1 and all threads, 1080p beside it")
@@ -450,6 +456,13 @@ def _busy(t: dict) -> str:
 
 def _rounds_text(values) -> str:
     return f"median of {len(values)} rounds (per round {_span(values)})" if values else ""
+
+
+def _fastest_text(res: dict) -> str:
+    if "speedup_2_cores_4k_fastest" not in res:
+        return ""
+    return (f"; fastest rounds {res['frame_4k_1thread_fastest_s']:.3f} s on 1 thread, "
+            f"{res['frame_4k_fastest_s']:.3f} s on 2: {res['speedup_2_cores_4k_fastest']:.2f}x")
 
 
 def _span(values) -> str:
@@ -511,8 +524,9 @@ def perf_markdown(res: dict) -> str:
         ("4K frame on 1 thread (kernels and EXR coding)", f"{res['frame_4k_1thread']['total']:.3f} s",
          _busy(res["frame_4k_1thread"])),
         ("speed-up of the 2nd core on 4K (target >= 1.7)", f"{res['speedup_2_cores_4k']:.2f}",
-         _rounds_text(res.get("speedup_2_cores_4k_rounds")) + "; the machine in the same rounds: "
-         "a compute-only loop gained " + _span(res.get("speedup_cpu_loop")) + " from its 2nd core"),
+         _rounds_text(res.get("speedup_2_cores_4k_rounds")) + _fastest_text(res)
+         + "; the machine in the same rounds: a compute-only loop gained "
+         + _span(res.get("speedup_cpu_loop")) + " from its 2nd core"),
         ("`ssaopost --help` (target <= 0.3 s)", f"{res['startup']['help_s']:.3f} s", ""),
         ("warm run, 64x64, AO + DOF (target <= 1.5 s)", f"{res['startup']['warm_64px_s']:.3f} s", ""),
         ("cold run, 64x64, AO + DOF, empty numba cache (target <= 15 s)", f"{res['startup']['cold_64px_s']:.2f} s",

@@ -64,6 +64,10 @@ def test_perf_table_reports_both_frames_and_every_target():
     assert "`--ao-grid 3`" in table
     assert ("| 1.60 | median of 3 rounds (per round 1.50-1.80x); the machine in the same rounds: a "
             "compute-only loop gained 1.62-1.95x from its 2nd core |") in table
+    fastest = perf.perf_markdown(dict(_fake_result(), speedup_2_cores_4k_fastest=1.8,
+                                      frame_4k_fastest_s=2.5, frame_4k_1thread_fastest_s=4.5))
+    assert ("(per round 1.50-1.80x); fastest rounds 4.500 s on 1 thread, 2.500 s on 2: 1.80x; "
+            "the machine") in fastest
     busy = perf.perf_markdown(dict(_fake_result(), frame_4k=dict(_fake_result()["frame_4k"], cpu=1.8)))
     assert "| 1.000 s | 1.80 cores busy, CPU 1.80 s |" in busy
     for target in ("<= 2", "3.6-4.4", ">= 1.7", "<= 0.3 s", "<= 1.5 s", "<= 15 s", "<= 1 GiB"):
@@ -187,5 +191,12 @@ def test_run_perf_takes_each_ratio_within_its_round(tmp_path, monkeypatch):
     for key, value in expect.items():
         assert len(res[key]) == perf.SCALING_ROUNDS
         np.testing.assert_allclose(res[key], value, rtol=1e-12, err_msg=key)
+    # the fastest rounds are the first ones (every timing doubles each round): the median
+    # round's timing is 2^(rounds // 2) times the fastest
+    assert res["speedup_2_cores_4k_fastest"] == pytest.approx(7.0 / 4.0)
+    median_over_fastest = 2.0 ** (perf.SCALING_ROUNDS // 2)
+    assert res["frame_4k_fastest_s"] * median_over_fastest == pytest.approx(res["frame_4k"]["total"])
+    assert (res["frame_4k_1thread_fastest_s"] * median_over_fastest
+            == pytest.approx(res["frame_4k_1thread"]["total"]))
     assert res["ratio_batch_frame_over_io_flat"] == pytest.approx(0.6 / 0.3)
     assert res["ratio_batch_frame_over_io"] == pytest.approx(2.0)
