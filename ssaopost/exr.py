@@ -151,6 +151,7 @@ def read_exr(path) -> ExrImage:
         magic = fh.read(4)
     if magic != b"\x76\x2f\x31\x01":
         raise InputError(path, "not an OpenEXR file (bad magic number)")
+    identity = _file_identity(path)    # the file the first reader opens (see _second_reader)
     try:
         inp = oiio.ImageInput.open(path)
     except _OIIO_READ_ERRORS as exc:
@@ -161,7 +162,7 @@ def read_exr(path) -> ExrImage:
         parts = []
         sub = 0
         while inp.seek_subimage(sub, 0):
-            parts.append(_read_part(inp, path, sub))
+            parts.append(_read_part(inp, path, sub, identity))
             sub += 1
     except _OIIO_READ_ERRORS as exc:
         raise InputError(path, f"damaged EXR: {' '.join(str(exc).split())[:300]}{DAMAGED_HINT}") from None
@@ -172,7 +173,7 @@ def read_exr(path) -> ExrImage:
     return ExrImage(path, parts)
 
 
-def _read_part(inp, path, sub) -> ExrPart:
+def _read_part(inp, path, sub, identity=None) -> ExrPart:
     spec = inp.spec()
     if spec.deep:
         raise InputError(path, f"part {sub} is a deep image; flatten it (e.g. oiiotool --flatten) first")
@@ -197,18 +198,14 @@ def _read_part(inp, path, sub) -> ExrPart:
             if pixels is None:
                 pixels = np.empty((spec.height, spec.width, spec.nchannels), np.float32)
             starts = list(range(0, spec.height, band_rows))
-            second = _second_reader(path, sub, spec) if _two_readers(len(starts)) else None
+            second = (_second_reader(path, sub, spec, identity)
+                      if identity is not None and _two_readers(len(starts)) else None)
             if second is None:
                 _read_bands(inp, path, sub, spec, c, e, band_rows, starts, pixels)
             else:
-                half = len(starts) // 2
-                with second, ThreadPoolExecutor(1, thread_name_prefix="ssaopost-read") as ex:
-                    lower = ex.submit(_read_bands, second.inp, path, sub, spec, c, e, band_rows,
-                                      starts[half:], pixels)
-                    try:
-                        _read_bands(inp, path, sub, spec, c, e, band_rows, starts[:half], pixels)
-                    finally:
-                        lower.result()   # waits; the second reader's error is raised here
+                with second:
+                    _read_halves(inp, second.inp, path, sub, spec, c, e, band_rows, starts,
+                                 pixels)
             c = e
             continue
         if formats[c] == "uint":
@@ -254,6 +251,33 @@ def _read_bands(inp, path, sub, spec, c, e, band_rows, starts, pixels):
         pixels[y0:y1, :, c:e] = band.reshape(y1 - y0, spec.width, e - c)
 
 
+def _read_halves(inp, inp2, path, sub, spec, c, e, band_rows, starts, pixels):
+    """The first half of the bands by ``inp`` on this thread, the second by ``inp2`` on a
+    worker thread (one reader reads them all if no thread can be started)."""
+    half = len(starts) // 2
+    try:
+        ex = ThreadPoolExecutor(1, thread_name_prefix="ssaopost-read")
+        lower = ex.submit(_read_bands, inp2, path, sub, spec, c, e, band_rows, starts[half:],
+                          pixels)
+    except RuntimeError:     # no thread to be had (interpreter shutting down, thread limit)
+        _read_bands(inp, path, sub, spec, c, e, band_rows, starts, pixels)
+        return
+    with ex:
+        try:
+            _read_bands(inp, path, sub, spec, c, e, band_rows, starts[:half], pixels)
+        finally:
+            lower.result()   # waits; the second reader's error is raised here
+
+
+def _file_identity(path):
+    """What tells one file at ``path`` from another put in its place, or None."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
+
+
 def _two_readers(n_bands: int) -> bool:
     """Whether a part of ``n_bands`` bands is read by two readers (TWO_READERS_MIN_BANDS)."""
     return n_bands >= TWO_READERS_MIN_BANDS and (get_io_threads() or os.cpu_count() or 1) >= 2
@@ -269,19 +293,30 @@ class _SecondReader(contextlib.AbstractContextManager):
         self.inp.close()
 
 
-def _second_reader(path, sub, spec):
-    """A second reader of part ``sub`` with the same layout, or None (then one reader reads
-    every band, as before)."""
+def _second_reader(path, sub, spec, identity):
+    """A second reader of part ``sub`` of the same file (``identity``, taken before the first
+    reader opened it: a file renamed into its place meanwhile is not read) with the same
+    layout, or None: then one reader reads every band. Leaves no OpenImageIO error pending
+    (OpenImageIO prints those at exit)."""
     try:
         inp = oiio.ImageInput.open(path)
     except _OIIO_READ_ERRORS:
+        oiio.geterror()
         return None
     if inp is None:
+        oiio.geterror()
         return None
-    s2 = inp.spec() if inp.seek_subimage(sub, 0) else None
-    if s2 is None or (s2.width, s2.height, s2.nchannels, s2.y) != (spec.width, spec.height,
-                                                                 spec.nchannels, spec.y):
+    try:
+        s2 = inp.spec() if inp.seek_subimage(sub, 0) else None
+        same = (s2 is not None and _file_identity(path) == identity
+                and (s2.width, s2.height, s2.nchannels, s2.y) == (spec.width, spec.height,
+                                                                  spec.nchannels, spec.y))
+    except _OIIO_READ_ERRORS:
+        same = False
+    if not same:
+        inp.geterror()
         inp.close()
+        oiio.geterror()
         return None
     return _SecondReader(inp)
 

@@ -14,7 +14,8 @@ to 0.095 of its raw size, where the Cycles renders of ``../shared/refscenes`` co
 flat frame is kept beside it, and its floor reported too). Timings in a batch share the
 start-up, so "per frame" is measured warm, in process, median of interleaved rounds (at least
 ``SCALING_ROUNDS`` for the 1080p and 4K comparisons, whose ratios are taken within each round
-and then the median; ``repeats`` for the rest). Every timed write creates its
+and then the median; ``repeats`` for the rest; beside the second core's median, the ratio
+of its two configurations' fastest rounds, :func:`fastest_ratio`). Every timed write creates its
 output file (the previous round's is deleted first, untimed), as a batch over a sequence does.
 Start-up and memory are measured in fresh subprocesses.
 """
@@ -130,6 +131,12 @@ def _rounds(measures: dict, rounds: int) -> dict:
         for k, fn in measures.items():
             out[k].append(fn())
     return out
+
+
+def fastest_ratio(num: list, den: list, key) -> float:
+    """The fastest of ``num`` over the fastest of ``den`` (by ``key``), whichever rounds they
+    fell in: the one ratio of the perf section not taken within a round."""
+    return min(key(x) for x in num) / min(key(x) for x in den)
 
 
 def _median_by(results: list, key):
@@ -434,8 +441,8 @@ def run_perf(folder, *, repeats: int = 3, with_8k: bool = False, progress=None) 
     # when neither timing was disturbed; reported beside the median, not instead of it
     res["frame_4k_fastest_s"] = min(total(x) for x in r["4k"])
     res["frame_4k_1thread_fastest_s"] = min(total(x) for x in r["4k_1"])
-    res["speedup_2_cores_4k_fastest"] = (res["frame_4k_1thread_fastest_s"]
-                                         / res["frame_4k_fastest_s"])
+    res["speedup_2_cores_4k_fastest"] = fastest_ratio(r["4k_1"], r["4k"], total)
+    res["frame_4k_threads"] = cores
     # the machine itself, in the same rounds: the compute-only loop on one and all threads
     res["speedup_cpu_loop"] = ratios(r, "cpu_1", "cpu", float, float)
     step("4K frame on 1 and all threads, 1080p beside it")
@@ -462,7 +469,8 @@ def _fastest_text(res: dict) -> str:
     if "speedup_2_cores_4k_fastest" not in res:
         return ""
     return (f"; fastest rounds {res['frame_4k_1thread_fastest_s']:.3f} s on 1 thread, "
-            f"{res['frame_4k_fastest_s']:.3f} s on 2: {res['speedup_2_cores_4k_fastest']:.2f}x")
+            f"{res['frame_4k_fastest_s']:.3f} s on {res.get('frame_4k_threads', 2)}: "
+            f"{res['speedup_2_cores_4k_fastest']:.2f}x")
 
 
 def _span(values) -> str:

@@ -65,9 +65,9 @@ def _recording_second_reader(monkeypatch):
     calls = []
     real = exr._second_reader
 
-    def record(path, sub, spec):
+    def record(path, sub, spec, identity):
         calls.append(sub)
-        return real(path, sub, spec)
+        return real(path, sub, spec, identity)
     monkeypatch.setattr(exr, "_second_reader", record)
     return calls
 
@@ -90,6 +90,36 @@ def test_two_readers_split_the_bands_and_one_io_thread_keeps_one(tmp_path, monke
     for part, want in zip(img.parts, ref):
         np.testing.assert_array_equal(part.pixels, want)
 
+
+
+@pytest.mark.parametrize("replacement", ["another_frame", "not_an_exr"])
+def test_a_file_renamed_in_during_the_read_is_not_mixed_in(tmp_path, monkeypatch, replacement):
+    # a renderer writing frames atomically may rename a new file over the one being read:
+    # the second reader must not read it (one reader reads every band of the file opened)
+    path = tmp_path / "frame.exr"
+    write_exr(path, _two_parts(5, 45, 38, "zips"), overwrite=True)
+    ref = _whole_read(path)
+    other = tmp_path / "other.exr"
+    if replacement == "another_frame":
+        write_exr(other, _two_parts(6, 45, 38, "zips"), overwrite=True)
+    else:
+        other.write_bytes(b"not an EXR at all")
+    monkeypatch.setattr(exr, "READ_BAND_ROWS", 4)
+    monkeypatch.setattr(exr, "get_io_threads", lambda: 2)
+    real_two = exr._two_readers
+
+    def rename_in(n_bands):
+        if other.exists():
+            other.replace(path)
+        return real_two(n_bands)
+    monkeypatch.setattr(exr, "_two_readers", rename_in)
+    calls = _recording_second_reader(monkeypatch)
+    oiio.geterror()
+    img = exr.read_exr(path)
+    assert calls == [0, 1]
+    for part, want in zip(img.parts, ref):
+        np.testing.assert_array_equal(part.pixels, want)
+    assert oiio.geterror() == ""    # no error left pending (OpenImageIO prints those at exit)
 
 def test_damage_in_the_second_readers_half_is_one_clear_error(tmp_path, monkeypatch):
     rng = np.random.default_rng(9)

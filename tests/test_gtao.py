@@ -240,8 +240,34 @@ def _ref_cdf(theta, gamma):
     return float(np.sum((dens[1:] + dens[:-1]) * 0.5 * np.diff(t)))
 
 
-def _reference_ao(z, normals, f, cx, cy, radius, thickness, slices, steps, seed):
+def _reference_pyramid(z, n_levels):
+    """Per level 1..n, per 2x2 block of the level below, the pixel (x, y) nearest the camera, the
+    first in row-major order among equal depths (None: all sky), as the kernel's pyramid."""
     h, w = z.shape
+    prev = [[(x, y) if np.isfinite(z[y, x]) else None for x in range(w)] for y in range(h)]
+    levels = []
+    for _ in range(n_levels):
+        hp, wp = len(prev), len(prev[0])
+        level = []
+        for by in range((hp + 1) // 2):
+            row = []
+            for bx in range((wp + 1) // 2):
+                best = None
+                for yy in range(2 * by, min(2 * by + 2, hp)):
+                    for xx in range(2 * bx, min(2 * bx + 2, wp)):
+                        q = prev[yy][xx]
+                        if q is not None and (best is None or z[q[1], q[0]] < z[best[1], best[0]]):
+                            best = q
+                row.append(best)
+            level.append(row)
+        levels.append(level)
+        prev = level
+    return levels
+
+
+def _reference_ao(z, normals, f, cx, cy, radius, thickness, slices, steps, seed, n_levels=0):
+    h, w = z.shape
+    pyramid = _reference_pyramid(z, n_levels)
     nb = K.NBITS
     bias = K.HORIZON_BIAS_RAD
     out = np.ones((h, w))
@@ -372,6 +398,16 @@ def _reference_ao(z, normals, f, cx, cy, radius, thickness, slices, steps, seed)
                                     mark_unknown(ph + ac, ph + 2 * math.pi - ac)
                             break
                         jx, jy = int(sx), int(sy)
+                        # sparse steps read the pyramid level of their spacing
+                        spacing = 2.0 * t * search / steps
+                        lvl, thr = 0, 2.0 * K.MIP_SPACING_PX
+                        while lvl < n_levels and spacing >= thr:
+                            lvl, thr = lvl + 1, thr * 2.0
+                        if lvl > 0:
+                            q = pyramid[lvl - 1][jy >> lvl][jx >> lvl]
+                            if q is None:
+                                continue
+                            jx, jy = q
                         if (jx, jy) == last or (jx, jy) == (x, y):
                             continue
                         last = (jx, jy)
@@ -421,6 +457,31 @@ def test_kernel_matches_slow_reference():
     assert diff.max() < 0.05
     assert np.mean(diff < 1e-4) > 0.95
     assert np.any(want < 0.9)               # the scene really has occlusion
+
+
+def test_kernel_with_pyramid_levels_matches_slow_reference():
+    # a frame wide enough for the far steps to read pyramid levels 1 and 2, with sky holes
+    w, h, f = 28, 24, 36.0
+    z, n, _, _ = _crease(w, h, f, 0.25)
+    z[3, 7] = z[3, 8] = np.inf
+    z[12:14, 20:22] = np.inf                 # a whole level-1 block of sky
+    cam = _camera(w, h, f)
+    normals = np.array(n, np.float32)
+    repair_normals(normals, z, f, cam.cx, cam.cy, np.empty((h, 2), np.int64))
+    radius, thickness, slices, steps, seed, n_levels = 0.6, 0.3, 3, 4, 5, 2
+    depth_thick = np.stack([z, np.full((h, w), thickness, np.float32)], -1)
+    got = np.empty((h, w), np.float32)
+    K.gtao_main(z, normals, depth_thick, K.build_min_pyramid(z, n_levels), n_levels, f, cam.cx,
+                cam.cy, radius, thickness, slices, steps, 1, float(max(h, w)), 0.25, seed, False,
+                got, np.empty((1, 1, 3), np.float32))
+    want = _reference_ao(z, normals, f, cam.cx, cam.cy, radius, thickness, slices, steps, seed,
+                         n_levels)
+    flat = _reference_ao(z, normals, f, cam.cx, cam.cy, radius, thickness, slices, steps, seed)
+    diff = np.abs(got - want)
+    assert diff.max() < 0.05
+    assert np.mean(diff < 1e-4) > 0.95
+    assert np.any(want < 0.9)
+    assert np.mean(np.abs(flat - want) > 1e-3) > 0.05     # the levels change the answer
 
 
 def test_fast_acos_accuracy():

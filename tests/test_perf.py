@@ -65,13 +65,21 @@ def test_perf_table_reports_both_frames_and_every_target():
     assert ("| 1.60 | median of 3 rounds (per round 1.50-1.80x); the machine in the same rounds: a "
             "compute-only loop gained 1.62-1.95x from its 2nd core |") in table
     fastest = perf.perf_markdown(dict(_fake_result(), speedup_2_cores_4k_fastest=1.8,
-                                      frame_4k_fastest_s=2.5, frame_4k_1thread_fastest_s=4.5))
+                                      frame_4k_fastest_s=2.5, frame_4k_1thread_fastest_s=4.5,
+                                      frame_4k_threads=2))
     assert ("(per round 1.50-1.80x); fastest rounds 4.500 s on 1 thread, 2.500 s on 2: 1.80x; "
             "the machine") in fastest
     busy = perf.perf_markdown(dict(_fake_result(), frame_4k=dict(_fake_result()["frame_4k"], cpu=1.8)))
     assert "| 1.000 s | 1.80 cores busy, CPU 1.80 s |" in busy
     for target in ("<= 2", "3.6-4.4", ">= 1.7", "<= 0.3 s", "<= 1.5 s", "<= 15 s", "<= 1 GiB"):
         assert f"target {target}" in table
+
+
+def test_fastest_ratio_takes_each_side_from_its_own_fastest_round():
+    one_thread = [{"total": 10.0}, {"total": 7.0}, {"total": 9.0}]
+    two_threads = [{"total": 4.0}, {"total": 5.0}, {"total": 3.5}]
+    # per round: 2.5, 1.4, 2.57; the fastest rounds are the second and the third
+    assert perf.fastest_ratio(one_thread, two_threads, lambda t: t["total"]) == 7.0 / 3.5
 
 
 def test_reference_loop_matches_python_on_any_thread_count():

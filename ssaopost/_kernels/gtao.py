@@ -790,6 +790,7 @@ def gtao_main(depth_view, normals, depth_thick, pyramid, n_levels, f_px, cx, cy,
                else np.full(1, -1, np.int32))
     lev_dt = np.empty((lev_idx.size, 4), np.float32)
     _gather_depth_thick(lev_idx, depth_thick.reshape(-1, 2), w, lev_dt)
+    del lev_idx, idx_parts      # the sample loop reads lev_dt only
     _gtao_rows(depth_view, normals, depth_thick, lev_off, lev_w, lev_dt, int(n_levels),
                float(f_px), float(cx), float(cy), float(radius_world), float(thickness_world),
                int(slices), int(steps), int(div), ao_out, float(max_search_px),
