@@ -203,9 +203,8 @@ def _read_part(inp, path, sub, identity=None) -> ExrPart:
             if second is None:
                 _read_bands(inp, path, sub, spec, c, e, band_rows, starts, pixels)
             else:
-                with second:
-                    _read_halves(inp, second.inp, path, sub, spec, c, e, band_rows, starts,
-                                 pixels)
+                with contextlib.closing(second):
+                    _read_halves(inp, second, path, sub, spec, c, e, band_rows, starts, pixels)
             c = e
             continue
         if formats[c] == "uint":
@@ -283,18 +282,8 @@ def _two_readers(n_bands: int) -> bool:
     return n_bands >= TWO_READERS_MIN_BANDS and (get_io_threads() or os.cpu_count() or 1) >= 2
 
 
-class _SecondReader(contextlib.AbstractContextManager):
-    """Another ImageInput on the file, at part ``sub``; closed on exit."""
-
-    def __init__(self, inp):
-        self.inp = inp
-
-    def __exit__(self, *exc):
-        self.inp.close()
-
-
 def _second_reader(path, sub, spec, identity):
-    """A second reader of part ``sub`` of the same file (``identity``, taken before the first
+    """A second ImageInput at part ``sub`` of the same file (``identity``, taken before the first
     reader opened it: a file renamed into its place meanwhile is not read) with the same
     layout, or None: then one reader reads every band. Leaves no OpenImageIO error pending
     (OpenImageIO prints those at exit)."""
@@ -318,7 +307,7 @@ def _second_reader(path, sub, spec, identity):
         inp.close()
         oiio.geterror()
         return None
-    return _SecondReader(inp)
+    return inp
 
 
 def _spec_for(part: ExrPart):

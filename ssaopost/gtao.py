@@ -23,9 +23,10 @@ ultra      4 x 12, /2    25.7     22.4          20.5    2.0-3.1
 
 (The paper's hemisphere kernel, 64 samples: 14.3 / 12.9 / 12.6 dB.) Those numbers predate the
 off-screen slice prior (:data:`SLICE_PRIOR`) and the faster main kernel of 2026-12-13 (15-23 %
-less time, ``scratch/s8/gb2.py``; the same AO on every frame checked with the slice prior on; its
-cos/sin of gamma can differ from the old ones in the last bit, which without the prior can flip
-an exact tie of the known-fraction switch); the README's bench table has the current figures. Stairs' remaining error is mostly the outer 5 % band, where the lowest riser's crease
+less time, ``scratch/s8/gb2.py``; the same AO on every frame checked with the slice prior on;
+its cos/sin of gamma can differ from the old ones in the last bit, which without the prior can
+flip an exact tie of the known-fraction switch); the README's bench table has the current
+figures. Stairs' remaining error is mostly the outer 5 % band, where the lowest riser's crease
 with the step below and the side wall's corner lie off screen (no screen-space data shows
 them).
 """

@@ -15,6 +15,7 @@ compiles instead of their sum.
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 
@@ -87,8 +88,6 @@ def before_dof(helper) -> None:
 def start_background_compile():
     """Start the DOF warm-up in a helper process when numba's cache is cold, there is a spare
     core and the JIT is on; returns the process (``wait()`` on it before exiting) or None."""
-    import os
-
     from ._kernels import cache_is_warm
 
     try:
@@ -114,8 +113,6 @@ def helper_argv(code: str) -> list[str]:
     folder first on ``sys.path``, and the README's ``pip install . && ssaopost apply ...`` runs
     in the checkout, beside the installed copy (a cold run took 19-21 s instead of 10.5-12 s).
     """
-    import os
-
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     return [sys.executable, "-c", f"import sys; sys.path.insert(0, {root!r}); {code}"]
 
