@@ -265,7 +265,9 @@ def _reference_pyramid(z, n_levels):
     return levels
 
 
-def _reference_ao(z, normals, f, cx, cy, radius, thickness, slices, steps, seed, n_levels=0):
+def _reference_ao(z, normals, f, cx, cy, radius, thickness, slices, steps, seed, n_levels=0,
+                  rows=None):
+    """``rows``: the rows computed (default all; the others are left at 1)."""
     h, w = z.shape
     pyramid = _reference_pyramid(z, n_levels)
     nb = K.NBITS
@@ -276,7 +278,7 @@ def _reference_ao(z, normals, f, cx, cy, radius, thickness, slices, steps, seed,
     def pos(i, j, zz):
         return np.array([(i + 0.5 - cx) / f * zz, -(j + 0.5 - cy) / f * zz, -zz])
 
-    for y in range(h):
+    for y in range(h) if rows is None else rows:
         for x in range(w):
             zc = z[y, x]
             if not np.isfinite(zc) or radius * f < zc:
@@ -482,6 +484,68 @@ def test_kernel_with_pyramid_levels_matches_slow_reference():
     assert np.mean(diff < 1e-4) > 0.95
     assert np.any(want < 0.9)
     assert np.mean(np.abs(flat - want) > 1e-3) > 0.05     # the levels change the answer
+
+
+def _ridge(w, h, f, z0, height, width, floor_y=-1.0, pitch_deg=-40.0):
+    """Camera pitched down over a floor y=floor_y with a Gaussian ridge along x at world z=z0
+    (height * exp(-((z - z0) / width)^2)); rays marched, then bisected onto the surface."""
+    p = math.radians(pitch_deg)
+    c, s = math.cos(p), math.sin(p)
+    dx, dy = _rays(w, h, f)
+    wy, wz = c * dy + s, s * dy - c        # the ray (dx, dy, -1) in world space (y up)
+
+    def above(t):                          # the ray's point at t is above the surface
+        return wy * t - floor_y - height * np.exp(-((wz * t - z0) / width) ** 2) > 0
+
+    ts = np.linspace(0.01, 20.0, 4000)
+    hit = np.array([~above(t) for t in ts])          # (steps, h, w)
+    k = np.argmax(hit, axis=0)
+    found = hit.any(axis=0)
+    lo, hi = ts[np.maximum(k - 1, 0)], ts[k]
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        up = above(mid)
+        lo, hi = np.where(up, mid, lo), np.where(up, hi, mid)
+    t = 0.5 * (lo + hi)
+    zw = wz * t
+    slope = -2.0 * (zw - z0) / width ** 2 * height * np.exp(-((zw - z0) / width) ** 2)
+    n_world = np.stack([np.zeros_like(t), np.ones_like(t), -slope], -1)
+    n_world /= np.linalg.norm(n_world, axis=-1, keepdims=True)
+    normals = np.stack([n_world[..., 0], c * n_world[..., 1] + s * n_world[..., 2],
+                        -s * n_world[..., 1] + c * n_world[..., 2]], -1)
+    depth = np.where(found, t, np.inf)     # the camera ray has z = -1 per unit t
+    return depth.astype(np.float32), normals.astype(np.float32)
+
+
+def test_kernel_matches_slow_reference_pixel_for_pixel_over_a_fin():
+    # A thin fin on a floor seen from above, thin slabs, few steps. Behind the fin, a step on
+    # the fin's top followed by one on the floor (below the tangent plane) is joined, and a
+    # step that leaves the frame extends the last sample's surface to the border; here both
+    # segments mark bits nothing else marks. The kernel and the reference agree to 0.002 on
+    # every pixel of the rows computed (two bit-centre ties over 1e-3), so a change in either
+    # gate shows: 12 pixels change by 0.004-0.024 when the join also needs the current sample
+    # above the plane (in a search over 300 random ridges, it changed this scene only), 31
+    # when the border extension forgets the last sample's height, 38 with half the join's
+    # depth gate.
+    w, h, f = 32, 24, 15.84
+    z, n = _ridge(w, h, f, -1.355, 0.183, 0.033, pitch_deg=-56.7)
+    assert np.isfinite(z).all()
+    cam = _camera(w, h, f)
+    normals = np.array(n, np.float32)
+    repair_normals(normals, z, f, cam.cx, cam.cy, np.empty((h, 2), np.int64))
+    radius, thickness, slices, steps, seed = 1.154, 0.066, 4, 5, 42
+    depth_thick = np.stack([z, np.full((h, w), thickness, np.float32)], -1)
+    got = np.empty((h, w), np.float32)
+    K.gtao_main(z, normals, depth_thick, np.full((1, 8, 8), -1, np.int32), 0, f, cam.cx, cam.cy,
+                radius, thickness, slices, steps, 1, float(max(h, w)), 0.25, seed, False, got,
+                np.empty((1, 1, 3), np.float32))
+    rows = range(0, 8)      # the floor behind the fin and the fin (the rest costs time only)
+    want = _reference_ao(z, normals, f, cam.cx, cam.cy, radius, thickness, slices, steps, seed,
+                         rows=rows)[rows]
+    diff = np.abs(got[rows] - want)
+    assert np.sum(diff > 4e-3) <= 2           # room for a tie or two
+    assert diff.max() < 0.05
+    assert np.mean(want < 0.9) > 0.3          # the fin occludes
 
 
 def test_fast_acos_accuracy():
