@@ -518,15 +518,16 @@ def _ridge(w, h, f, z0, height, width, floor_y=-1.0, pitch_deg=-40.0):
 
 
 def test_kernel_matches_slow_reference_pixel_for_pixel_over_a_fin():
-    # A thin fin on a floor seen from above, thin slabs, few steps. Behind the fin, a step on
-    # the fin's top followed by one on the floor (below the tangent plane) is joined, and a
-    # step that leaves the frame extends the last sample's surface to the border; here both
-    # segments mark bits nothing else marks. The kernel and the reference agree to 0.002 on
-    # every pixel of the rows computed (two bit-centre ties over 1e-3), so a change in either
-    # gate shows: 12 pixels change by 0.004-0.024 when the join also needs the current sample
-    # above the plane (in a search over 300 random ridges, it changed this scene only), 31
-    # when the border extension forgets the last sample's height, 38 with half the join's
-    # depth gate.
+    # A thin fin on a floor seen from above, thin slabs, few steps. For a pixel on the floor
+    # behind the fin (rows 0-3; the fin is rows 4-6), a step on the fin followed by one on the
+    # floor beyond it (back on the tangent plane, within the thickness in depth) is joined,
+    # and a step that leaves the frame extends the last sample's surface to the border; here
+    # those segments mark bits nothing else marks. The kernel and the reference agree to
+    # 0.002 on every pixel of rows 0-7 (two bit-centre ties over 1e-3), so a change in either
+    # gate shows: 12 pixels move by over 0.004 (up to 0.024) when the join also needs the
+    # current sample above the plane (in a search over 300 random ridges, this scene was the
+    # only one it changed), 31 when the border extension forgets the last sample's height,
+    # 38 with half the join's depth gate.
     w, h, f = 32, 24, 15.84
     z, n = _ridge(w, h, f, -1.355, 0.183, 0.033, pitch_deg=-56.7)
     assert np.isfinite(z).all()
@@ -539,7 +540,7 @@ def test_kernel_matches_slow_reference_pixel_for_pixel_over_a_fin():
     K.gtao_main(z, normals, depth_thick, np.full((1, 8, 8), -1, np.int32), 0, f, cam.cx, cam.cy,
                 radius, thickness, slices, steps, 1, float(max(h, w)), 0.25, seed, False, got,
                 np.empty((1, 1, 3), np.float32))
-    rows = range(0, 8)      # the floor behind the fin and the fin (the rest costs time only)
+    rows = range(0, 8)      # the floor behind the fin, the fin (the rest costs time only)
     want = _reference_ao(z, normals, f, cam.cx, cam.cy, radius, thickness, slices, steps, seed,
                          rows=rows)[rows]
     diff = np.abs(got[rows] - want)
