@@ -22,20 +22,27 @@ def apply_cmd(ctx, input_path, output_path, effect_kw):
     from ssaopost.pipeline import process_file
 
     obj = ctx.find_root().obj or {}
-    from ssaopost._kernels import cache_is_warm
+    from ssaopost._kernels import needs_compiling
     from ssaopost import warmup
 
-    if not obj.get("quiet") and not cache_is_warm():
-        click.echo("compiling numba kernels (first run only; cached for later runs)...", err=True)
+    def before_kernels():
+        # said once the input is read and its channels found: an input refused before that
+        # gets its one-line error alone
+        if not obj.get("quiet") and needs_compiling():
+            click.echo("compiling numba kernels (first run only; cached for later runs)...",
+                       err=True)
     helper = warmup.start_background_compile() if settings.dof is not None else None
     try:
         with threads(obj.get("threads")):
             result = process_file(input_path, output_path, settings,
+                                  before_kernels=before_kernels,
                                   before_dof=lambda: warmup.before_dof(helper))
-    except SsaoPostError as exc:
-        raise click.ClickException(str(exc)) from None
-    finally:
-        warmup.finish(helper)
+    except BaseException as exc:
+        warmup.finish(helper, stop=True)   # the error at once, not after the helper's compile
+        if isinstance(exc, SsaoPostError):
+            raise click.ClickException(str(exc)) from None
+        raise
+    warmup.finish(helper)
     if not obj.get("quiet"):
         for w in result.warnings:
             click.echo(f"warning: {input_path}: {w}", err=True)

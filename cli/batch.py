@@ -106,7 +106,7 @@ def _run(jobs_list, all_jobs, settings, curve, smoothing, jobs_n, threads, isola
     from tqdm import tqdm
 
     from ssaopost import batch, warmup
-    from ssaopost._kernels import cache_is_warm
+    from ssaopost._kernels import needs_compiling
     from ssaopost.memory import reuse_large_blocks
 
     reuse_large_blocks()   # many frames: each reuses the last one's frame-sized buffers
@@ -118,7 +118,7 @@ def _run(jobs_list, all_jobs, settings, curve, smoothing, jobs_n, threads, isola
         where = " (worker processes)" if isolate and jobs_n > 1 else ""
         say(f"{len(jobs_list)} frames, {jobs_n} job{'s' if jobs_n > 1 else ''}{where} x "
             f"{threads} kernel thread{'s' if threads > 1 else ''}")
-        if jobs_list and not cache_is_warm():
+        if jobs_list and needs_compiling():
             say("compiling numba kernels (first run only; cached for later runs)...")
     pool = batch.make_workers(jobs_n, threads, isolate=isolate) if jobs_n > 1 else None
     helper = warmup.start_background_compile() if jobs_list and settings.dof is not None else None

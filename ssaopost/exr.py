@@ -365,6 +365,17 @@ def _write_pixels(out, part: ExrPart, spec):
     return True
 
 
+def check_output_folder(path) -> str:
+    """The folder ``path`` would be written into; raises :class:`OutputError` if it is missing
+    or not writable."""
+    folder = os.path.dirname(os.path.abspath(os.fspath(path)))
+    if not os.path.isdir(folder):
+        raise OutputError(path, f"output folder {folder} does not exist; create it first")
+    if not os.access(folder, os.W_OK):
+        raise OutputError(path, f"output folder {folder} is not writable")
+    return folder
+
+
 @contextlib.contextmanager
 def atomic_path(path, *, overwrite: bool, suffix: str = ".exr"):
     """Yield a temporary path beside ``path``; on success rename it over ``path``.
@@ -372,13 +383,9 @@ def atomic_path(path, *, overwrite: bool, suffix: str = ".exr"):
     On any failure the temporary file is removed, so no partial output is ever left.
     """
     path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
     if os.path.exists(path) and not overwrite:
         raise OutputExistsError(path, "exists; pass --overwrite to replace it")
-    if not os.path.isdir(folder):
-        raise OutputError(path, f"output folder {folder} does not exist; create it first")
-    if not os.access(folder, os.W_OK):
-        raise OutputError(path, f"output folder {folder} is not writable")
+    folder = check_output_folder(path)
     fd, tmp = tempfile.mkstemp(prefix="." + Path(path).stem + ".", suffix=".tmp" + suffix, dir=folder)
     os.close(fd)
     try:

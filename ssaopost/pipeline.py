@@ -20,7 +20,8 @@ from . import __version__
 from .camera import linearize_depth, resolve_camera
 from .channels import Roles, find_roles
 from .errors import InputError, OutputError, SsaoPostWarning
-from .exr import ExrImage, ExrPart, read_exr, write_channels, write_exr, write_png
+from .exr import (ExrImage, ExrPart, check_output_folder, read_exr, write_channels, write_exr,
+                  write_png)
 from .settings import Settings
 
 
@@ -94,7 +95,8 @@ def _stacked(image: ExrImage, refs, target: ExrPart, fill: float) -> np.ndarray:
 
 
 def check_paths(input_path, output_path, overwrite: bool) -> None:
-    """Refuse an output equal to the input, or an existing output without overwrite."""
+    """Refuse an output equal to the input, an existing output without overwrite, or an output
+    folder that is missing or not writable (before any work; the write checks again)."""
     inp = os.path.abspath(input_path)
     out = os.path.abspath(output_path)
     same = inp == out
@@ -106,6 +108,7 @@ def check_paths(input_path, output_path, overwrite: bool) -> None:
         from .errors import OutputExistsError
 
         raise OutputExistsError(output_path, "exists; pass --overwrite to replace it")
+    check_output_folder(output_path)
 
 
 def _complete_header(camera_header: dict, settings: Settings) -> dict:
@@ -288,15 +291,19 @@ def _camera_header(image: ExrImage, roles: Roles | None = None) -> dict:
     return camera_from_header(image, order)
 
 
-def read_frame(input_path, settings: Settings):
+def read_frame(input_path, settings: Settings, before_kernels=None):
     """Read a file and resolve everything the effects need.
 
     Returns (image, roles, camera header dict, :class:`Frame`, camera). Shared by
     :func:`process_file` and the batch focus pass, so both read a frame the same way.
+    ``before_kernels``: called (no arguments) once the file is read and its channels found,
+    before the first kernel runs.
     """
     image = read_exr(input_path)
     roles = find_roles(image, settings.channels)
     header = _camera_header(image)
+    if before_kernels is not None:
+        before_kernels()
     frame, camera = load_frame(image, roles, settings, header)
     return image, roles, header, frame, camera
 
@@ -308,9 +315,12 @@ def display_centre(frame: Frame) -> tuple[int, int]:
 
 
 def process_file(input_path, output_path, settings: Settings, *,
-                 before_dof=None) -> FrameResult:
+                 before_kernels=None, before_dof=None) -> FrameResult:
     """Process one EXR file into ``output_path`` (and debug files). Raises SsaoPostError.
 
+    ``before_kernels``: called (no arguments) once the paths are checked, the file is read and
+    its channels are found, before the first kernel runs: where the CLI says that kernels
+    are being compiled (an input refused before that gets its one-line error alone).
     ``before_dof``: called (no arguments) just before the depth of field runs; the CLI waits
     there for the helper process that compiles the DOF kernels on a cold start."""
     from .dof import apply_dof
@@ -325,7 +335,7 @@ def process_file(input_path, output_path, settings: Settings, *,
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", SsaoPostWarning)
         t = time.perf_counter()
-        image, roles, header, frame, camera = read_frame(input_path, settings)
+        image, roles, header, frame, camera = read_frame(input_path, settings, before_kernels)
         result.timings["read"] = time.perf_counter() - t
         result.info["camera"] = {"f_px": camera.f_px, "focal_length_mm": camera.focal_length_mm,
                                  "sensor_width_mm": camera.sensor_width_mm,

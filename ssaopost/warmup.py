@@ -88,13 +88,13 @@ def before_dof(helper) -> None:
 def start_background_compile():
     """Start the DOF warm-up in a helper process when numba's cache is cold, there is a spare
     core and the JIT is on; returns the process (``wait()`` on it before exiting) or None."""
-    from ._kernels import cache_is_warm
+    from ._kernels import needs_compiling
 
     try:
         cores = len(os.sched_getaffinity(0))
     except (AttributeError, OSError):
         cores = os.cpu_count() or 1
-    if cores < 2 or cache_is_warm() or os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0"):
+    if cores < 2 or not needs_compiling():
         return None
     try:
         return subprocess.Popen(helper_argv("from ssaopost.warmup import warm_up_dof; "
@@ -117,9 +117,15 @@ def helper_argv(code: str) -> list[str]:
     return [sys.executable, "-c", f"import sys; sys.path.insert(0, {root!r}); {code}"]
 
 
-def finish(helper, timeout: float = 120.0) -> None:
-    """Wait for a helper from :func:`start_background_compile` (None: nothing to do)."""
+def finish(helper, timeout: float = 120.0, stop: bool = False) -> None:
+    """Wait for a helper from :func:`start_background_compile` (None: nothing to do).
+    ``stop``: end it now instead (the run failed; numba writes each cache entry atomically, so
+    what it finished stays cached)."""
     if helper is None:
+        return
+    if stop:
+        helper.kill()
+        helper.wait()
         return
     try:
         helper.wait(timeout=timeout)

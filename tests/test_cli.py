@@ -69,6 +69,72 @@ def test_missing_channel_message_lists_available(runner, tmp_path, frame_file):
     assert not (tmp_path / "o.exr").exists()
 
 
+class _FakeHelper:
+    """Stands in for the background-compile process of a cold start."""
+
+    def __init__(self):
+        self.killed = self.waited = False
+
+    def poll(self):
+        return 0
+
+    def kill(self):
+        self.killed = True
+
+    def wait(self, timeout=None):
+        self.waited = True
+        return 0
+
+
+@pytest.fixture
+def cold_cache(monkeypatch):
+    """A numba cache seen as empty, and the helper process replaced by a fake."""
+    import ssaopost._kernels as kernels
+    from ssaopost import warmup
+
+    monkeypatch.delenv("NUMBA_DISABLE_JIT", raising=False)
+    monkeypatch.setattr(kernels, "cache_is_warm", lambda: False)
+    helpers = []
+
+    def start():
+        helpers.append(_FakeHelper())
+        return helpers[-1]
+    monkeypatch.setattr(warmup, "start_background_compile", start)
+    return helpers
+
+
+def test_cold_cache_a_refused_input_gets_its_one_line_alone(runner, tmp_path, frame_file,
+                                                           cold_cache):
+    r = runner.invoke(cli, ["apply", str(frame_file), "-o", str(tmp_path / "o.exr"),
+                            "--depth-channel", "depth.V"])
+    assert r.exit_code == 1
+    assert len(r.output.strip().splitlines()) == 1 and "available: " in r.output
+    assert "compiling numba kernels" not in r.output
+    # the helper compiling for the next run is stopped, so the error comes at once
+    assert len(cold_cache) == 1 and cold_cache[0].killed
+
+
+def test_cold_cache_says_compiling_once_the_input_is_read(runner, tmp_path, frame_file,
+                                                          cold_cache):
+    r = runner.invoke(cli, ["apply", str(frame_file), "-o", str(tmp_path / "o.exr"),
+                            "--fov", "60", "--fstop", "2", "--focus-distance", "3"])
+    assert r.exit_code == 0, r.output
+    lines = r.output.strip().splitlines()
+    assert lines[0].startswith("compiling numba kernels") and len(lines) >= 2
+    assert sum(line.startswith("compiling numba kernels") for line in lines) == 1
+    assert cold_cache[0].waited and not cold_cache[0].killed
+
+
+def test_nothing_compiles_with_the_jit_disabled(monkeypatch):
+    import ssaopost._kernels as kernels
+
+    monkeypatch.setattr(kernels, "cache_is_warm", lambda: False)
+    monkeypatch.setenv("NUMBA_DISABLE_JIT", "1")
+    assert not kernels.needs_compiling()
+    monkeypatch.setenv("NUMBA_DISABLE_JIT", "0")
+    assert kernels.needs_compiling()
+
+
 def test_not_an_exr(runner, tmp_path):
     bad = tmp_path / "bad.exr"
     bad.write_text("nope")

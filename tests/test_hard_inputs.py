@@ -139,6 +139,15 @@ def test_output_folder_missing_or_not_writable(tmp_path, good_bytes, monkeypatch
     src.write_bytes(good_bytes)
     with pytest.raises(OutputError, match="does not exist"):
         process_file(src, tmp_path / "nodir" / "o.exr", FAST)
+    # refused before the input is read (no work done for an output that cannot be written)
+    import ssaopost.pipeline as pipeline
+
+    def no_read(*a, **k):
+        raise AssertionError("the input was read")
+    with monkeypatch.context() as m:
+        m.setattr(pipeline, "read_frame", no_read)
+        with pytest.raises(OutputError, match="does not exist"):
+            process_file(src, tmp_path / "nodir" / "o.exr", FAST)
     real_access = os.access
     monkeypatch.setattr(os, "access", lambda p, m: False if m == os.W_OK else real_access(p, m))
     with pytest.raises(OutputError, match="not writable"):

@@ -23,3 +23,13 @@ def cache_is_warm() -> bool:
     except OSError:
         return False
     return False
+
+
+def jit_disabled() -> bool:
+    """Whether ``NUMBA_DISABLE_JIT`` is set (the kernels then run as Python; nothing compiles)."""
+    return _os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0")
+
+
+def needs_compiling() -> bool:
+    """Whether a run will compile kernels: the JIT is on and numba's cache is empty."""
+    return not jit_disabled() and not cache_is_warm()
