@@ -131,8 +131,9 @@ def test_nothing_compiles_with_the_jit_disabled(monkeypatch):
     monkeypatch.setattr(kernels, "cache_is_warm", lambda: False)
     monkeypatch.setenv("NUMBA_DISABLE_JIT", "1")
     assert not kernels.needs_compiling()
-    monkeypatch.setenv("NUMBA_DISABLE_JIT", "0")
-    assert kernels.needs_compiling()
+    for on in ("0", "", "yes"):       # numba reads an integer; "yes" leaves its JIT on
+        monkeypatch.setenv("NUMBA_DISABLE_JIT", on)
+        assert kernels.needs_compiling()
 
 
 def test_not_an_exr(runner, tmp_path):

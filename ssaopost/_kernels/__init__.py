@@ -26,8 +26,12 @@ def cache_is_warm() -> bool:
 
 
 def jit_disabled() -> bool:
-    """Whether ``NUMBA_DISABLE_JIT`` is set (the kernels then run as Python; nothing compiles)."""
-    return _os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0")
+    """Whether ``NUMBA_DISABLE_JIT`` turns the JIT off (the kernels then run as Python; nothing
+    compiles). Read as numba reads it: an integer, anything else leaves the JIT on."""
+    try:
+        return bool(int(_os.environ.get("NUMBA_DISABLE_JIT", "0") or "0"))
+    except ValueError:
+        return False
 
 
 def needs_compiling() -> bool:
