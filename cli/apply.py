@@ -25,10 +25,13 @@ def apply_cmd(ctx, input_path, output_path, effect_kw):
     from ssaopost._kernels import needs_compiling
     from ssaopost import warmup
 
+    # decided before the helper starts (its first cache entries would make a cold cache look
+    # warm) and said once the input is read and its channels found: an input refused before
+    # that gets its one-line error alone
+    say_compiling = not obj.get("quiet") and needs_compiling()
+
     def before_kernels():
-        # said once the input is read and its channels found: an input refused before that
-        # gets its one-line error alone
-        if not obj.get("quiet") and needs_compiling():
+        if say_compiling:
             click.echo("compiling numba kernels (first run only; cached for later runs)...",
                        err=True)
     helper = warmup.start_background_compile() if settings.dof is not None else None

@@ -88,13 +88,14 @@ class _FakeHelper:
 
 @pytest.fixture
 def cold_cache(monkeypatch):
-    """A numba cache seen as empty, and the helper process replaced by a fake."""
+    """A numba cache seen as empty until the helper process (a fake) starts: then as warm, as
+    once the real helper has written its first entries."""
     import ssaopost._kernels as kernels
     from ssaopost import warmup
 
     monkeypatch.delenv("NUMBA_DISABLE_JIT", raising=False)
-    monkeypatch.setattr(kernels, "cache_is_warm", lambda: False)
     helpers = []
+    monkeypatch.setattr(kernels, "cache_is_warm", lambda: bool(helpers))
 
     def start():
         helpers.append(_FakeHelper())
