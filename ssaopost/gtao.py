@@ -248,10 +248,10 @@ def compute_gtao(depth_view: np.ndarray, normal_view: np.ndarray | None, camera:
     max_search = float(min(MAX_SEARCH_PX, max(h, w)))
     conf_raw = np.empty((ho, wo), np.float32) if confidence else None
     fpx, cx, cy = float(camera.f_px), float(camera.cx), float(camera.cy)
-    _k.gtao_main(depth, normals, depth_thick, pyramid, n_levels, fpx, cx, cy, radius_world,
-                 thickness_world, int(slices), int(steps), int(div), max_search,
-                 MIN_KNOWN_FRACTION, int(settings.seed), want_bent, raw, bent,
-                 bool(SLICE_PRIOR), bool(PLANE_JOIN), conf_raw)
+    consts = _k.gtao_constants(n_levels, fpx, cx, cy, radius_world, thickness_world, slices,
+                               steps, div, max_search, MIN_KNOWN_FRACTION, settings.seed,
+                               want_bent, SLICE_PRIOR, PLANE_JOIN)
+    _k.gtao_main(depth, normals, depth_thick, pyramid, consts, raw, bent, conf_raw)
     ao = raw
     if settings.denoise:
         ao = np.empty_like(raw)

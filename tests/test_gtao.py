@@ -450,8 +450,10 @@ def test_kernel_matches_slow_reference():
     got = np.empty((h, w), np.float32)
     pyr = np.full((1, 8, 8), -1, np.int32)
     depth_thick = np.stack([z, np.full((h, w), thickness, np.float32)], -1)
-    K.gtao_main(z, normals, depth_thick, pyr, 0, f, cam.cx, cam.cy, radius, thickness, slices, steps,
-                1, float(max(h, w)), 0.25, seed, False, got, np.empty((1, 1, 3), np.float32))
+    K.gtao_main(z, normals, depth_thick, pyr,
+                K.gtao_constants(0, f, cam.cx, cam.cy, radius, thickness, slices, steps, 1,
+                                 float(max(h, w)), 0.25, seed, False),
+                got, np.empty((1, 1, 3), np.float32))
     want = _reference_ao(z, normals, f, cam.cx, cam.cy, radius, thickness, slices, steps, seed)
     diff = np.abs(got - want)
     # bit decisions at exact bit-centre ties may differ (quadrature vs closed-form CDF,
@@ -473,8 +475,9 @@ def test_kernel_with_pyramid_levels_matches_slow_reference():
     radius, thickness, slices, steps, seed, n_levels = 0.6, 0.3, 3, 4, 5, 2
     depth_thick = np.stack([z, np.full((h, w), thickness, np.float32)], -1)
     got = np.empty((h, w), np.float32)
-    K.gtao_main(z, normals, depth_thick, K.build_min_pyramid(z, n_levels), n_levels, f, cam.cx,
-                cam.cy, radius, thickness, slices, steps, 1, float(max(h, w)), 0.25, seed, False,
+    K.gtao_main(z, normals, depth_thick, K.build_min_pyramid(z, n_levels),
+                K.gtao_constants(n_levels, f, cam.cx, cam.cy, radius, thickness, slices, steps, 1,
+                                 float(max(h, w)), 0.25, seed, False),
                 got, np.empty((1, 1, 3), np.float32))
     want = _reference_ao(z, normals, f, cam.cx, cam.cy, radius, thickness, slices, steps, seed,
                          n_levels)
@@ -537,9 +540,10 @@ def test_kernel_matches_slow_reference_pixel_for_pixel_over_a_fin():
     radius, thickness, slices, steps, seed = 1.154, 0.066, 4, 5, 42
     depth_thick = np.stack([z, np.full((h, w), thickness, np.float32)], -1)
     got = np.empty((h, w), np.float32)
-    K.gtao_main(z, normals, depth_thick, np.full((1, 8, 8), -1, np.int32), 0, f, cam.cx, cam.cy,
-                radius, thickness, slices, steps, 1, float(max(h, w)), 0.25, seed, False, got,
-                np.empty((1, 1, 3), np.float32))
+    K.gtao_main(z, normals, depth_thick, np.full((1, 8, 8), -1, np.int32),
+                K.gtao_constants(0, f, cam.cx, cam.cy, radius, thickness, slices, steps, 1,
+                                 float(max(h, w)), 0.25, seed, False),
+                got, np.empty((1, 1, 3), np.float32))
     rows = range(0, 8)      # the floor behind the fin, the fin (the rest costs time only)
     want = _reference_ao(z, normals, f, cam.cx, cam.cy, radius, thickness, slices, steps, seed,
                          rows=rows)[rows]
@@ -645,5 +649,6 @@ def test_frames_too_wide_for_the_packed_pyramid_coordinates_are_refused():
     # the pyramid's entries hold their pixel's column and row as float32 (exact below 2^24)
     wide = np.broadcast_to(np.float32(1.0), (1, 1 << 24))    # no memory behind it
     with pytest.raises(ValueError, match="pixels a side"):
-        K.gtao_main(wide, None, None, [], 0, 10.0, 0.0, 0.0, 1.0, 0.5, 2, 4, 1, 8.0, 0.25, 0,
-                    False, np.empty((1, 1), np.float32), np.empty((1, 1, 3), np.float32))
+        K.gtao_main(wide, None, None, [],
+                    K.gtao_constants(0, 10.0, 0.0, 0.0, 1.0, 0.5, 2, 4, 1, 8.0, 0.25, 0, False),
+                    np.empty((1, 1), np.float32), np.empty((1, 1, 3), np.float32))

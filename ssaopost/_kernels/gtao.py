@@ -56,10 +56,11 @@ Output: AO (H, W) float32 in [0, 1], sky = 1; optional bent normals (H, W, 3).
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 
-from ._jit import kernel, row_parallel, rows_of
+from ._jit import inline_kernel, kernel, row_parallel, rows_of
 from .noise import interleaved_gradient, pixel_random
 
 #: Sectors per slice. 32 keeps the mask in one machine word with plain int64 arithmetic; the
@@ -110,6 +111,15 @@ PLANE_JOINS_PER_SIDE = 1
 CONF_GUESS_SCALE = 1.0
 CONF_HIDDEN_WEIGHT = 1.0
 CONF_ASSUMED_WEIGHT = 0.5
+
+
+@inline_kernel
+def view_point(sx, sy, z, cx, cy, f_px):
+    """The view-space point at planar depth z seen through screen point (sx, sy) (pixels, +y
+    down; pixel (x, y)'s centre is (x + 0.5, y + 0.5)): the camera at the origin looking down
+    -z, +y up, focal length f_px and principal point (cx, cy) in pixels. At z = 1 it is the
+    view ray (rx, ry, -1) through that point."""
+    return (sx - cx) / f_px * z, -(sy - cy) / f_px * z, -z
 
 
 @kernel
@@ -227,12 +237,14 @@ def fast_acos(x):
 
 
 @kernel
-def _u_of(a, c, gamma, sg, cg, f_mid, g_lo, g_mid, inv_total):
-    """Normalised cosine-weighted slice measure below the direction a = theta - gamma, cos a = c.
+def _u_of(a, c, cdf):
+    """Normalised cosine-weighted slice measure below the direction a = theta - gamma, cos a = c
+    (cdf: the slice's constants, :func:`_slice_basis`).
 
     Closed form of :func:`_slice_cdf` without trigonometric calls: cos(2a + gamma) is expanded in
     cos a and sin a. Directions within HORIZON_BIAS_RAD of the tangent plane map to 0 or 1.
     """
+    gamma, sg, cg, f_mid, g_lo, g_mid, inv_total = cdf
     lim = _HALF_PI - HORIZON_BIAS_RAD
     if a <= -lim:
         return 0.0
@@ -263,8 +275,7 @@ def _mark_u(mask, u0, u1):
 
 
 @kernel
-def _mark_segment(mask, ax_, ay_, az_, bx_, by_, bz_, ha, hb, r2, min_height, nx, ny, nz, wx,
-                  wy, wz, inv_pn, gamma, sg, cg, f_mid, g_lo, g_mid, inv_total):
+def _mark_segment(mask, a, b, ha, hb, r2, min_height, frame, cdf):
     """Mark the arc subtended from P by the part of segment A..B (offsets from P) within R.
 
     Each end's slice angle keeps its true elevation over P's 3D tangent plane (samples sit up to
@@ -275,8 +286,12 @@ def _mark_segment(mask, ax_, ay_, az_, bx_, by_, bz_, ha, hb, r2, min_height, nx
 
     ha, hb: the ends' heights over the tangent plane (A . n, B . n). The caller skips segments
     with both at or below ``min_height`` (no square root needed to reject them, and most
-    samples of flat ground make no call).
+    samples of flat ground make no call). frame (n, W, 1 / |n_proj|) and cdf: the slice's
+    (:func:`_slice_basis`).
     """
+    ax_, ay_, az_ = a
+    bx_, by_, bz_ = b
+    nx, ny, nz, wx, wy, wz, inv_pn = frame
     la = math.sqrt(ax_ * ax_ + ay_ * ay_ + az_ * az_)
     lb = math.sqrt(bx_ * bx_ + by_ * by_ + bz_ * bz_)
     if ((ha <= HORIZON_BIAS_RAD * la or ha <= min_height)
@@ -322,8 +337,8 @@ def _mark_segment(mask, ax_, ay_, az_, bx_, by_, bz_, ha, hb, r2, min_height, nx
     if a1 < a0:
         a0, a1 = a1, a0
         c0, c1 = c1, c0
-    u0 = _u_of(a0, c0, gamma, sg, cg, f_mid, g_lo, g_mid, inv_total)
-    u1 = _u_of(a1, c1, gamma, sg, cg, f_mid, g_lo, g_mid, inv_total)
+    u0 = _u_of(a0, c0, cdf)
+    u1 = _u_of(a1, c1, cdf)
     if a1 - a0 > math.pi:
         mask = _mark_u(mask, u1, 1.0)
         mask = _mark_u(mask, 0.0, u0)
@@ -333,7 +348,7 @@ def _mark_segment(mask, ax_, ay_, az_, bx_, by_, bz_, ha, hb, r2, min_height, nx
 
 
 @kernel
-def _mark_angles(mask, a_lo, a_hi, gamma, sg, cg, f_mid, g_lo, g_mid, inv_total):
+def _mark_angles(mask, a_lo, a_hi, cdf):
     """Set the bits of the directions a_lo..a_hi (a = theta - gamma, radians, a_hi - a_lo < 2 pi)."""
     while a_lo >= math.pi:
         a_lo -= 2.0 * math.pi
@@ -343,21 +358,23 @@ def _mark_angles(mask, a_lo, a_hi, gamma, sg, cg, f_mid, g_lo, g_mid, inv_total)
         a_hi += 2.0 * math.pi
     if a_hi > math.pi:
         a_w = a_hi - 2.0 * math.pi
-        mask = _mark_u(mask, 0.0, _u_of(a_w, math.cos(a_w), gamma, sg, cg, f_mid, g_lo, g_mid,
-                                        inv_total))
+        mask = _mark_u(mask, 0.0, _u_of(a_w, math.cos(a_w), cdf))
         a_hi = math.pi
-    u0 = _u_of(a_lo, math.cos(a_lo), gamma, sg, cg, f_mid, g_lo, g_mid, inv_total)
-    u1 = _u_of(a_hi, math.cos(a_hi), gamma, sg, cg, f_mid, g_lo, g_mid, inv_total)
+    u0 = _u_of(a_lo, math.cos(a_lo), cdf)
+    u1 = _u_of(a_hi, math.cos(a_hi), cdf)
     return _mark_u(mask, u0, u1)
 
 
 @kernel
-def _beyond_border(x, y, w, h, sgn, dsx, dsy, cx, cy, f_px, px, py, pz, ax, ay, az, vx, vy, vz,
-                   ox, oy, oz, radius_world, gamma, sg, cg, f_mid, g_lo, g_mid, inv_total):
+def _beyond_border(x, y, w, h, sgn, dsx, dsy, cx, cy, f_px, p, basis, radius_world, cdf):
     """Bits of the directions whose end point P + R w projects beyond the border on this side.
 
-    That is, beyond the plane through the eye, the border point of the side and the slice axis.
+    That is, beyond the plane through the eye, the border point of the side and the slice axis
+    (basis (A, V, O) and cdf: the slice's, :func:`_slice_basis`).
     """
+    px, py, pz = p
+    ax, ay, az, vx, vy, vz, ox, oy, oz = basis
+    gamma = cdf[0]
     tb = np.inf
     if dsx * sgn > 1e-12:
         tb = min(tb, (w - (x + 0.5)) / (dsx * sgn))
@@ -369,9 +386,7 @@ def _beyond_border(x, y, w, h, sgn, dsx, dsy, cx, cy, f_px, px, py, pz, ax, ay, 
         tb = min(tb, (y + 0.5) / (-dsy * sgn))
     bsx = x + 0.5 + sgn * dsx * tb
     bsy = y + 0.5 + sgn * dsy * tb
-    rx = (bsx - cx) / f_px
-    ry = -(bsy - cy) / f_px
-    rz = -1.0
+    rx, ry, rz = view_point(bsx, bsy, 1.0, cx, cy, f_px)
     mx = ry * az - rz * ay
     my = rz * ax - rx * az
     mz = rx * ay - ry * ax
@@ -393,8 +408,7 @@ def _beyond_border(x, y, w, h, sgn, dsx, dsy, cx, cy, f_px, px, py, pz, ax, ay, 
                 kap = 1.0
             ph = math.atan2(mo, mv) - gamma
             ac = math.acos(kap)
-            out = _mark_angles(np.int64(0), ph + ac, ph + 2.0 * math.pi - ac, gamma, sg, cg, f_mid, g_lo,
-                               g_mid, inv_total)
+            out = _mark_angles(np.int64(0), ph + ac, ph + 2.0 * math.pi - ac, cdf)
     return out
 
 
@@ -419,9 +433,7 @@ def thickness_map(y0, y1, depth_view, normals, f_px, cx, cy, thickness_world, cu
             if not (z < np.inf) or curv_scale <= 0.0:
                 depth_thick[y, x, 1] = thickness_world
                 continue
-            px = (x + 0.5 - cx) / f_px * z
-            py = -(y + 0.5 - cy) / f_px * z
-            pz = -z
+            px, py, pz = view_point(x + 0.5, y + 0.5, z, cx, cy, f_px)
             nx = normals[y, x, 0]
             ny = normals[y, x, 1]
             nz = normals[y, x, 2]
@@ -439,9 +451,10 @@ def thickness_map(y0, y1, depth_view, normals, f_px, cx, cy, thickness_world, cu
                 zq = depth_view[yy, xx]
                 if not (abs(zq - z) < SURFACE_JUMP_REL * z):
                     continue
-                qx = (xx + 0.5 - cx) / f_px * zq - px
-                qy = -(yy + 0.5 - cy) / f_px * zq - py
-                qz = -zq - pz
+                qx, qy, qz = view_point(xx + 0.5, yy + 0.5, zq, cx, cy, f_px)
+                qx -= px
+                qy -= py
+                qz -= pz
                 dl = math.sqrt(qx * qx + qy * qy + qz * qz)
                 if dl > 0.0:
                     kk = math.sqrt(dn0 * dn0 + dn1 * dn1 + dn2 * dn2) / dl
@@ -455,6 +468,437 @@ def thickness_map(y0, y1, depth_view, normals, f_px, cx, cy, thickness_world, cu
             depth_thick[y, x, 1] = th
 
 
+#: The scalars of one sample pass (:func:`gtao_main`), built once per frame by
+#: :func:`gtao_constants`: each field has one type (float, int or bool), so the kernels compile
+#: once. ``c_rot``, ``s_rot``: cos and sin of pi / slices (slice s + 1's screen direction is
+#: slice s's turned by that angle); ``seed_shift``: the frame's offset of the slice noise.
+GTAOConstants = namedtuple("GTAOConstants", [
+    "n_levels", "f_px", "cx", "cy", "radius_world", "thickness_world", "slices", "steps", "div",
+    "max_search_px", "min_known_fraction", "seed", "seed_shift", "want_bent", "slice_prior",
+    "plane_join", "c_rot", "s_rot"])
+
+
+@kernel
+def _slice_rotation(slices):
+    return math.cos(math.pi / slices), math.sin(math.pi / slices)
+
+
+def gtao_constants(n_levels, f_px, cx, cy, radius_world, thickness_world, slices, steps, div,
+                   max_search_px, min_known_fraction, seed, want_bent, slice_prior=False,
+                   plane_join=False) -> GTAOConstants:
+    """The :class:`GTAOConstants` of a sample pass (see ``ssaopost.gtao`` for the values)."""
+    c_rot, s_rot = _slice_rotation(int(slices))
+    seed_shift = float(pixel_random(np.int64(0), np.int64(0), np.int64(7), np.int64(seed)))
+    return GTAOConstants(int(n_levels), float(f_px), float(cx), float(cy), float(radius_world),
+                         float(thickness_world), int(slices), int(steps), int(div),
+                         float(max_search_px), float(min_known_fraction), int(seed), seed_shift,
+                         bool(want_bent), bool(slice_prior), bool(plane_join), float(c_rot),
+                         float(s_rot))
+
+
+# --------------------------------------------------------------------------------------------
+# The stages of one grid pixel: for each slice its basis, the steps, the march of each side
+# (occupied, unknown and guessed sectors), the slice's visibility; then the estimator.
+# Stages taking arrays are inlined by numba (inline_kernel: the stages are one function, as
+# one kernel body was; the confidence flag of the caller is then a constant in each).
+# --------------------------------------------------------------------------------------------
+
+@inline_kernel
+def _slice_basis(dsx, dsy, view, nrm):
+    """The slice through the view vector V along screen direction (dsx, dsy) (pixels, +y down).
+
+    Returns (ok, basis, frame, cdf, pn_len, f_total): ``basis`` (A, V, O): the slice axis
+    A = O x V, V, and O, the unit direction in the slice plane orthogonal to V;
+    ``frame`` (n, W, 1 / |n_proj|): P's normal, the slice direction W at gamma + pi/2 (the +a
+    side) and the inverse length of the normal projected onto the slice plane; ``cdf``
+    (gamma, sin, cos, f_mid, G(-pi/2), G(-gamma), 1 / f_total): the closed-form cosine-weighted
+    measure of the slice (:func:`_slice_cdf`), gamma the projected normal's angle from V;
+    pn_len |n_proj| and f_total the slice's measure. ok False: a slice of no measure (the
+    projected normal vanishes), skipped.
+    """
+    vx, vy, vz = view
+    nx, ny, nz = nrm
+    # the screen direction in view space (+y up); samples along it lie in the slice
+    # plane spanned by V and the component of (dsx, -dsy, 0) orthogonal to V
+    d0 = dsx
+    d1 = -dsy
+    dv = d0 * vx + d1 * vy
+    ox = d0 - dv * vx
+    oy = d1 - dv * vy
+    oz = -dv * vz
+    ol = math.sqrt(ox * ox + oy * oy + oz * oz)
+    ox /= ol
+    oy /= ol
+    oz /= ol
+    # projected normal: drop the component along the slice axis (O x V)
+    ax = oy * vz - oz * vy
+    ay = oz * vx - ox * vz
+    az = ox * vy - oy * vx
+    basis = (ax, ay, az, vx, vy, vz, ox, oy, oz)
+    na = nx * ax + ny * ay + nz * az
+    pnx = nx - na * ax
+    pny = ny - na * ay
+    pnz = nz - na * az
+    pn_len = math.sqrt(pnx * pnx + pny * pny + pnz * pnz)
+    if not (pn_len > 1e-6):
+        return False, basis, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), \
+            (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), pn_len, 0.0
+    g_y = pnx * ox + pny * oy + pnz * oz
+    g_x = pnx * vx + pny * vy + pnz * vz
+    gamma = math.atan2(g_y, g_x)
+    if g_x > 0.0:
+        # gamma within (-pi/2, pi/2): its cosine and sine are g_x / r and g_y / r
+        g_r = math.sqrt(g_x * g_x + g_y * g_y)
+        cg = g_x / g_r
+        sg = g_y / g_r
+    else:
+        gamma = min(max(gamma, -_HALF_PI), _HALF_PI)
+        cg = math.cos(gamma)
+        sg = math.sin(gamma)
+    f_total = cg + gamma * sg
+    if not (f_total > 1e-9):
+        return False, basis, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), \
+            (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), pn_len, f_total
+    f_mid = 0.5 * cg + (0.5 * gamma - 0.25 * math.pi) * sg
+    g_lo = 0.25 * cg - 0.25 * math.pi * sg          # G(-pi/2)
+    g_mid = -0.25 * cg - 0.5 * gamma * sg           # G(-gamma)
+    inv_pn = 1.0 / pn_len
+    inv_total = 1.0 / f_total
+    # W: the slice direction at gamma + pi/2 (the +a side)
+    wx = -sg * vx + cg * ox
+    wy = -sg * vy + cg * oy
+    wz = -sg * vz + cg * oz
+    return (True, basis, (nx, ny, nz, wx, wy, wz, inv_pn),
+            (gamma, sg, cg, f_mid, g_lo, g_mid, inv_total), pn_len, f_total)
+
+
+@inline_kernel
+def _step_table(step_off, step_lvl, step_jit, search_px, steps, n_levels):
+    """The screen offsets (px) and pyramid levels of one slice's steps, shared by its sides."""
+    for k in range(steps):
+        t = (k + step_jit) / steps
+        # quadratic step distribution (power 2, as XeGTAO): dense near P
+        off = t * t * search_px
+        if off < 1.0:
+            off = 1.0
+        step_off[k] = off
+        # local spacing of the steps decides the pyramid level
+        spacing = 2.0 * t * search_px / steps
+        lvl = 0
+        thr = 2.0 * MIP_SPACING_PX
+        while lvl < n_levels and spacing >= thr:
+            lvl += 1
+            thr *= 2.0
+        step_lvl[k] = lvl
+
+
+@inline_kernel
+def _read_sample(sx, sy, lvl, last_i, own_i, depth_thick, lev_off, lev_w, lev_dt):
+    """The depth sample of a step at screen point (sx, sy): at full resolution (lvl 0), else
+    the nearest pixel of the step's pyramid block. Returns (ok, flat index, column, row,
+    depth, slab depth); ok False: an all-sky block, or the pixel of the previous step or of P
+    (read once)."""
+    w = depth_thick.shape[1]
+    ix = int(sx)
+    iy = int(sy)
+    if lvl == 0:
+        si = iy * w + ix
+        if si == last_i or si == own_i:
+            return False, si, ix, iy, 0.0, 0.0
+        return (True, si, ix, iy, np.float64(depth_thick[iy, ix, 0]),
+                np.float64(depth_thick[iy, ix, 1]))
+    e = lev_off[lvl - 1] + (iy >> lvl) * lev_w[lvl - 1] + (ix >> lvl)
+    jx_f = lev_dt[e, 2]
+    if jx_f < 0.0:
+        return False, last_i, ix, iy, 0.0, 0.0
+    jx = int(jx_f)
+    jy = int(lev_dt[e, 3])
+    si = jy * w + jx
+    if si == last_i or si == own_i:
+        return False, si, jx, jy, 0.0, 0.0
+    return True, si, jx, jy, np.float64(lev_dt[e, 0]), np.float64(lev_dt[e, 1])
+
+
+@inline_kernel
+def _continue_last_surface(x, y, sgn, dsx, dsy, search_px, p, pf, pfh, pj, min_h, r2, frame,
+                           cdf, normals, cst):
+    """A side whose search leaves the array: the last surface seen (flat index pj, offset pf
+    from P, height pfh over P's tangent plane) continued along its tangent plane to the
+    search end. Returns (extended, the bits it blocks); not extended when the plane does not
+    reach the end point's view ray in front of the eye."""
+    w = normals.shape[1]
+    px, py, pz = p
+    pfx, pfy, pfz = pf
+    nx, ny, nz = frame[0], frame[1], frame[2]
+    pjy = pj // w
+    pjx = pj - pjy * w
+    pnx_ = np.float64(normals[pjy, pjx, 0])
+    pny_ = np.float64(normals[pjy, pjx, 1])
+    pnz_ = np.float64(normals[pjy, pjx, 2])
+    rx, ry, _ = view_point(x + 0.5 + sgn * dsx * search_px, y + 0.5 + sgn * dsy * search_px, 1.0,
+                           cst.cx, cst.cy, cst.f_px)
+    den_r = pnx_ * rx + pny_ * ry - pnz_
+    num_r = pnx_ * (pfx + px) + pny_ * (pfy + py) + pnz_ * (pfz + pz)
+    if den_r == 0.0:
+        return False, np.int64(0)
+    tr = num_r / den_r
+    if not (tr > 0.0 and tr < np.inf):
+        return False, np.int64(0)
+    ex_x = tr * rx - px
+    ex_y = tr * ry - py
+    ex_z = -tr - pz
+    h_ext = ex_x * nx + ex_y * ny + ex_z * nz
+    bits = np.int64(0)
+    if pfh > min_h or h_ext > min_h:
+        bits = _mark_segment(np.int64(0), pf, (ex_x, ex_y, ex_z), pfh, h_ext, r2, min_h, frame,
+                             cdf)
+    return True, bits
+
+
+@inline_kernel
+def _plane_join(f, pf, pzs, p, jx, jy, normals):
+    """The tangent plane of sample F (at pixel (jx, jy)) continued back to the previous sample's
+    view ray beyond that sample (offset pf, depth pzs), where the continuation stays hidden
+    behind it. Returns (ok, the continuation's end point, its height over P's tangent
+    plane)."""
+    px, py, pz = p
+    fx, fy, fz = f
+    pfx, pfy, pfz = pf
+    qnx = np.float64(normals[jy, jx, 0])
+    qny = np.float64(normals[jy, jx, 1])
+    qnz = np.float64(normals[jy, jx, 2])
+    rpx = (pfx + px) / pzs
+    rpy = (pfy + py) / pzs
+    den_j = qnx * rpx + qny * rpy - qnz
+    if den_j != 0.0:
+        tj = (qnx * (fx + px) + qny * (fy + py) + qnz * (fz + pz)) / den_j
+        if tj > pzs and tj < np.inf:
+            return True, tj * rpx - px, tj * rpy - py, -tj - pz
+    return False, pfx, pfy, pfz
+
+
+@inline_kernel
+def _march_side(sgn, x, y, z, p, search_px, dsx, dsy, basis, frame, cdf, depth_thick, lev_off,
+                lev_w, lev_dt, normals, step_off, step_lvl, cst, with_conf):
+    """March one side (sgn +1 or -1) of a slice from P out to the search radius.
+
+    Each sample is a slab from its surface point F back along its view ray (slab depth from
+    the thickness map); the part of it within R of P marks the sectors it subtends. Returns
+    the side's sector masks (occupied, unknown, seen, assumed, hidden): occupied by a slab,
+    the joined surface between samples or a continued plane; unknown: directions whose end
+    point projects past the border, when the side saw no surface to continue; seen: occupied
+    by the visible surface between samples; assumed: occupied by an assumed slab thickness or
+    a continued tangent plane; hidden (``with_conf`` only): free directions whose ray passes
+    behind a slab (space no view has seen).
+    """
+    h, w = depth_thick.shape[0], depth_thick.shape[1]
+    px, py, pz = p
+    nx, ny, nz = frame[0], frame[1], frame[2]
+    radius_world = cst.radius_world
+    r2 = radius_world * radius_world
+    min_h = DEPTH_NOISE_REL * z
+    mask = np.int64(0)
+    unknown = np.int64(0)
+    seen = np.int64(0)
+    assumed = np.int64(0)
+    hidden = np.int64(0)
+    own_i = y * w + x
+    last_i = own_i
+    have_prev = False
+    pj_left = PLANE_JOINS_PER_SIDE if cst.plane_join else 0
+    pfx = 0.0
+    pfy = 0.0
+    pfz = 0.0
+    pfh = 0.0
+    pzs = 0.0
+    pj = 0
+    for kk in range(cst.steps):
+        off = step_off[kk]
+        sx = x + 0.5 + sgn * dsx * off
+        sy = y + 0.5 + sgn * dsy * off
+        if sx < 0.0 or sy < 0.0 or sx >= w or sy >= h:
+            # off the array: continue the last surface's tangent plane to the search end,
+            # else the directions whose end point P + R w projects beyond the border are
+            # unknown
+            extended = False
+            if have_prev:
+                extended, bits = _continue_last_surface(x, y, sgn, dsx, dsy, search_px, p,
+                                                        (pfx, pfy, pfz), pfh, pj, min_h, r2,
+                                                        frame, cdf, normals, cst)
+                mask |= bits
+                assumed |= bits
+            if not extended:
+                unknown |= _beyond_border(x, y, w, h, sgn, dsx, dsy, cst.cx, cst.cy, cst.f_px, p,
+                                          basis, radius_world, cdf)
+            break
+        ok, si, jx, jy, zs, th_s = _read_sample(sx, sy, step_lvl[kk], last_i, own_i,
+                                                depth_thick, lev_off, lev_w, lev_dt)
+        if not ok:
+            continue
+        last_i = si
+        if not (zs < np.inf):
+            have_prev = False
+            continue
+        rjx, rjy, _ = view_point(jx + 0.5, jy + 0.5, 1.0, cst.cx, cst.cy, cst.f_px)
+        # front point F = Q - P, back point = F + thickness * Q / Z (along the ray)
+        fx = rjx * zs - px
+        fy = rjy * zs - py
+        fz = -zs - pz
+        kx = fx + th_s * rjx
+        ky = fy + th_s * rjy
+        kz = fz - th_s
+        fh = fx * nx + fy * ny + fz * nz
+        kh = kx * nx + ky * ny + kz * nz
+        # a sample R or more behind P in depth: its slab (and any segment whose
+        # ends are all that far) lies outside the sphere and marks nothing
+        beyond = zs - z >= radius_world
+        # both ends below (or within the bias of) the tangent plane: the segment
+        # cannot occlude (the common case on flat ground; tested here, as it needs no
+        # square root, so most samples make no call)
+        if not beyond and (fh > min_h or kh > min_h):
+            bits = _mark_segment(np.int64(0), (fx, fy, fz), (kx, ky, kz), fh, kh, r2, min_h,
+                                 frame, cdf)
+            mask |= bits
+            assumed |= bits
+        if with_conf:
+            if not beyond and (kh > min_h or fh > min_h):
+                # behind the slab, out to the sphere: hidden space, free in this estimate
+                lk = math.sqrt(kx * kx + ky * ky + kz * kz)
+                qlen = math.sqrt(rjx * rjx + rjy * rjy + 1.0)
+                ext = (radius_world + lk) / qlen
+                bx_ = kx + ext * rjx
+                by_ = ky + ext * rjy
+                bz_ = kz - ext
+                hidden |= _mark_segment(np.int64(0), (kx, ky, kz), (bx_, by_, bz_), kh,
+                                        bx_ * nx + by_ * ny + bz_ * nz, r2, min_h, frame, cdf)
+        # the depth-buffer surface between this sample and the previous one,
+        # when their depths differ by less than the thickness; else, with
+        # plane_join, this sample's tangent plane continued back to the previous
+        # sample's view ray when the continuation stays hidden behind that sample
+        # (the depth buffer does not contradict it): the ground in front of a wall,
+        # shorter on screen than a step, still reaches the wall's base. One call
+        # site for both (a second one made the whole kernel slower).
+        if have_prev and not (beyond and pzs - z >= radius_world):
+            join = abs(zs - pzs) <= cst.thickness_world
+            jx_ = pfx
+            jy_ = pfy
+            jz_ = pfz
+            jh_ = pfh
+            ok_j = join
+            # (the continuation lies on the previous ray beyond that sample, so no
+            # higher over P's tangent plane than it, as normals face the camera: with
+            # both samples at or below the plane nothing can occlude, and the normal
+            # is not read; at grazing ground most jumps are such). Only from a
+            # planar sample (slab not thinned by curvature): a curved object's
+            # tangent plane does not go on (sky_objects lost 1.2 dB)
+            if (not join and pj_left > 0 and zs < pzs and th_s >= cst.thickness_world
+                    and (fh > min_h or pfh > min_h)):
+                pj_left -= 1
+                ok_p, cx_, cy_, cz_ = _plane_join((fx, fy, fz), (pfx, pfy, pfz), pzs, p, jx, jy,
+                                                  normals)
+                if ok_p:
+                    jx_ = cx_
+                    jy_ = cy_
+                    jz_ = cz_
+                    jh_ = jx_ * nx + jy_ * ny + jz_ * nz
+                    ok_j = True
+            if ok_j and (jh_ > min_h or fh > min_h):
+                bits = _mark_segment(np.int64(0), (jx_, jy_, jz_), (fx, fy, fz), jh_, fh, r2,
+                                     min_h, frame, cdf)
+                mask |= bits
+                if join:
+                    seen |= bits
+                else:
+                    assumed |= bits
+        have_prev = True
+        pfx = fx
+        pfy = fy
+        pfz = fz
+        pfh = fh
+        pzs = zs
+        pj = si       # its normal is read only if the border extension needs it
+    return mask, unknown, seen, assumed, hidden
+
+
+@inline_kernel
+def _slice_visibility(mask, unknown, seen, assumed, hidden, weight, slice_prior, with_conf):
+    """One slice's terms of the ratio estimators, each weighted by the slice's measure:
+    (free of all, all, free of known, known, free with the slice prior, guessed).
+
+    A direction already seen blocked is known, whatever lies beyond the border. With the
+    slice prior, unknown directions take the visibility of the known part of the same slice.
+    Guessed (``with_conf``): unknown directions weighted by how uncertain their prior is (the
+    known part's visibility v: 2 v (1 - v)), plus directions blocked only by an assumption
+    and free directions behind a slab (see CONF_GUESS_SCALE)."""
+    n_unk = _popcount32(unknown & ~mask)
+    guess = 0.0
+    if with_conf:
+        v_k = 1.0
+        if NBITS - n_unk > 0:
+            v_k = (NBITS - _popcount32(mask | unknown)) / (NBITS - n_unk)
+        u_w = 2.0 * v_k * (1.0 - v_k)
+        guess = weight * (u_w * n_unk
+                          + CONF_ASSUMED_WEIGHT * _popcount32(assumed & ~seen)
+                          + CONF_HIDDEN_WEIGHT * _popcount32(hidden & ~mask & ~unknown)
+                          ) / NBITS
+    free_all = weight * (NBITS - _popcount32(mask)) / NBITS
+    n_free_known = NBITS - _popcount32(mask | unknown)
+    free_known = weight * n_free_known / NBITS
+    known = weight * (NBITS - n_unk) / NBITS
+    free_prior = 0.0
+    if slice_prior:
+        v_unk = 1.0
+        if NBITS - n_unk > 0:
+            v_unk = n_free_known / (NBITS - n_unk)
+        free_prior = weight * (n_free_known + v_unk * n_unk) / NBITS
+    return free_all, weight, free_known, known, free_prior, guess
+
+
+@inline_kernel
+def _bent_direction(mask, weight, f_total, basis, cdf):
+    """The weighted mid-direction of the free arc around the view vector (debug quality)."""
+    vx, vy, vz, ox, oy, oz = basis[3], basis[4], basis[5], basis[6], basis[7], basis[8]
+    gamma, sg, cg, f_mid, inv_total = cdf[0], cdf[1], cdf[2], cdf[3], cdf[6]
+    u_mid = f_mid * inv_total
+    k_mid = min(max(int(math.ceil(u_mid * NBITS - 0.5)), 0), NBITS)
+    k_lo = k_mid
+    while k_lo > 0 and (mask >> (k_lo - 1)) & 1 == 0:
+        k_lo -= 1
+    k_hi = k_mid
+    while k_hi < NBITS and (mask >> k_hi) & 1 == 0:
+        k_hi += 1
+    if not (k_hi > k_lo):
+        return 0.0, 0.0, 0.0
+    t_lo = _inverse_cdf(k_lo / NBITS * f_total, gamma, cg, sg, f_mid)
+    t_hi = _inverse_cdf(k_hi / NBITS * f_total, gamma, cg, sg, f_mid)
+    tm = 0.5 * (t_lo + t_hi)
+    wgt = weight * (k_hi - k_lo) / NBITS
+    return (wgt * (math.cos(tm) * vx + math.sin(tm) * ox),
+            wgt * (math.cos(tm) * vy + math.sin(tm) * oy),
+            wgt * (math.cos(tm) * vz + math.sin(tm) * oz))
+
+
+@kernel
+def _estimate(num_all, den_all, num_known, den_known, num_slice, slice_prior,
+              min_known_fraction):
+    """AO from the sums: with the slice prior every direction's; else the known directions'
+    when they hold over ``min_known_fraction`` of the measure, else all directions' (unknown
+    counted free). Clamped to [0, 1], NaN as 0."""
+    if slice_prior and den_all > 0.0:
+        ao = num_slice / den_all
+    elif den_known > min_known_fraction * den_all and den_known > 0.0:
+        ao = num_known / den_known
+    elif den_all > 0.0:
+        ao = num_all / den_all
+    else:
+        ao = 1.0
+    if not (ao >= 0.0):      # also catches NaN
+        ao = 0.0
+    if ao > 1.0:
+        ao = 1.0
+    return ao
+
+
 def _make_pixel(with_conf):
     """The per-pixel sample pass, compiled with or without the confidence: ``with_conf`` is a
     closure constant, so the default kernel carries none of the confidence code (as a runtime
@@ -464,53 +908,45 @@ def _make_pixel(with_conf):
     level, since a closure over a dispatcher is never found in numba's cache by a new
     process, ``tests/test_kernel_cache.py``)."""
     @kernel
-    def _gtao_pixel(xo, yo, depth_view, normals, depth_thick, lev_off, lev_w, lev_dt, n_levels,
-                    f_px, cx, cy, radius_world, thickness_world, slices, steps, div, max_search_px,
-                    min_known_fraction, seed, seed_shift, want_bent, ao_out, bent_out, slice_prior,
-                    c_rot, s_rot, step_off, step_lvl, plane_join, conf_out):
-        """AO of grid pixel (xo, yo) into ao_out (and bent_out): the body of :func:`gtao_main`.
+    def _gtao_pixel(xo, yo, depth_view, normals, depth_thick, lev_off, lev_w, lev_dt, cst,
+                    step_off, step_lvl, ao_out, bent_out, conf_out):
+        """AO of grid pixel (xo, yo) into ao_out (and bent_out, conf_out): the body of
+        :func:`gtao_main`, cst its :class:`GTAOConstants`.
 
-        Compile time: a numba helper is compiled once per argument signature, and this is the
-        largest function of the package. Callers pass int64 indices and the helpers below get
-        float64 scalars and int64 masks, never float32 reads or literals (each mix was a full extra
-        compile of the helper).
-
-        c_rot, s_rot: cos and sin of pi / slices (slice s + 1's screen direction is slice s's turned
-        by that angle). step_off, step_lvl: scratch arrays of ``steps`` entries (the offsets and
-        pyramid levels of one slice's steps, shared by its two sides).
+        Compile time: a numba helper is compiled once per argument signature. Callers pass
+        int64 indices and the helpers get float64 scalars and int64 masks, never float32 reads
+        or literals (each mix was a full extra compile of the helper). step_off, step_lvl:
+        scratch arrays of ``steps`` entries (:func:`_step_table`).
         """
         h, w = depth_view.shape
-        r2 = radius_world * radius_world
-        x = min(xo * div, w - 1)
-        y = min(yo * div, h - 1)
+        x = min(xo * cst.div, w - 1)
+        y = min(yo * cst.div, h - 1)
         z = np.float64(depth_view[y, x])
-        if want_bent:
+        if cst.want_bent:
             bent_out[yo, xo, 0] = normals[y, x, 0]
             bent_out[yo, xo, 1] = normals[y, x, 1]
             bent_out[yo, xo, 2] = normals[y, x, 2]
         if with_conf:
             conf_out[yo, xo] = 1.0
+        radius_world = cst.radius_world
         if not (z < np.inf):
             ao_out[yo, xo] = 1.0
             return
-        if radius_world * f_px < z:        # radius under one pixel here: nothing resolvable
+        if radius_world * cst.f_px < z:        # radius under one pixel here: nothing resolvable
             ao_out[yo, xo] = 1.0
             return
-        search_px = radius_world * f_px / max(z - radius_world, NEAR_DEPTH_FRACTION * z)
-        search_px = min(search_px, max_search_px)
-        min_h = DEPTH_NOISE_REL * z
-        px = (x + 0.5 - cx) / f_px * z
-        py = -(y + 0.5 - cy) / f_px * z
-        pz = -z
+        # the screen-space search radius: R projected at P's depth (nearer for a sphere
+        # reaching towards the eye), capped
+        search_px = radius_world * cst.f_px / max(z - radius_world, NEAR_DEPTH_FRACTION * z)
+        search_px = min(search_px, cst.max_search_px)
+        p = view_point(x + 0.5, y + 0.5, z, cst.cx, cst.cy, cst.f_px)
+        px, py, pz = p
         plen = math.sqrt(px * px + py * py + pz * pz)
-        vx = -px / plen
-        vy = -py / plen
-        vz = -pz / plen
-        nx = np.float64(normals[y, x, 0])
-        ny = np.float64(normals[y, x, 1])
-        nz = np.float64(normals[y, x, 2])
-        noise_slice = (interleaved_gradient(xo, yo) + seed_shift) % 1.0
-        noise_step = pixel_random(xo, yo, np.int64(1), seed)
+        view = (-px / plen, -py / plen, -pz / plen)
+        nrm = (np.float64(normals[y, x, 0]), np.float64(normals[y, x, 1]),
+               np.float64(normals[y, x, 2]))
+        noise_slice = (interleaved_gradient(xo, yo) + cst.seed_shift) % 1.0
+        noise_step = pixel_random(xo, yo, np.int64(1), cst.seed)
         num_known = 0.0
         den_known = 0.0
         num_all = 0.0
@@ -520,321 +956,63 @@ def _make_pixel(with_conf):
         bx = 0.0
         by = 0.0
         bz = 0.0
-        phi0 = noise_slice * math.pi / slices
+        phi0 = noise_slice * math.pi / cst.slices
         dsx_next = math.cos(phi0)
         dsy_next = math.sin(phi0)
-        for s in range(slices):
+        for s in range(cst.slices):
             dsx = dsx_next          # screen direction, +x right, +y down (pixels)
             dsy = dsy_next
-            dsx_next = dsx * c_rot - dsy * s_rot
-            dsy_next = dsx * s_rot + dsy * c_rot
-            # the same direction in view space (+y up); samples along it lie in the slice
-            # plane spanned by V and the component of (dsx, -dsy, 0) orthogonal to V
-            d0 = dsx
-            d1 = -dsy
-            dv = d0 * vx + d1 * vy
-            ox = d0 - dv * vx
-            oy = d1 - dv * vy
-            oz = -dv * vz
-            ol = math.sqrt(ox * ox + oy * oy + oz * oz)
-            ox /= ol
-            oy /= ol
-            oz /= ol
-            # projected normal: drop the component along the slice axis (O x V)
-            ax = oy * vz - oz * vy
-            ay = oz * vx - ox * vz
-            az = ox * vy - oy * vx
-            na = nx * ax + ny * ay + nz * az
-            pnx = nx - na * ax
-            pny = ny - na * ay
-            pnz = nz - na * az
-            pn_len = math.sqrt(pnx * pnx + pny * pny + pnz * pnz)
-            if not (pn_len > 1e-6):
+            dsx_next = dsx * cst.c_rot - dsy * cst.s_rot
+            dsy_next = dsx * cst.s_rot + dsy * cst.c_rot
+            ok, basis, frame, cdf, pn_len, f_total = _slice_basis(dsx, dsy, view, nrm)
+            if not ok:
                 continue
-            g_y = pnx * ox + pny * oy + pnz * oz
-            g_x = pnx * vx + pny * vy + pnz * vz
-            gamma = math.atan2(g_y, g_x)
-            if g_x > 0.0:
-                # gamma within (-pi/2, pi/2): its cosine and sine are g_x / r and g_y / r
-                g_r = math.sqrt(g_x * g_x + g_y * g_y)
-                cg = g_x / g_r
-                sg = g_y / g_r
-            else:
-                gamma = min(max(gamma, -_HALF_PI), _HALF_PI)
-                cg = math.cos(gamma)
-                sg = math.sin(gamma)
-            f_total = cg + gamma * sg
-            if not (f_total > 1e-9):
-                continue
-            f_mid = 0.5 * cg + (0.5 * gamma - 0.25 * math.pi) * sg
-            g_lo = 0.25 * cg - 0.25 * math.pi * sg          # G(-pi/2)
-            g_mid = -0.25 * cg - 0.5 * gamma * sg           # G(-gamma)
-            inv_pn = 1.0 / pn_len
-            inv_total = 1.0 / f_total
-            # W: the slice direction at gamma + pi/2 (the +a side)
-            wx = -sg * vx + cg * ox
-            wy = -sg * vy + cg * oy
-            wz = -sg * vz + cg * oz
+            _step_table(step_off, step_lvl, (noise_step + 0.6180339887498949 * s) % 1.0,
+                        search_px, cst.steps, cst.n_levels)
             mask = np.int64(0)
             unknown = np.int64(0)
-            seen = np.int64(0)      # bits blocked by the visible surface between samples
-            assumed = np.int64(0)   # bits blocked by an assumed thickness or continuation
-            hidden = np.int64(0)    # bits whose ray passes behind a slab (space no one has seen)
-            step_jit = (noise_step + 0.6180339887498949 * s) % 1.0
-            # the steps' offsets and pyramid levels, shared by the two sides
-            for k in range(steps):
-                t = (k + step_jit) / steps
-                # quadratic step distribution (power 2, as XeGTAO): dense near P
-                off = t * t * search_px
-                if off < 1.0:
-                    off = 1.0
-                step_off[k] = off
-                # local spacing of the steps decides the pyramid level
-                spacing = 2.0 * t * search_px / steps
-                lvl = 0
-                thr = 2.0 * MIP_SPACING_PX
-                while lvl < n_levels and spacing >= thr:
-                    lvl += 1
-                    thr *= 2.0
-                step_lvl[k] = lvl
+            seen = np.int64(0)
+            assumed = np.int64(0)
+            hidden = np.int64(0)
             for side in range(2):
                 sgn = 1.0 if side == 0 else -1.0
-                last_i = y * w + x
-                have_prev = False
-                pj_left = PLANE_JOINS_PER_SIDE if plane_join else 0
-                pfx = 0.0
-                pfy = 0.0
-                pfz = 0.0
-                pfh = 0.0
-                pzs = 0.0
-                pj = 0
-                for k in range(steps):
-                    off = step_off[k]
-                    sx = x + 0.5 + sgn * dsx * off
-                    sy = y + 0.5 + sgn * dsy * off
-                    if sx < 0.0 or sy < 0.0 or sx >= w or sy >= h:
-                        extended = False
-                        if have_prev:
-                            # continue the last surface's tangent plane to the search end
-                            pjy = pj // w
-                            pjx = pj - pjy * w
-                            pnx_ = np.float64(normals[pjy, pjx, 0])
-                            pny_ = np.float64(normals[pjy, pjx, 1])
-                            pnz_ = np.float64(normals[pjy, pjx, 2])
-                            ex_sx = x + 0.5 + sgn * dsx * search_px
-                            ex_sy = y + 0.5 + sgn * dsy * search_px
-                            rx = (ex_sx - cx) / f_px
-                            ry = -(ex_sy - cy) / f_px
-                            den_r = pnx_ * rx + pny_ * ry - pnz_
-                            num_r = pnx_ * (pfx + px) + pny_ * (pfy + py) + pnz_ * (pfz + pz)
-                            if den_r != 0.0:
-                                tr = num_r / den_r
-                                if tr > 0.0 and tr < np.inf:
-                                    ex_x = tr * rx - px
-                                    ex_y = tr * ry - py
-                                    ex_z = -tr - pz
-                                    h_ext = ex_x * nx + ex_y * ny + ex_z * nz
-                                    if pfh > min_h or h_ext > min_h:
-                                        bits = _mark_segment(
-                                            np.int64(0), pfx, pfy, pfz, ex_x, ex_y, ex_z, pfh,
-                                            h_ext, r2, min_h, nx, ny, nz, wx, wy, wz, inv_pn,
-                                            gamma, sg, cg,
-                                            f_mid, g_lo, g_mid, inv_total)
-                                        mask |= bits
-                                        assumed |= bits
-                                    extended = True
-                        if not extended:
-                            # directions whose end point P + R w projects beyond the border
-                            # are unknown
-                            unknown |= _beyond_border(
-                                x, y, w, h, sgn, dsx, dsy, cx, cy, f_px, px, py, pz, ax, ay,
-                                az, vx, vy, vz, ox, oy, oz, radius_world, gamma, sg, cg,
-                                f_mid, g_lo, g_mid, inv_total)
-                        break
-                    ix = int(sx)
-                    iy = int(sy)
-                    lvl = step_lvl[k]
-                    if lvl == 0:
-                        si = iy * w + ix
-                        if si == last_i or si == y * w + x:
-                            continue
-                        jy = iy
-                        jx = ix
-                        zs = np.float64(depth_thick[jy, jx, 0])
-                        th_s = np.float64(depth_thick[jy, jx, 1])
-                    else:
-                        e = lev_off[lvl - 1] + (iy >> lvl) * lev_w[lvl - 1] + (ix >> lvl)
-                        jx_f = lev_dt[e, 2]
-                        if jx_f < 0.0:
-                            continue
-                        jx = int(jx_f)
-                        jy = int(lev_dt[e, 3])
-                        si = jy * w + jx
-                        if si == last_i or si == y * w + x:
-                            continue
-                        zs = np.float64(lev_dt[e, 0])
-                        th_s = np.float64(lev_dt[e, 1])
-                    last_i = si
-                    if not (zs < np.inf):
-                        have_prev = False
-                        continue
-                    rjx = (jx + 0.5 - cx) / f_px
-                    rjy = -(jy + 0.5 - cy) / f_px
-                    # front point F = Q - P, back point = F + thickness * Q / Z (along the ray)
-                    fx = rjx * zs - px
-                    fy = rjy * zs - py
-                    fz = -zs - pz
-                    kx = fx + th_s * rjx
-                    ky = fy + th_s * rjy
-                    kz = fz - th_s
-                    fh = fx * nx + fy * ny + fz * nz
-                    kh = kx * nx + ky * ny + kz * nz
-                    # a sample R or more behind P in depth: its slab (and any segment whose
-                    # ends are all that far) lies outside the sphere and marks nothing
-                    beyond = zs - z >= radius_world
-                    # both ends below (or within the bias of) the tangent plane: the segment
-                    # cannot occlude (the common case on flat ground; tested here, as it needs no
-                    # square root, so most samples make no call)
-                    if not beyond and (fh > min_h or kh > min_h):
-                        bits = _mark_segment(np.int64(0), fx, fy, fz, kx, ky, kz, fh, kh, r2, min_h,
-                                             nx, ny, nz, wx, wy, wz, inv_pn, gamma, sg, cg,
-                                             f_mid, g_lo, g_mid, inv_total)
-                        mask |= bits
-                        assumed |= bits
-                    if with_conf:
-                        if not beyond and (kh > min_h or fh > min_h):
-                            # behind the slab, out to the sphere: hidden space, free in
-                            # this estimate
-                            lk = math.sqrt(kx * kx + ky * ky + kz * kz)
-                            qlen = math.sqrt(rjx * rjx + rjy * rjy + 1.0)
-                            ext = (radius_world + lk) / qlen
-                            bx_ = kx + ext * rjx
-                            by_ = ky + ext * rjy
-                            bz_ = kz - ext
-                            hidden |= _mark_segment(np.int64(0), kx, ky, kz, bx_, by_, bz_, kh,
-                                                    bx_ * nx + by_ * ny + bz_ * nz, r2, min_h,
-                                                    nx, ny, nz, wx, wy, wz, inv_pn, gamma, sg,
-                                                    cg, f_mid, g_lo, g_mid, inv_total)
-                    # the depth-buffer surface between this sample and the previous one,
-                    # when their depths differ by less than the thickness; else, with
-                    # plane_join, this sample's tangent plane continued back to the previous
-                    # sample's view ray when the continuation stays hidden behind that sample
-                    # (the depth buffer does not contradict it): the ground in front of a wall,
-                    # shorter on screen than a step, still reaches the wall's base. One call
-                    # site for both (a second one made the whole kernel slower).
-                    if have_prev and not (beyond and pzs - z >= radius_world):
-                        join = abs(zs - pzs) <= thickness_world
-                        jx_ = pfx
-                        jy_ = pfy
-                        jz_ = pfz
-                        jh_ = pfh
-                        ok_j = join
-                        # (the continuation lies on the previous ray beyond that sample, so no
-                        # higher over P's tangent plane than it, as normals face the camera: with
-                        # both samples at or below the plane nothing can occlude, and the normal
-                        # is not read; at grazing ground most jumps are such). Only from a
-                        # planar sample (slab not thinned by curvature): a curved object's
-                        # tangent plane does not go on (sky_objects lost 1.2 dB)
-                        if (not join and pj_left > 0 and zs < pzs and th_s >= thickness_world
-                                and (fh > min_h or pfh > min_h)):
-                            pj_left -= 1
-                            qnx = np.float64(normals[jy, jx, 0])
-                            qny = np.float64(normals[jy, jx, 1])
-                            qnz = np.float64(normals[jy, jx, 2])
-                            rpx = (pfx + px) / pzs
-                            rpy = (pfy + py) / pzs
-                            den_j = qnx * rpx + qny * rpy - qnz
-                            if den_j != 0.0:
-                                tj = (qnx * (fx + px) + qny * (fy + py) + qnz * (fz + pz)) / den_j
-                                if tj > pzs and tj < np.inf:
-                                    jx_ = tj * rpx - px
-                                    jy_ = tj * rpy - py
-                                    jz_ = -tj - pz
-                                    jh_ = jx_ * nx + jy_ * ny + jz_ * nz
-                                    ok_j = True
-                        if ok_j and (jh_ > min_h or fh > min_h):
-                            bits = _mark_segment(np.int64(0), jx_, jy_, jz_, fx, fy, fz, jh_, fh,
-                                                 r2, min_h, nx, ny, nz, wx, wy, wz, inv_pn, gamma,
-                                                 sg, cg, f_mid, g_lo, g_mid, inv_total)
-                            mask |= bits
-                            if join:
-                                seen |= bits
-                            else:
-                                assumed |= bits
-                    have_prev = True
-                    pfx = fx
-                    pfy = fy
-                    pfz = fz
-                    pfh = fh
-                    pzs = zs
-                    pj = si       # its normal is read only if the border extension needs it
+                m, u, se, a, hd = _march_side(sgn, x, y, z, p, search_px, dsx, dsy, basis,
+                                              frame, cdf, depth_thick, lev_off, lev_w, lev_dt,
+                                              normals, step_off, step_lvl, cst, with_conf)
+                mask |= m
+                unknown |= u
+                seen |= se
+                assumed |= a
+                hidden |= hd
+            # the slice's visibility, weighted by its measure |n_proj| (cos g + g sin g)
             weight = pn_len * f_total
-            # a direction already seen blocked is known, whatever lies beyond the border
-            n_unk = _popcount32(unknown & ~mask)
+            t_all, t_den, t_known, t_den_known, t_slice, t_guess = _slice_visibility(
+                mask, unknown, seen, assumed, hidden, weight, cst.slice_prior, with_conf)
             if with_conf:
-                # unknown directions weigh by how uncertain their prior is (the known part's
-                # visibility v: 2 v (1 - v))
-                v_k = 1.0
-                if NBITS - n_unk > 0:
-                    v_k = (NBITS - _popcount32(mask | unknown)) / (NBITS - n_unk)
-                u_w = 2.0 * v_k * (1.0 - v_k)
-                guess_w += weight * (u_w * n_unk
-                                     + CONF_ASSUMED_WEIGHT * _popcount32(assumed & ~seen)
-                                     + CONF_HIDDEN_WEIGHT * _popcount32(hidden & ~mask & ~unknown)
-                                     ) / NBITS
-            num_all += weight * (NBITS - _popcount32(mask)) / NBITS
-            den_all += weight
-            n_free_known = NBITS - _popcount32(mask | unknown)
-            num_known += weight * n_free_known / NBITS
-            den_known += weight * (NBITS - n_unk) / NBITS
-            if slice_prior:
-                # unknown directions: the visibility of the known part of the same slice
-                v_unk = 1.0
-                if NBITS - n_unk > 0:
-                    v_unk = n_free_known / (NBITS - n_unk)
-                num_slice += weight * (n_free_known + v_unk * n_unk) / NBITS
-            if want_bent:
-                # mid-direction of the free arc around the view vector (debug quality)
-                u_mid = f_mid * inv_total
-                k_mid = min(max(int(math.ceil(u_mid * NBITS - 0.5)), 0), NBITS)
-                k_lo = k_mid
-                while k_lo > 0 and (mask >> (k_lo - 1)) & 1 == 0:
-                    k_lo -= 1
-                k_hi = k_mid
-                while k_hi < NBITS and (mask >> k_hi) & 1 == 0:
-                    k_hi += 1
-                if k_hi > k_lo:
-                    t_lo = _inverse_cdf(k_lo / NBITS * f_total, gamma, cg, sg, f_mid)
-                    t_hi = _inverse_cdf(k_hi / NBITS * f_total, gamma, cg, sg, f_mid)
-                    tm = 0.5 * (t_lo + t_hi)
-                    wgt = weight * (k_hi - k_lo) / NBITS
-                    bx += wgt * (math.cos(tm) * vx + math.sin(tm) * ox)
-                    by += wgt * (math.cos(tm) * vy + math.sin(tm) * oy)
-                    bz += wgt * (math.cos(tm) * vz + math.sin(tm) * oz)
-        if slice_prior and den_all > 0.0:
-            ao = num_slice / den_all
-        elif den_known > min_known_fraction * den_all and den_known > 0.0:
-            ao = num_known / den_known
-        elif den_all > 0.0:
-            ao = num_all / den_all
-        else:
-            ao = 1.0
-        if not (ao >= 0.0):      # also catches NaN
-            ao = 0.0
-        if ao > 1.0:
-            ao = 1.0
-        ao_out[yo, xo] = ao
+                guess_w += t_guess
+            num_all += t_all
+            den_all += t_den
+            num_known += t_known
+            den_known += t_den_known
+            if cst.slice_prior:
+                num_slice += t_slice
+            if cst.want_bent:
+                dbx, dby, dbz = _bent_direction(mask, weight, f_total, basis, cdf)
+                bx += dbx
+                by += dby
+                bz += dbz
+        ao_out[yo, xo] = _estimate(num_all, den_all, num_known, den_known, num_slice,
+                                   cst.slice_prior, cst.min_known_fraction)
         if with_conf:
             g = guess_w / den_all if den_all > 0.0 else 0.0
             c = 1.0 - CONF_GUESS_SCALE * g
             conf_out[yo, xo] = c if c > 0.0 else 0.0
-        if want_bent:
+        if cst.want_bent:
             bl = math.sqrt(bx * bx + by * by + bz * bz)
             if bl > 0.0 and bl < np.inf:
                 bent_out[yo, xo, 0] = bx / bl
                 bent_out[yo, xo, 1] = by / bl
                 bent_out[yo, xo, 2] = bz / bl
-
 
     return _gtao_pixel
 
@@ -843,35 +1021,25 @@ _gtao_pixel_plain = _make_pixel(False)
 _gtao_pixel_conf = _make_pixel(True)
 
 
-@row_parallel(rows_of(15, 0, weight=64))  # rows of ao_out
-def _gtao_rows(y0, y1, depth_view, normals, depth_thick, lev_off, lev_w, lev_dt, n_levels, f_px,
-               cx, cy, radius_world, thickness_world, slices, steps, div, ao_out,
-               max_search_px, min_known_fraction, seed, seed_shift, want_bent, bent_out,
-               slice_prior, plane_join, conf_out):
+@row_parallel(rows_of(6, 0, weight=64))  # rows of ao_out
+def _gtao_rows(y0, y1, depth_view, normals, depth_thick, lev_off, lev_w, lev_dt, ao_out,
+               bent_out, conf_out, cst):
     """Rows y0..y1 of the grid through :func:`_make_pixel`'s variant: without the confidence
     when ``conf_out`` is None (that branch is pruned at compile time for each signature)."""
     wo = ao_out.shape[1]
-    c_rot = math.cos(math.pi / slices)
-    s_rot = math.sin(math.pi / slices)
-    step_off = np.empty(steps, np.float64)
-    step_lvl = np.empty(steps, np.int64)
+    step_off = np.empty(cst.steps, np.float64)
+    step_lvl = np.empty(cst.steps, np.int64)
     if conf_out is None:
         no_conf = np.empty((1, 1), np.float32)
         for yo in range(y0, y1):
             for xo in range(wo):
                 _gtao_pixel_plain(xo, yo, depth_view, normals, depth_thick, lev_off, lev_w,
-                                  lev_dt, n_levels, f_px, cx, cy, radius_world, thickness_world,
-                                  slices, steps, div, max_search_px, min_known_fraction, seed,
-                                  seed_shift, want_bent, ao_out, bent_out, slice_prior, c_rot,
-                                  s_rot, step_off, step_lvl, plane_join, no_conf)
+                                  lev_dt, cst, step_off, step_lvl, ao_out, bent_out, no_conf)
     else:
         for yo in range(y0, y1):
             for xo in range(wo):
                 _gtao_pixel_conf(xo, yo, depth_view, normals, depth_thick, lev_off, lev_w,
-                                 lev_dt, n_levels, f_px, cx, cy, radius_world, thickness_world,
-                                 slices, steps, div, max_search_px, min_known_fraction, seed,
-                                 seed_shift, want_bent, ao_out, bent_out, slice_prior, c_rot,
-                                 s_rot, step_off, step_lvl, plane_join, conf_out)
+                                 lev_dt, cst, step_off, step_lvl, ao_out, bent_out, conf_out)
 
 
 @row_parallel(rows_of(0, 0))  # entries of lev_idx
@@ -892,21 +1060,21 @@ def _gather_depth_thick(i0, i1, lev_idx, depth_thick_flat, w, lev_dt):
             lev_dt[i, 3] = -1.0
 
 
-def gtao_main(depth_view, normals, depth_thick, pyramid, n_levels, f_px, cx, cy, radius_world,
-              thickness_world, slices, steps, div, max_search_px, min_known_fraction, seed,
-              want_bent, ao_out, bent_out, slice_prior=False, plane_join=False, conf_out=None):
+def gtao_main(depth_view, normals, depth_thick, pyramid, consts: GTAOConstants, ao_out, bent_out,
+              conf_out=None):
     """Raw (noisy) AO on the grid of every ``div``-th pixel; see the module docstring, pass 4.
 
-    depth_thick: (H, W, 2) depth and slab depth (:func:`thickness_map`). Packs the pyramid
-    for the sample loop, then runs :func:`_gtao_pixel` over the grid rows.
+    depth_thick: (H, W, 2) depth and slab depth (:func:`thickness_map`); consts: the pass's
+    scalars (:func:`gtao_constants`). Packs the pyramid for the sample loop, then runs
+    :func:`_make_pixel`'s kernel over the grid rows.
     """
-    seed_shift = float(pixel_random(np.int64(0), np.int64(0), np.int64(7), np.int64(seed)))
     # the pyramid levels packed without padding, each entry's depth, slab depth, column and row
     # in one 16-byte record: a far sample then costs one read instead of two dependent misses
     # (and no division of the flat index). float32 holds the coordinates exactly below 2^24.
     h, w = depth_view.shape
     if max(h, w) >= 1 << 24:
         raise ValueError(f"frames up to {(1 << 24) - 1} pixels a side, got {w}x{h}")
+    n_levels = consts.n_levels
     nl = max(n_levels, 1)
     lev_off = np.zeros(nl, np.int64)
     lev_w = np.zeros(nl, np.int64)
@@ -923,11 +1091,8 @@ def gtao_main(depth_view, normals, depth_thick, pyramid, n_levels, f_px, cx, cy,
     lev_dt = np.empty((lev_idx.size, 4), np.float32)
     _gather_depth_thick(lev_idx, depth_thick.reshape(-1, 2), w, lev_dt)
     del lev_idx, idx_parts      # the sample loop reads lev_dt only
-    _gtao_rows(depth_view, normals, depth_thick, lev_off, lev_w, lev_dt, int(n_levels),
-               float(f_px), float(cx), float(cy), float(radius_world), float(thickness_world),
-               int(slices), int(steps), int(div), ao_out, float(max_search_px),
-               float(min_known_fraction), int(seed), seed_shift, bool(want_bent), bent_out,
-               bool(slice_prior), bool(plane_join), conf_out)
+    _gtao_rows(depth_view, normals, depth_thick, lev_off, lev_w, lev_dt, ao_out, bent_out,
+               conf_out, consts)
 
 
 @kernel
@@ -937,9 +1102,8 @@ def _edge_weight(px, py, pz, nx, ny, nz, inv_tol, zq, mx, my, mz, xx, yy, f_px, 
     and its call costs more than the weight (this runs 25 times per grid pixel)."""
     if not (zq < np.inf):
         return 0.0
-    qx = (xx + 0.5 - cx) / f_px * zq
-    qy = -(yy + 0.5 - cy) / f_px * zq
-    d = ((qx - px) * nx + (qy - py) * ny + (-zq - pz) * nz) * inv_tol
+    qx, qy, qz = view_point(xx + 0.5, yy + 0.5, zq, cx, cy, f_px)
+    d = ((qx - px) * nx + (qy - py) * ny + (qz - pz) * nz) * inv_tol
     dn = nx * mx + ny * my + nz * mz
     if dn <= 0.0:
         return 0.0
@@ -966,9 +1130,7 @@ def denoise(y0, y1, ao_in, depth_view, normals, f_px, cx, cy, div, half, plane_t
             if not (z < np.inf):
                 ao_out[yo, xo] = 1.0
                 continue
-            px = (x + 0.5 - cx) / f_px * z
-            py = -(y + 0.5 - cy) / f_px * z
-            pz = -z
+            px, py, pz = view_point(x + 0.5, y + 0.5, z, cx, cy, f_px)
             nx = normals[y, x, 0]
             ny = normals[y, x, 1]
             nz = normals[y, x, 2]
@@ -1028,9 +1190,7 @@ def upsample(y0, y1, ao_grid, depth_view, normals, f_px, cx, cy, div, plane_tol_
             if ao_grid[j0, i1] == v and ao_grid[j1, i0] == v and ao_grid[j1, i1] == v:
                 ao_out[y, x] = v
                 continue
-            px = (x + 0.5 - cx) / f_px * z
-            py = -(y + 0.5 - cy) / f_px * z
-            pz = -z
+            px, py, pz = view_point(x + 0.5, y + 0.5, z, cx, cy, f_px)
             nx = normals[y, x, 0]
             ny = normals[y, x, 1]
             nz = normals[y, x, 2]
