@@ -540,36 +540,37 @@ def _slice_basis(dsx, dsy, view, nrm):
     pny = ny - na * ay
     pnz = nz - na * az
     pn_len = math.sqrt(pnx * pnx + pny * pny + pnz * pnz)
-    if not (pn_len > 1e-6):
-        return False, basis, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), \
-            (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), pn_len, 0.0
-    g_y = pnx * ox + pny * oy + pnz * oz
-    g_x = pnx * vx + pny * vy + pnz * vz
-    gamma = math.atan2(g_y, g_x)
-    if g_x > 0.0:
-        # gamma within (-pi/2, pi/2): its cosine and sine are g_x / r and g_y / r
-        g_r = math.sqrt(g_x * g_x + g_y * g_y)
-        cg = g_x / g_r
-        sg = g_y / g_r
-    else:
-        gamma = min(max(gamma, -_HALF_PI), _HALF_PI)
-        cg = math.cos(gamma)
-        sg = math.sin(gamma)
-    f_total = cg + gamma * sg
-    if not (f_total > 1e-9):
-        return False, basis, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), \
-            (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), pn_len, f_total
-    f_mid = 0.5 * cg + (0.5 * gamma - 0.25 * math.pi) * sg
-    g_lo = 0.25 * cg - 0.25 * math.pi * sg          # G(-pi/2)
-    g_mid = -0.25 * cg - 0.5 * gamma * sg           # G(-gamma)
-    inv_pn = 1.0 / pn_len
-    inv_total = 1.0 / f_total
-    # W: the slice direction at gamma + pi/2 (the +a side)
-    wx = -sg * vx + cg * ox
-    wy = -sg * vy + cg * oy
-    wz = -sg * vz + cg * oz
-    return (True, basis, (nx, ny, nz, wx, wy, wz, inv_pn),
-            (gamma, sg, cg, f_mid, g_lo, g_mid, inv_total), pn_len, f_total)
+    # (one return at the end: an inlined stage returning early ran slower)
+    ok = pn_len > 1e-6
+    frame = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    cdf = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    f_total = 0.0
+    if ok:
+        g_y = pnx * ox + pny * oy + pnz * oz
+        g_x = pnx * vx + pny * vy + pnz * vz
+        gamma = math.atan2(g_y, g_x)
+        if g_x > 0.0:
+            # gamma within (-pi/2, pi/2): its cosine and sine are g_x / r and g_y / r
+            g_r = math.sqrt(g_x * g_x + g_y * g_y)
+            cg = g_x / g_r
+            sg = g_y / g_r
+        else:
+            gamma = min(max(gamma, -_HALF_PI), _HALF_PI)
+            cg = math.cos(gamma)
+            sg = math.sin(gamma)
+        f_total = cg + gamma * sg
+        ok = f_total > 1e-9
+        if ok:
+            f_mid = 0.5 * cg + (0.5 * gamma - 0.25 * math.pi) * sg
+            g_lo = 0.25 * cg - 0.25 * math.pi * sg          # G(-pi/2)
+            g_mid = -0.25 * cg - 0.5 * gamma * sg           # G(-gamma)
+            # W: the slice direction at gamma + pi/2 (the +a side)
+            wx = -sg * vx + cg * ox
+            wy = -sg * vy + cg * oy
+            wz = -sg * vz + cg * oz
+            frame = (nx, ny, nz, wx, wy, wz, 1.0 / pn_len)
+            cdf = (gamma, sg, cg, f_mid, g_lo, g_mid, 1.0 / f_total)
+    return ok, basis, frame, cdf, pn_len, f_total
 
 
 @inline_kernel
@@ -593,33 +594,6 @@ def _step_table(step_off, step_lvl, step_jit, search_px, steps, n_levels):
 
 
 @inline_kernel
-def _read_sample(sx, sy, lvl, last_i, own_i, depth_thick, lev_off, lev_w, lev_dt):
-    """The depth sample of a step at screen point (sx, sy): at full resolution (lvl 0), else
-    the nearest pixel of the step's pyramid block. Returns (ok, flat index, column, row,
-    depth, slab depth); ok False: an all-sky block, or the pixel of the previous step or of P
-    (read once)."""
-    w = depth_thick.shape[1]
-    ix = int(sx)
-    iy = int(sy)
-    if lvl == 0:
-        si = iy * w + ix
-        if si == last_i or si == own_i:
-            return False, si, ix, iy, 0.0, 0.0
-        return (True, si, ix, iy, np.float64(depth_thick[iy, ix, 0]),
-                np.float64(depth_thick[iy, ix, 1]))
-    e = lev_off[lvl - 1] + (iy >> lvl) * lev_w[lvl - 1] + (ix >> lvl)
-    jx_f = lev_dt[e, 2]
-    if jx_f < 0.0:
-        return False, last_i, ix, iy, 0.0, 0.0
-    jx = int(jx_f)
-    jy = int(lev_dt[e, 3])
-    si = jy * w + jx
-    if si == last_i or si == own_i:
-        return False, si, jx, jy, 0.0, 0.0
-    return True, si, jx, jy, np.float64(lev_dt[e, 0]), np.float64(lev_dt[e, 1])
-
-
-@inline_kernel
 def _continue_last_surface(x, y, sgn, dsx, dsy, search_px, p, pf, pfh, pj, min_h, r2, frame,
                            cdf, normals, cst):
     """A side whose search leaves the array: the last surface seen (flat index pj, offset pf
@@ -639,20 +613,20 @@ def _continue_last_surface(x, y, sgn, dsx, dsy, search_px, p, pf, pfh, pj, min_h
                            cst.cx, cst.cy, cst.f_px)
     den_r = pnx_ * rx + pny_ * ry - pnz_
     num_r = pnx_ * (pfx + px) + pny_ * (pfy + py) + pnz_ * (pfz + pz)
-    if den_r == 0.0:
-        return False, np.int64(0)
-    tr = num_r / den_r
-    if not (tr > 0.0 and tr < np.inf):
-        return False, np.int64(0)
-    ex_x = tr * rx - px
-    ex_y = tr * ry - py
-    ex_z = -tr - pz
-    h_ext = ex_x * nx + ex_y * ny + ex_z * nz
+    extended = False
     bits = np.int64(0)
-    if pfh > min_h or h_ext > min_h:
-        bits = _mark_segment(np.int64(0), pf, (ex_x, ex_y, ex_z), pfh, h_ext, r2, min_h, frame,
-                             cdf)
-    return True, bits
+    if den_r != 0.0:
+        tr = num_r / den_r
+        if tr > 0.0 and tr < np.inf:
+            ex_x = tr * rx - px
+            ex_y = tr * ry - py
+            ex_z = -tr - pz
+            h_ext = ex_x * nx + ex_y * ny + ex_z * nz
+            if pfh > min_h or h_ext > min_h:
+                bits = _mark_segment(np.int64(0), pf, (ex_x, ex_y, ex_z), pfh, h_ext, r2, min_h,
+                                     frame, cdf)
+            extended = True
+    return extended, bits
 
 
 @inline_kernel
@@ -670,27 +644,112 @@ def _plane_join(f, pf, pzs, p, jx, jy, normals):
     rpx = (pfx + px) / pzs
     rpy = (pfy + py) / pzs
     den_j = qnx * rpx + qny * rpy - qnz
+    ok = False
+    jx_ = pfx
+    jy_ = pfy
+    jz_ = pfz
     if den_j != 0.0:
         tj = (qnx * (fx + px) + qny * (fy + py) + qnz * (fz + pz)) / den_j
         if tj > pzs and tj < np.inf:
-            return True, tj * rpx - px, tj * rpy - py, -tj - pz
-    return False, pfx, pfy, pfz
+            ok = True
+            jx_ = tj * rpx - px
+            jy_ = tj * rpy - py
+            jz_ = -tj - pz
+    return ok, jx_, jy_, jz_
 
 
 @inline_kernel
-def _march_side(sgn, x, y, z, p, search_px, dsx, dsy, basis, frame, cdf, depth_thick, lev_off,
-                lev_w, lev_dt, normals, step_off, step_lvl, cst, with_conf):
+def _mark_slab(f, kb, fh, kh, rj, r2, min_h, frame, cdf, radius_world, with_conf):
+    """The sectors blocked by a sample's slab, from its front point F to its back point K
+    (offsets from P, heights fh, kh over P's tangent plane), and (``with_conf``) the free
+    sectors behind it out to the sphere: hidden space, counted free in this estimate.
+    rj: the sample's view ray (z = -1). Returns (blocked, hidden)."""
+    nx, ny, nz = frame[0], frame[1], frame[2]
+    kx, ky, kz = kb
+    # both ends below (or within the bias of) the tangent plane: the segment cannot occlude
+    # (the common case on flat ground; tested here, as it needs no square root, so most
+    # samples make no call)
+    bits = np.int64(0)
+    hidden = np.int64(0)
+    if fh > min_h or kh > min_h:
+        bits = _mark_segment(np.int64(0), f, kb, fh, kh, r2, min_h, frame, cdf)
+        if with_conf:
+            rjx, rjy = rj[0], rj[1]
+            lk = math.sqrt(kx * kx + ky * ky + kz * kz)
+            qlen = math.sqrt(rjx * rjx + rjy * rjy + 1.0)
+            ext = (radius_world + lk) / qlen
+            bx_ = kx + ext * rjx
+            by_ = ky + ext * rjy
+            bz_ = kz - ext
+            hidden = _mark_segment(np.int64(0), kb, (bx_, by_, bz_), kh,
+                                   bx_ * nx + by_ * ny + bz_ * nz, r2, min_h, frame, cdf)
+    return bits, hidden
+
+
+@inline_kernel
+def _mark_join(f, fh, zs, th_s, jx, jy, pf, pfh, pzs, pj_left, p, r2, min_h, frame, cdf,
+               normals, cst):
+    """The surface between this sample F (depth zs, slab depth th_s, pixel (jx, jy)) and the
+    previous one (offset pf, height pfh, depth pzs). Returns (bits, joined, pj_left).
+
+    When their depths differ by less than the thickness: the depth-buffer surface between
+    them (joined: seen). Else, with plane_join (``pj_left`` continuations left on this side),
+    this sample's tangent plane continued back to the previous sample's view ray when the
+    continuation stays hidden behind that sample (the depth buffer does not contradict it):
+    the ground in front of a wall, shorter on screen than a step, still reaches the wall's
+    base (assumed). One call site for both (a second one made the whole kernel slower).
+    """
+    nx, ny, nz = frame[0], frame[1], frame[2]
+    join = abs(zs - pzs) <= cst.thickness_world
+    jx_, jy_, jz_ = pf
+    jh_ = pfh
+    ok_j = join
+    # (the continuation lies on the previous ray beyond that sample, so no higher over P's
+    # tangent plane than it, as normals face the camera: with both samples at or below the
+    # plane nothing can occlude, and the normal is not read; at grazing ground most jumps are
+    # such). Only from a planar sample (slab not thinned by curvature): a curved object's
+    # tangent plane does not go on (sky_objects lost 1.2 dB)
+    if (not join and pj_left > 0 and zs < pzs and th_s >= cst.thickness_world
+            and (fh > min_h or pfh > min_h)):
+        pj_left -= 1
+        ok_p, cx_, cy_, cz_ = _plane_join(f, pf, pzs, p, jx, jy, normals)
+        if ok_p:
+            jx_ = cx_
+            jy_ = cy_
+            jz_ = cz_
+            jh_ = jx_ * nx + jy_ * ny + jz_ * nz
+            ok_j = True
+    bits = np.int64(0)
+    if ok_j and (jh_ > min_h or fh > min_h):
+        bits = _mark_segment(np.int64(0), (jx_, jy_, jz_), f, jh_, fh, r2, min_h, frame, cdf)
+    return bits, join, pj_left
+
+
+@inline_kernel
+def _march_side(sgn, centre, p, dirn, basis, frame, cdf, samples, normals, steps, cst,
+                with_conf):
     """March one side (sgn +1 or -1) of a slice from P out to the search radius.
 
+    centre (x, y, z): P's pixel and depth, p its view-space point; dirn (dsx, dsy, search_px):
+    the slice's screen direction and the search radius (px); samples (depth_thick, lev_off,
+    lev_w, lev_dt): the depth and slab depth at full resolution and in the packed pyramid;
+    steps (step_off, step_lvl): :func:`_step_table`.
+
     Each sample is a slab from its surface point F back along its view ray (slab depth from
-    the thickness map); the part of it within R of P marks the sectors it subtends. Returns
-    the side's sector masks (occupied, unknown, seen, assumed, hidden): occupied by a slab,
-    the joined surface between samples or a continued plane; unknown: directions whose end
-    point projects past the border, when the side saw no surface to continue; seen: occupied
-    by the visible surface between samples; assumed: occupied by an assumed slab thickness or
-    a continued tangent plane; hidden (``with_conf`` only): free directions whose ray passes
-    behind a slab (space no view has seen).
+    the thickness map); the part of it within R of P marks the sectors it subtends
+    (:func:`_mark_slab`), as does the surface between consecutive samples
+    (:func:`_mark_join`). Returns the side's sector masks (occupied, unknown, seen, assumed,
+    hidden): occupied by a slab, the joined surface between samples or a continued plane;
+    unknown: directions whose end point projects past the border, when the side saw no
+    surface to continue (:func:`_continue_last_surface`, :func:`_beyond_border`); seen:
+    occupied by the visible surface between samples; assumed: occupied by an assumed slab
+    thickness or a continued tangent plane; hidden (``with_conf`` only): free directions whose
+    ray passes behind a slab (space no view has seen).
     """
+    x, y, z = centre
+    dsx, dsy, search_px = dirn
+    depth_thick, lev_off, lev_w, lev_dt = samples
+    step_off, step_lvl = steps
     h, w = depth_thick.shape[0], depth_thick.shape[1]
     px, py, pz = p
     nx, ny, nz = frame[0], frame[1], frame[2]
@@ -728,13 +787,36 @@ def _march_side(sgn, x, y, z, p, search_px, dsx, dsy, basis, frame, cdf, depth_t
                 mask |= bits
                 assumed |= bits
             if not extended:
-                unknown |= _beyond_border(x, y, w, h, sgn, dsx, dsy, cst.cx, cst.cy, cst.f_px, p,
-                                          basis, radius_world, cdf)
+                unknown |= _beyond_border(x, y, w, h, sgn, dsx, dsy, cst.cx, cst.cy, cst.f_px,
+                                          p, basis, radius_world, cdf)
             break
-        ok, si, jx, jy, zs, th_s = _read_sample(sx, sy, step_lvl[kk], last_i, own_i,
-                                                depth_thick, lev_off, lev_w, lev_dt)
-        if not ok:
-            continue
+        # the step's depth sample: at full resolution (level 0), else the nearest pixel of its
+        # pyramid block; an all-sky block, or the pixel of the previous step or of P, is
+        # skipped (written out here: as a helper returning its pixel, the kernel ran 20 %
+        # slower, benchmarks/kernel_cpu_ab.py)
+        ix = int(sx)
+        iy = int(sy)
+        lvl = step_lvl[kk]
+        if lvl == 0:
+            si = iy * w + ix
+            if si == last_i or si == own_i:
+                continue
+            jy = iy
+            jx = ix
+            zs = np.float64(depth_thick[jy, jx, 0])
+            th_s = np.float64(depth_thick[jy, jx, 1])
+        else:
+            e = lev_off[lvl - 1] + (iy >> lvl) * lev_w[lvl - 1] + (ix >> lvl)
+            jx_f = lev_dt[e, 2]
+            if jx_f < 0.0:
+                continue
+            jx = int(jx_f)
+            jy = int(lev_dt[e, 3])
+            si = jy * w + jx
+            if si == last_i or si == own_i:
+                continue
+            zs = np.float64(lev_dt[e, 0])
+            th_s = np.float64(lev_dt[e, 1])
         last_i = si
         if not (zs < np.inf):
             have_prev = False
@@ -752,64 +834,22 @@ def _march_side(sgn, x, y, z, p, search_px, dsx, dsy, basis, frame, cdf, depth_t
         # a sample R or more behind P in depth: its slab (and any segment whose
         # ends are all that far) lies outside the sphere and marks nothing
         beyond = zs - z >= radius_world
-        # both ends below (or within the bias of) the tangent plane: the segment
-        # cannot occlude (the common case on flat ground; tested here, as it needs no
-        # square root, so most samples make no call)
-        if not beyond and (fh > min_h or kh > min_h):
-            bits = _mark_segment(np.int64(0), (fx, fy, fz), (kx, ky, kz), fh, kh, r2, min_h,
-                                 frame, cdf)
+        if not beyond:
+            bits, hid = _mark_slab((fx, fy, fz), (kx, ky, kz), fh, kh, (rjx, rjy), r2, min_h,
+                                   frame, cdf, radius_world, with_conf)
             mask |= bits
             assumed |= bits
-        if with_conf:
-            if not beyond and (kh > min_h or fh > min_h):
-                # behind the slab, out to the sphere: hidden space, free in this estimate
-                lk = math.sqrt(kx * kx + ky * ky + kz * kz)
-                qlen = math.sqrt(rjx * rjx + rjy * rjy + 1.0)
-                ext = (radius_world + lk) / qlen
-                bx_ = kx + ext * rjx
-                by_ = ky + ext * rjy
-                bz_ = kz - ext
-                hidden |= _mark_segment(np.int64(0), (kx, ky, kz), (bx_, by_, bz_), kh,
-                                        bx_ * nx + by_ * ny + bz_ * nz, r2, min_h, frame, cdf)
-        # the depth-buffer surface between this sample and the previous one,
-        # when their depths differ by less than the thickness; else, with
-        # plane_join, this sample's tangent plane continued back to the previous
-        # sample's view ray when the continuation stays hidden behind that sample
-        # (the depth buffer does not contradict it): the ground in front of a wall,
-        # shorter on screen than a step, still reaches the wall's base. One call
-        # site for both (a second one made the whole kernel slower).
+            if with_conf:
+                hidden |= hid
         if have_prev and not (beyond and pzs - z >= radius_world):
-            join = abs(zs - pzs) <= cst.thickness_world
-            jx_ = pfx
-            jy_ = pfy
-            jz_ = pfz
-            jh_ = pfh
-            ok_j = join
-            # (the continuation lies on the previous ray beyond that sample, so no
-            # higher over P's tangent plane than it, as normals face the camera: with
-            # both samples at or below the plane nothing can occlude, and the normal
-            # is not read; at grazing ground most jumps are such). Only from a
-            # planar sample (slab not thinned by curvature): a curved object's
-            # tangent plane does not go on (sky_objects lost 1.2 dB)
-            if (not join and pj_left > 0 and zs < pzs and th_s >= cst.thickness_world
-                    and (fh > min_h or pfh > min_h)):
-                pj_left -= 1
-                ok_p, cx_, cy_, cz_ = _plane_join((fx, fy, fz), (pfx, pfy, pfz), pzs, p, jx, jy,
-                                                  normals)
-                if ok_p:
-                    jx_ = cx_
-                    jy_ = cy_
-                    jz_ = cz_
-                    jh_ = jx_ * nx + jy_ * ny + jz_ * nz
-                    ok_j = True
-            if ok_j and (jh_ > min_h or fh > min_h):
-                bits = _mark_segment(np.int64(0), (jx_, jy_, jz_), (fx, fy, fz), jh_, fh, r2,
-                                     min_h, frame, cdf)
-                mask |= bits
-                if join:
-                    seen |= bits
-                else:
-                    assumed |= bits
+            bits, join, pj_left = _mark_join((fx, fy, fz), fh, zs, th_s, jx, jy,
+                                             (pfx, pfy, pfz), pfh, pzs, pj_left, p, r2, min_h,
+                                             frame, cdf, normals, cst)
+            mask |= bits
+            if join:
+                seen |= bits
+            else:
+                assumed |= bits
         have_prev = True
         pfx = fx
         pfy = fy
@@ -976,9 +1016,10 @@ def _make_pixel(with_conf):
             hidden = np.int64(0)
             for side in range(2):
                 sgn = 1.0 if side == 0 else -1.0
-                m, u, se, a, hd = _march_side(sgn, x, y, z, p, search_px, dsx, dsy, basis,
-                                              frame, cdf, depth_thick, lev_off, lev_w, lev_dt,
-                                              normals, step_off, step_lvl, cst, with_conf)
+                m, u, se, a, hd = _march_side(sgn, (x, y, z), p, (dsx, dsy, search_px),
+                                              basis, frame, cdf,
+                                              (depth_thick, lev_off, lev_w, lev_dt), normals,
+                                              (step_off, step_lvl), cst, with_conf)
                 mask |= m
                 unknown |= u
                 seen |= se
