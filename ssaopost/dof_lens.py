@@ -530,10 +530,11 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
     tn = np.empty((h, w), dtype=np.float32)
     bgp = np.empty((h, w, nchan), dtype=np.float32)
     bgw = np.empty((h, w), dtype=np.float32)
-    _k.composite_full(col, coc, far_edges, rq, nq, q_map, q_self, row_start, reach_ge, rmax, sx, sk, sq, sv,
-                      lut_off, lut_len, nlayers,
-                      up_data, up_off, up_h, up_w, up_flag, flag_off, min(nlev, 2),
-                      FILL_FULL_COVERAGE, near, tn, bgp, bgw)
+    _k.composite_full(col, coc, far_edges, q_map, (row_start, reach_ge, sx, sk, sq, sv),
+                      (lut_off, lut_len), (up_data, up_off, up_h, up_w, up_flag, flag_off),
+                      _k.composite_constants(rq, nq, q_self, rmax, nlayers, min(nlev, 2),
+                                             FILL_FULL_COVERAGE),
+                      (near, tn, bgp, bgw))
     del up_data, up_flag, row_start, reach_ge, sx, sk, sq, sv
 
     # final_composite reads only the layers, never the colour: it may write into it

@@ -26,6 +26,7 @@ The estimator (see the wrapper's docstring for the model):
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 
@@ -339,6 +340,173 @@ def mark_highlights(y0, y1, bins, coc, first_bin, lev0, levf, row_max):
             row_max[y] = max(row_max[y], abs(coc[y, x]))
 
 
+# The stages of downsample_level (inlined by numba: one kernel body, as before the split).
+
+@inline_kernel
+def _tent_columns(inv_s, xas, xbs, fxs, wl):
+    """The tent along x, per full-resolution column x: its two level columns (clamped) and
+    the second one's weight."""
+    for x in range(xas.shape[0]):
+        u = (x + 0.5) * inv_s - 0.5
+        x0f = math.floor(u)
+        xas[x] = min(max(int(x0f), 0), wl - 1)
+        xbs[x] = min(max(int(x0f) + 1, 0), wl - 1)
+        fxs[x] = u - x0f
+
+
+@inline_kernel
+def _band_source_rows(y0, y1, s, h, hh):
+    """The full-resolution rows [y_lo, y_hi) whose tent reaches level rows [y0, y1) (of h;
+    the band at an edge also takes the rows whose tent folds onto that edge row)."""
+    y_lo = max(0, int(math.floor((y0 - 1.0) * s + 0.5 * s - 0.5)))
+    y_hi = min(hh, int(math.ceil(y1 * s + 0.5 * s - 0.5)) + 1)
+    if y0 == 0:
+        y_lo = 0
+    if y1 == h:
+        y_hi = hh
+    return y_lo, y_hi
+
+
+@inline_kernel
+def _tent_rows(y, inv_s, h, y0, y1):
+    """The tent along y of full-resolution row y: its two level rows (ya, yb) and their
+    weights, a weight 0 for a row outside this band [y0, y1) (mass beyond a border folds onto
+    the edge row)."""
+    v = (y + 0.5) * inv_s - 0.5
+    v0f = math.floor(v)
+    fy = v - v0f
+    ya = min(max(int(v0f), 0), h - 1)
+    yb = min(max(int(v0f) + 1, 0), h - 1)
+    wya = 1.0 - fy
+    wyb = fy
+    if ya == yb:            # folded at the border: one row takes the whole weight
+        wya = 1.0
+        wyb = 0.0
+    if not (ya >= y0 and ya < y1 and wya > 0.0):
+        wya = 0.0
+    if not (yb >= y0 and yb < y1 and wyb > 0.0):
+        wyb = 0.0
+    return ya, yb, wya, wyb
+
+
+@inline_kernel
+def _flush_run(hrow, lo, hi, k, xa, xb, a, b):
+    """Add a run's sums to cells xa and xb of layer k's level row (a, b: colour (3 or 4
+    channels, a[3] unused for 3), coverage, weight times |c|), widening its written range."""
+    nchan = hrow.shape[2] - 2
+    lo[k] = min(lo[k], xa)
+    hi[k] = max(hi[k], xb)
+    hrow[k, xa, 0] += a[0]
+    hrow[k, xa, 1] += a[1]
+    hrow[k, xa, 2] += a[2]
+    hrow[k, xb, 0] += b[0]
+    hrow[k, xb, 1] += b[1]
+    hrow[k, xb, 2] += b[2]
+    if nchan == 4:
+        hrow[k, xa, 3] += a[3]
+        hrow[k, xb, 3] += b[3]
+    hrow[k, xa, nchan] += a[4]
+    hrow[k, xb, nchan] += b[4]
+    hrow[k, xa, nchan + 1] += a[5]
+    hrow[k, xb, nchan + 1] += b[5]
+
+
+@inline_kernel
+def _splat_row_x(y, color, coc, lev0, levf, far_edges, level, xas, xbs, fxs, hrow, lo, hi):
+    """Splat full-resolution row y along x into one level-wide row per layer (hrow: colour,
+    coverage, weight times |c|; lo, hi: each layer's written cells). Consecutive pixels of one
+    layer that feed the same two cells (runs of about 2^level) are summed in registers and
+    added to the row once per run."""
+    ww = coc.shape[1]
+    nchan = hrow.shape[2] - 2
+    run_k = -1
+    run_xa = -1
+    run_xb = -1
+    a0 = a1 = a2 = a3 = a_cov = a_coc = 0.0
+    b0 = b1 = b2 = b3 = b_cov = b_coc = 0.0
+    for x in range(ww + 1):
+        if x == ww and run_k < 0:
+            break               # the row's end, no run open
+        k = -1
+        xa = run_xa
+        xb = run_xb
+        if x < ww:
+            # the pixel's share of this level (1 - levf on its own level, levf on the next)
+            l0 = lev0[y, x]
+            if l0 == level:
+                wt = 1.0 - levf[y, x]
+            elif l0 + 1 == level and l0 >= 0:
+                wt = levf[y, x]
+            else:
+                continue
+            if wt <= 0.0:
+                continue
+            c = coc[y, x]
+            k = layer_of(c, far_edges)
+            xa = xas[x]
+            xb = xbs[x]
+        if k != run_k or xa != run_xa or xb != run_xb:   # a new run (k = -1: the row's end)
+            if run_k >= 0:
+                _flush_run(hrow, lo, hi, run_k, run_xa, run_xb,
+                           (a0, a1, a2, a3, a_cov, a_coc), (b0, b1, b2, b3, b_cov, b_coc))
+            run_k = k
+            run_xa = xa
+            run_xb = xb
+            if k < 0:
+                continue
+            a0 = a1 = a2 = a3 = a_cov = a_coc = 0.0
+            b0 = b1 = b2 = b3 = b_cov = b_coc = 0.0
+        fx = fxs[x]
+        wa = wt * (1.0 - fx)
+        wb = wt * fx
+        a = abs(c)
+        cv = color[y, x, 0]
+        a0 += cv * wa
+        b0 += cv * wb
+        cv = color[y, x, 1]
+        a1 += cv * wa
+        b1 += cv * wb
+        cv = color[y, x, 2]
+        a2 += cv * wa
+        b2 += cv * wb
+        if nchan == 4:
+            cv = color[y, x, 3]
+            a3 += cv * wa
+            b3 += cv * wb
+        a_cov += wa
+        b_cov += wb
+        a_coc += a * wa
+        b_coc += a * wb
+
+
+@inline_kernel
+def _add_row_to_level(hrow, lo, hi, ya, yb, wya, wyb, inv, acc, coc_acc, row_span):
+    """Add each layer's level row to level rows ya and yb with their tent weights (times inv =
+    1/4^L), widen those rows' spans, and clear the row's written cells for the next row."""
+    nk = acc.shape[0]
+    nchan = acc.shape[3] - 1
+    wl = acc.shape[2]
+    for k in range(nk):
+        if hi[k] < lo[k]:
+            continue
+        for row in range(2):
+            yl = ya if row == 0 else yb
+            wy = (wya if row == 0 else wyb) * inv
+            if wy <= 0.0:
+                continue
+            row_span[k, yl, 0] = min(row_span[k, yl, 0], lo[k])
+            row_span[k, yl, 1] = max(row_span[k, yl, 1], hi[k] + 1)
+            for xl in range(lo[k], hi[k] + 1):
+                for ch in range(nchan + 1):
+                    acc[k, yl, xl, ch] += hrow[k, xl, ch] * wy
+                coc_acc[k, yl, xl] += hrow[k, xl, nchan + 1] * wy
+        for xl in range(lo[k], hi[k] + 1):
+            for ch in range(nchan + 2):
+                hrow[k, xl, ch] = 0.0
+        lo[k] = wl
+        hi[k] = -1
+
+
 # rows of acc; it reads every pixel of coc, and a band of b level rows reads the full-resolution
 # rows of b + 1 (its edge rows are shared with the next band): 4 rows keep that under 1.25x
 @row_parallel(rows_of(7, 1, weight=0.5, work_index=1, min_band_rows=4))
@@ -353,10 +521,11 @@ def downsample_level(y0, y1, color, coc, lev0, levf, row_mask, far_edges, level,
     exactly away from the borders.
 
     The tent is separable: a full-resolution row is first splatted along x into one level-wide
-    row per layer (two cells per pixel), which is then added to the two level rows the row's
-    tent spans (mass beyond a border folds onto the edge row or column). Only the level rows of
-    this band [y0, y1) are written (a row on a band edge is read by both bands); every level
-    cell sums its rows in row order, whatever the banding.
+    row per layer (two cells per pixel, :func:`_splat_row_x`), which is then added to the two
+    level rows the row's tent spans (:func:`_add_row_to_level`; mass beyond a border folds
+    onto the edge row or column). Only the level rows of this band [y0, y1) are written (a row
+    on a band edge is read by both bands); every level cell sums its rows in row order,
+    whatever the banding.
     """
     hh, ww = coc.shape
     nk = acc.shape[0]
@@ -371,136 +540,23 @@ def downsample_level(y0, y1, color, coc, lev0, levf, row_mask, far_edges, level,
     hrow = np.zeros((nk, wl, nchan + 2), dtype=np.float32)
     lo = np.full(nk, wl, dtype=np.int64)
     hi = np.full(nk, -1, dtype=np.int64)
-    # the tent along x depends on the column only
     xas = np.empty(ww, dtype=np.int64)
     xbs = np.empty(ww, dtype=np.int64)
     fxs = np.empty(ww, dtype=np.float64)
-    for x in range(ww):
-        u = (x + 0.5) * inv_s - 0.5
-        x0f = math.floor(u)
-        xas[x] = min(max(int(x0f), 0), wl - 1)
-        xbs[x] = min(max(int(x0f) + 1, 0), wl - 1)
-        fxs[x] = u - x0f
+    _tent_columns(inv_s, xas, xbs, fxs, wl)
     for k in range(nk):
         for yl in range(y0, y1):
             row_span[k, yl, 0] = wl
             row_span[k, yl, 1] = 0
-    y_lo = max(0, int(math.floor((y0 - 1.0) * s + 0.5 * s - 0.5)))
-    y_hi = min(hh, int(math.ceil(y1 * s + 0.5 * s - 0.5)) + 1)
-    if y0 == 0:
-        y_lo = 0
-    if y1 == h:
-        y_hi = hh
+    y_lo, y_hi = _band_source_rows(y0, y1, s, h, hh)
     for y in range(y_lo, y_hi):
         if row_mask[y, level] == 0:
             continue
-        v = (y + 0.5) * inv_s - 0.5
-        v0f = math.floor(v)
-        fy = v - v0f
-        ya = min(max(int(v0f), 0), h - 1)
-        yb = min(max(int(v0f) + 1, 0), h - 1)
-        wya = 1.0 - fy
-        wyb = fy
-        if ya == yb:            # folded at the border: one row takes the whole weight
-            wya = 1.0
-            wyb = 0.0
-        if not (ya >= y0 and ya < y1 and wya > 0.0):
-            wya = 0.0
-        if not (yb >= y0 and yb < y1 and wyb > 0.0):
-            wyb = 0.0
+        ya, yb, wya, wyb = _tent_rows(y, inv_s, h, y0, y1)
         if wya == 0.0 and wyb == 0.0:
             continue
-        # consecutive pixels of one layer that feed the same two cells (runs of about s) are
-        # summed in registers and added to the row once per run
-        run_k = -1
-        run_xa = -1
-        run_xb = -1
-        a0 = a1 = a2 = a3 = a_cov = a_coc = 0.0
-        b0 = b1 = b2 = b3 = b_cov = b_coc = 0.0
-        for x in range(ww + 1):
-            if x == ww and run_k < 0:
-                break               # the row's end, no run open
-            k = -1
-            xa = run_xa
-            xb = run_xb
-            if x < ww:
-                l0 = lev0[y, x]
-                if l0 == level:
-                    wt = 1.0 - levf[y, x]
-                elif l0 + 1 == level and l0 >= 0:
-                    wt = levf[y, x]
-                else:
-                    continue
-                if wt <= 0.0:
-                    continue
-                c = coc[y, x]
-                k = layer_of(c, far_edges)
-                xa = xas[x]
-                xb = xbs[x]
-            if k != run_k or xa != run_xa or xb != run_xb:   # a new run (k = -1: the row's end)
-                if run_k >= 0:
-                    lo[run_k] = min(lo[run_k], run_xa)
-                    hi[run_k] = max(hi[run_k], run_xb)
-                    hrow[run_k, run_xa, 0] += a0
-                    hrow[run_k, run_xa, 1] += a1
-                    hrow[run_k, run_xa, 2] += a2
-                    hrow[run_k, run_xb, 0] += b0
-                    hrow[run_k, run_xb, 1] += b1
-                    hrow[run_k, run_xb, 2] += b2
-                    if nchan == 4:
-                        hrow[run_k, run_xa, 3] += a3
-                        hrow[run_k, run_xb, 3] += b3
-                    hrow[run_k, run_xa, nchan] += a_cov
-                    hrow[run_k, run_xb, nchan] += b_cov
-                    hrow[run_k, run_xa, nchan + 1] += a_coc
-                    hrow[run_k, run_xb, nchan + 1] += b_coc
-                run_k = k
-                run_xa = xa
-                run_xb = xb
-                if k < 0:
-                    continue
-                a0 = a1 = a2 = a3 = a_cov = a_coc = 0.0
-                b0 = b1 = b2 = b3 = b_cov = b_coc = 0.0
-            fx = fxs[x]
-            wa = wt * (1.0 - fx)
-            wb = wt * fx
-            a = abs(c)
-            cv = color[y, x, 0]
-            a0 += cv * wa
-            b0 += cv * wb
-            cv = color[y, x, 1]
-            a1 += cv * wa
-            b1 += cv * wb
-            cv = color[y, x, 2]
-            a2 += cv * wa
-            b2 += cv * wb
-            if nchan == 4:
-                cv = color[y, x, 3]
-                a3 += cv * wa
-                b3 += cv * wb
-            a_cov += wa
-            b_cov += wb
-            a_coc += a * wa
-            b_coc += a * wb
-        for k in range(nk):
-            if hi[k] < lo[k]:
-                continue
-            for row in range(2):
-                yl = ya if row == 0 else yb
-                wy = (wya if row == 0 else wyb) * inv
-                if wy <= 0.0:
-                    continue
-                row_span[k, yl, 0] = min(row_span[k, yl, 0], lo[k])
-                row_span[k, yl, 1] = max(row_span[k, yl, 1], hi[k] + 1)
-                for xl in range(lo[k], hi[k] + 1):
-                    for ch in range(nchan + 1):
-                        acc[k, yl, xl, ch] += hrow[k, xl, ch] * wy
-                    coc_acc[k, yl, xl] += hrow[k, xl, nchan + 1] * wy
-            for xl in range(lo[k], hi[k] + 1):
-                for ch in range(nchan + 2):
-                    hrow[k, xl, ch] = 0.0
-            lo[k] = wl
-            hi[k] = -1
+        _splat_row_x(y, color, coc, lev0, levf, far_edges, level, xas, xbs, fxs, hrow, lo, hi)
+        _add_row_to_level(hrow, lo, hi, ya, yb, wya, wyb, inv, acc, coc_acc, row_span)
 
 
 @kernel
@@ -801,25 +857,174 @@ def upsample_add(y0, y1, coarse, coarse_flag, fine, fine_flag):
 # Full-resolution pass: level-0 scatter, in-focus copy, coarse levels, layer composite
 # --------------------------------------------------------------------------------------------
 
+#: The scalars of :func:`composite_full`, built once per frame by ``ssaopost.dof_lens``:
+#: ``rq_per_px``, ``nq`` (the quantised radii, :func:`quantise_radius`), ``q_self`` (the
+#: largest quantised radius whose disc stays inside its own pixel), ``rmax`` (the span
+#: tables' reach), ``nlayers``, ``nlev`` (levels read: 1, or 2 with the cascaded coarse
+#: levels in level 1) and ``fill_tau`` (the background coverage of push-pull weight 1).
+CompositeConstants = namedtuple("CompositeConstants", [
+    "rq_per_px", "nq", "q_self", "rmax", "nlayers", "nlev", "fill_tau"])
+
+
+def composite_constants(rq_per_px, nq, q_self, rmax, nlayers, nlev, fill_tau) -> CompositeConstants:
+    """The :class:`CompositeConstants` of a frame, each field of one type (one compile)."""
+    return CompositeConstants(float(rq_per_px), int(nq), int(q_self), int(rmax), int(nlayers),
+                              int(nlev), float(fill_tau))
+
+
+# The stages of one row of composite_full (inlined by numba: one kernel body, as before).
+
+@inline_kernel
+def _add_own_pixels(y, color, coc, far_edges, q_map, cst, acc, used):
+    """Own-pixel discs of row y, added directly to their layer's cell: an in-focus pixel
+    (|c| < 0.5) in the focus layer, a defocused one whose quantised radius is at most
+    ``q_self`` (its disc lies inside its own pixel) in its depth layer."""
+    nchan = acc.shape[2] - 1
+    for x in range(coc.shape[1]):
+        c = coc[y, x]
+        a = abs(c)
+        if a < 0.5:
+            k = np.int64(FOCUS_LAYER)
+        elif level0_radius(a, cst.rq_per_px, cst.nq, q_map) <= cst.q_self:
+            k = np.int64(layer_of(c, far_edges))
+        else:
+            continue
+        if used[k] == 0:
+            clear_layer(acc, k)
+            used[k] = 1
+        for ch in range(nchan):
+            acc[k, x, ch] += color[y, x, ch]
+        acc[k, x, nchan] += 1.0
+
+
+@inline_kernel
+def _add_coarse_levels(y, w, levels, cst, acc, used, tmp, fxs, x0s, x1s):
+    """Row y of each coarse level (1 .. nlev - 1) upsampled bilinearly into its layers: the
+    two level rows blended into tmp, then along x (fxs, x0s, x1s: the column taps)."""
+    up_data, up_off, up_h, up_w, up_flag, up_flag_off = levels
+    nc = acc.shape[2]
+    for lev in range(1, cst.nlev):
+        s = 1 << lev
+        hl = up_h[lev]
+        wl = up_w[lev]
+        v = (y + 0.5) / s - 0.5
+        y0f = math.floor(v)
+        fy = v - y0f
+        y0 = min(max(int(y0f), 0), hl - 1)
+        y1 = min(max(int(y0f) + 1, 0), hl - 1)
+        for x in range(w):
+            u = (x + 0.5) / s - 0.5
+            x0f = math.floor(u)
+            fxs[x] = u - x0f
+            x0s[x] = min(max(int(x0f), 0), wl - 1)
+            x1s[x] = min(max(int(x0f) + 1, 0), wl - 1)
+        for k in range(cst.nlayers):
+            fo = up_flag_off[lev] + k * hl
+            if up_flag[fo + y0] == 0 and up_flag[fo + y1] == 0:
+                continue
+            if used[k] == 0:
+                clear_layer(acc, k)
+                used[k] = 1
+            base0 = up_off[lev] + (k * hl + y0) * wl * nc
+            base1 = up_off[lev] + (k * hl + y1) * wl * nc
+            for j in range(wl * nc):
+                tmp[j] = (1.0 - fy) * up_data[base0 + j] + fy * up_data[base1 + j]
+            for x in range(w):
+                fx = fxs[x]
+                o0 = x0s[x] * nc
+                o1 = x1s[x] * nc
+                for ch in range(nc):
+                    acc[k, x, ch] += tmp[o0 + ch] + fx * (tmp[o1 + ch] - tmp[o0 + ch])
+
+
+@inline_kernel
+def _composite_row(y, w, acc, used, cst, out):
+    """Row y's layers composited: the near field (one additive layer, coverage capped at 1)
+    premultiplied with its transmittance, and the background (in-focus then far layers, front
+    to back, over operator) normalised by its coverage times its push-pull weight
+    min(1, coverage / fill_tau)."""
+    out_near, out_tn, out_bgp, out_bgw = out
+    nchan = out_near.shape[2]
+    fill_tau = cst.fill_tau
+    for x in range(w):
+        # near field: one additive layer, coverage capped at 1
+        a = acc[NEAR_LAYER, x, nchan] if used[NEAR_LAYER] else 0.0
+        if a > 1.0:
+            sc = 1.0 / a
+            a = 1.0
+        elif a > 0.0:
+            sc = 1.0
+        else:
+            sc = 0.0
+            a = 0.0
+        for ch in range(nchan):
+            out_near[y, x, ch] = acc[NEAR_LAYER, x, ch] * sc if sc != 0.0 else 0.0
+        out_tn[y, x] = 1.0 - a
+        # background: in-focus then far layers, front to back (nchan is 3 or 4: the sums
+        # stay in registers)
+        trans = 1.0
+        p0 = p1 = p2 = p3 = 0.0
+        for k in range(FOCUS_LAYER, cst.nlayers):
+            if used[k] == 0:
+                continue
+            ak = acc[k, x, nchan]
+            if ak <= 1e-12:
+                continue
+            if ak < 1.0:            # the layer's coverage as is: its sums unscaled
+                sk = trans
+                trans *= 1.0 - ak
+            else:                   # coverage capped at 1: the layer hides what is behind
+                sk = trans / ak
+                trans = 0.0
+            p0 += acc[k, x, 0] * sk
+            p1 += acc[k, x, 1] * sk
+            p2 += acc[k, x, 2] * sk
+            if nchan == 4:
+                p3 += acc[k, x, 3] * sk
+            if trans <= 0.0:
+                break
+        cov = 1.0 - trans
+        if cov > 1e-9:
+            # weight min(1, cov / fill_tau); the colour is normalised by cov, times it
+            if cov < fill_tau:
+                wgt = cov / fill_tau
+                sc = 1.0 / fill_tau
+            else:
+                wgt = 1.0
+                sc = 1.0 / cov
+            out_bgw[y, x] = wgt
+        else:
+            sc = 0.0
+            out_bgw[y, x] = 0.0
+        out_bgp[y, x, 0] = p0 * sc
+        out_bgp[y, x, 1] = p1 * sc
+        out_bgp[y, x, 2] = p2 * sc
+        if nchan == 4:
+            out_bgp[y, x, 3] = p3 * sc
+
+
 @row_parallel(rows_of(1, 0, weight=64))  # rows of coc
-def composite_full(y0, y1, color, coc, far_edges, rq_per_px, nq, q_map, q_self, row_start, reach_ge, rmax,
-                   src_x, src_k, src_q, src_v, lut_off, lut_len, nlayers, up_data, up_off, up_h, up_w,
-                   up_flag, up_flag_off, nlev, fill_tau, out_near, out_tn, out_bgp, out_bgw):
+def composite_full(y0, y1, color, coc, far_edges, q_map, sources, luts, levels, cst, out):
     """Per row: layers = level-0 spans + own-pixel discs + upsampled coarse levels; composite.
 
-    Own-pixel discs: an in-focus pixel (|c| < 0.5) in the focus layer, and a defocused one
-    whose quantised radius is at most ``q_self`` (its disc lies inside its own pixel, so its
-    one span would put all of it there) in its depth layer, added directly instead of as a
-    span (half the defocused pixels of grazing_floor: filling its source list then took
-    2.48 -> 1.14 ms, one thread).
+    sources: (row_start, reach_ge, src_x, src_k, src_q, src_v), the level-0 sources sorted by
+    row and reach; luts: (lut_off, lut_len), the span tables; levels: (up_data, up_off, up_h,
+    up_w, up_flag, up_flag_off), the scattered coarse levels and their row flags; cst: the
+    frame's :class:`CompositeConstants`; out: (near, tn, bgp, bgw).
 
-    Writes the near field premultiplied (out_near) and its transmittance (out_tn), and the
+    Own-pixel discs (:func:`_add_own_pixels`) are added directly instead of as a span, since
+    their one span would put all of the disc in its own pixel (half the defocused pixels of
+    grazing_floor: filling its source list then took 2.48 -> 1.14 ms, one thread).
+
+    Writes the near field premultiplied (near) and its transmittance (tn), and the
     background (in-focus and far layers, over operator) normalised by its coverage, times
-    its push-pull weight min(1, coverage / fill_tau) (out_bgp, out_bgw).
+    its push-pull weight min(1, coverage / fill_tau) (bgp, bgw): :func:`_composite_row`.
     """
     h, w = coc.shape
-    nchan = out_near.shape[2]
-    nc = nchan + 1
+    row_start, reach_ge, src_x, src_k, src_q, src_v = sources
+    lut_off, lut_len = luts
+    nlayers = cst.nlayers
+    nc = out[0].shape[2] + 1
     acc = np.empty((nlayers, w + 2, nc))      # row buffers, reused (a layer is cleared on
     used = np.zeros(nlayers, dtype=np.int8)   # its first use in each row)
     tmp = np.empty((w // 2 + 2) * nc)
@@ -829,111 +1034,14 @@ def composite_full(y0, y1, color, coc, far_edges, rq_per_px, nq, q_map, q_self, 
     for y in range(y0, y1):
         for k in range(nlayers):
             used[k] = 0
-        spread_row(np.int64(y), h, row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, lut_off, lut_len,
-                   acc, used)
+        # 1. the level-0 spans of every source reaching this row, as coverage
+        spread_row(np.int64(y), h, row_start, reach_ge, cst.rmax, src_x, src_k, src_q, src_v,
+                   lut_off, lut_len, acc, used)
         prefix_row(acc, used, w)
-        for x in range(w):
-            c = coc[y, x]
-            a = abs(c)
-            if a < 0.5:
-                k = np.int64(FOCUS_LAYER)
-            elif level0_radius(a, rq_per_px, nq, q_map) <= q_self:
-                k = np.int64(layer_of(c, far_edges))
-            else:
-                continue
-            if used[k] == 0:
-                clear_layer(acc, k)
-                used[k] = 1
-            for ch in range(nchan):
-                acc[k, x, ch] += color[y, x, ch]
-            acc[k, x, nchan] += 1.0
-        for lev in range(1, nlev):
-            s = 1 << lev
-            hl = up_h[lev]
-            wl = up_w[lev]
-            v = (y + 0.5) / s - 0.5
-            y0f = math.floor(v)
-            fy = v - y0f
-            y0 = min(max(int(y0f), 0), hl - 1)
-            y1 = min(max(int(y0f) + 1, 0), hl - 1)
-            for x in range(w):
-                u = (x + 0.5) / s - 0.5
-                x0f = math.floor(u)
-                fxs[x] = u - x0f
-                x0s[x] = min(max(int(x0f), 0), wl - 1)
-                x1s[x] = min(max(int(x0f) + 1, 0), wl - 1)
-            for k in range(nlayers):
-                fo = up_flag_off[lev] + k * hl
-                if up_flag[fo + y0] == 0 and up_flag[fo + y1] == 0:
-                    continue
-                if used[k] == 0:
-                    clear_layer(acc, k)
-                    used[k] = 1
-                base0 = up_off[lev] + (k * hl + y0) * wl * nc
-                base1 = up_off[lev] + (k * hl + y1) * wl * nc
-                for j in range(wl * nc):
-                    tmp[j] = (1.0 - fy) * up_data[base0 + j] + fy * up_data[base1 + j]
-                for x in range(w):
-                    fx = fxs[x]
-                    o0 = x0s[x] * nc
-                    o1 = x1s[x] * nc
-                    for ch in range(nc):
-                        acc[k, x, ch] += tmp[o0 + ch] + fx * (tmp[o1 + ch] - tmp[o0 + ch])
-        for x in range(w):
-            # near field: one additive layer, coverage capped at 1
-            a = acc[NEAR_LAYER, x, nchan] if used[NEAR_LAYER] else 0.0
-            if a > 1.0:
-                sc = 1.0 / a
-                a = 1.0
-            elif a > 0.0:
-                sc = 1.0
-            else:
-                sc = 0.0
-                a = 0.0
-            for ch in range(nchan):
-                out_near[y, x, ch] = acc[NEAR_LAYER, x, ch] * sc if sc != 0.0 else 0.0
-            out_tn[y, x] = 1.0 - a
-            # background: in-focus then far layers, front to back (nchan is 3 or 4: the sums
-            # stay in registers)
-            trans = 1.0
-            p0 = p1 = p2 = p3 = 0.0
-            for k in range(FOCUS_LAYER, nlayers):
-                if used[k] == 0:
-                    continue
-                ak = acc[k, x, nchan]
-                if ak <= 1e-12:
-                    continue
-                if ak < 1.0:            # the layer's coverage as is: its sums unscaled
-                    sk = trans
-                    trans *= 1.0 - ak
-                else:                   # coverage capped at 1: the layer hides what is behind
-                    sk = trans / ak
-                    trans = 0.0
-                p0 += acc[k, x, 0] * sk
-                p1 += acc[k, x, 1] * sk
-                p2 += acc[k, x, 2] * sk
-                if nchan == 4:
-                    p3 += acc[k, x, 3] * sk
-                if trans <= 0.0:
-                    break
-            cov = 1.0 - trans
-            if cov > 1e-9:
-                # weight min(1, cov / fill_tau); the colour is normalised by cov, times it
-                if cov < fill_tau:
-                    wgt = cov / fill_tau
-                    sc = 1.0 / fill_tau
-                else:
-                    wgt = 1.0
-                    sc = 1.0 / cov
-                out_bgw[y, x] = wgt
-            else:
-                sc = 0.0
-                out_bgw[y, x] = 0.0
-            out_bgp[y, x, 0] = p0 * sc
-            out_bgp[y, x, 1] = p1 * sc
-            out_bgp[y, x, 2] = p2 * sc
-            if nchan == 4:
-                out_bgp[y, x, 3] = p3 * sc
+        # 2. the own-pixel discs, 3. the coarse levels, 4. the layers composited
+        _add_own_pixels(y, color, coc, far_edges, q_map, cst, acc, used)
+        _add_coarse_levels(y, w, levels, cst, acc, used, tmp, fxs, x0s, x1s)
+        _composite_row(y, w, acc, used, cst, out)
 
 
 # --------------------------------------------------------------------------------------------
