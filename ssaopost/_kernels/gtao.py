@@ -540,7 +540,8 @@ def _slice_basis(dsx, dsy, view, nrm):
     pny = ny - na * ay
     pnz = nz - na * az
     pn_len = math.sqrt(pnx * pnx + pny * pny + pnz * pnz)
-    # (one return at the end: an inlined stage returning early ran slower)
+    # (one return at the end: inlined stages returning early made the pass slower, see the
+    # sample read in _march_side)
     ok = pn_len > 1e-6
     frame = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     cdf = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
@@ -792,8 +793,9 @@ def _march_side(sgn, centre, p, dirn, basis, frame, cdf, samples, normals, steps
             break
         # the step's depth sample: at full resolution (level 0), else the nearest pixel of its
         # pyramid block; an all-sky block, or the pixel of the previous step or of P, is
-        # skipped (written out here: as a helper returning its pixel, the kernel ran 20 %
-        # slower, benchmarks/kernel_cpu_ab.py)
+        # skipped (written out here: as an inlined helper returning its pixel early, with
+        # the stages returning early too, the pass took 1.5x the CPU time,
+        # benchmarks/kernel_cpu_ab.py)
         ix = int(sx)
         iy = int(sy)
         lvl = step_lvl[kk]
