@@ -163,6 +163,17 @@ def _receding_pillars():
     return tuple(pillars)
 
 
+def _column_rows():
+    # two rows of square columns (0.5 m, 3.2 m tall) 2.5 m apart along +Y, the rows 2.15 m
+    # apart; the first column's front face is 0.5 m from the eye
+    cols = []
+    for k in range(8):
+        y = 0.75 + 2.5 * k
+        cols.append(Box((-0.45, y, 1.6), (0.25, 0.25, 1.6), "column"))
+        cols.append(Box((1.7, y + 1.25, 1.6), (0.25, 0.25, 1.6), "column"))
+    return tuple(cols)
+
+
 SCENES: dict = {
     "corner_contact": SceneSpec(
         name="corner_contact",
@@ -310,6 +321,23 @@ SCENES: dict = {
         eye=(0.0, -4.0, 0.8), target=(0.0, 0.0, 1.5),
         focal_length_mm=50.0, fstop=1.4, focus_point=(0.0, 0.0, 1.2), ao_distance_m=0.5,
         lighting=Lighting(sun_elevation_deg=40.0, sun_azimuth_deg=-60.0),
+    ),
+    "column_rows": SceneSpec(
+        name="column_rows",
+        description="Two rows of square columns on a tiled ground, seen from eye height (1.6 m) "
+                    "along the rows; the nearest column, 0.5 m away, fills the left edge of "
+                    "the frame.",
+        exercises="vertical surfaces standing on a ground plane (the ground within R occludes "
+                  "a column's lower half), a near surface leaving the frame whose visible part "
+                  "is open (AO 1), sky behind the rows",
+        materials={
+            "ground": Material((0.50, 0.48, 0.44), (0.22, 0.21, 0.20), "tiles", 0.5, 0.03),
+            "column": Material((0.72, 0.70, 0.66), (0.55, 0.52, 0.48), "noise", 0.2, 1.2),
+        },
+        primitives=(Plane((0.0, 0.0, 0.0), (0.0, 0.0, 1.0), "ground"),) + _column_rows(),
+        eye=(0.0, 0.0, 1.6), target=(0.0, 10.0, 0.6),
+        focal_length_mm=35.0, fstop=2.8, focus_point=(-0.45, 5.75, 1.0), ao_distance_m=1.0,
+        lighting=Lighting(sun_elevation_deg=40.0, sun_azimuth_deg=160.0),
     ),
 }
 
