@@ -113,6 +113,17 @@ SLICE_PRIOR = True
 #: gives the previous output bit for bit.
 PLANE_JOIN = True
 
+#: Bounding planes: at most this many large planes of the frame with no visible point behind
+#: them (a ground, a floor, a room's walls: see :func:`bounding_planes`) are taken to continue
+#: where the depth buffer cannot show them (off screen, behind objects); 0 disables.
+BOUNDING_PLANES = 3
+#: A bounding plane must hold at least this fraction of the frame's geometry samples, within
+#: BOUNDING_PLANE_TOL_REL of their depth; at most BOUNDING_PLANE_BEHIND of them may lie
+#: farther behind it than that.
+BOUNDING_PLANE_MIN_FRACTION = 0.1
+BOUNDING_PLANE_TOL_REL = 0.01
+BOUNDING_PLANE_BEHIND = 0.002
+
 #: Rejected, measured: a "down" prior (free directions of a side that left the array pointing to
 #: camera -Y, past the border, counted as partly blocked for pixels whose search saw an occluder
 #: and no sky; the frame bottom often cuts a wall just above a floor). Visibility 0.5 lifted
@@ -248,10 +259,11 @@ def compute_gtao(depth_view: np.ndarray, normal_view: np.ndarray | None, camera:
     max_search = float(min(MAX_SEARCH_PX, max(h, w)))
     conf_raw = np.empty((ho, wo), np.float32) if confidence else None
     fpx, cx, cy = float(camera.f_px), float(camera.cx), float(camera.cy)
+    planes = bounding_planes(depth, normals, camera) if BOUNDING_PLANES > 0 else None
     _k.gtao_main(depth, normals, depth_thick, pyramid, n_levels, fpx, cx, cy, radius_world,
                  thickness_world, int(slices), int(steps), int(div), max_search,
                  MIN_KNOWN_FRACTION, int(settings.seed), want_bent, raw, bent,
-                 bool(SLICE_PRIOR), bool(PLANE_JOIN), conf_raw)
+                 bool(SLICE_PRIOR), bool(PLANE_JOIN), conf_raw, planes)
     ao = raw
     if settings.denoise:
         ao = np.empty_like(raw)
@@ -285,6 +297,77 @@ def compute_gtao(depth_view: np.ndarray, normal_view: np.ndarray | None, camera:
         ao = multibounce(ao, albedo)
     finish_ao(ao, depth)    # ours (H, W) float32: NaN -> 1, clamped to [0, 1], sky 1
     return GTAOResult(ao, bent if want_bent else None, conf)
+
+
+def bounding_planes(depth, normals, camera, max_planes=None, samples=2048, candidates=64):
+    """Up to ``max_planes`` (default :data:`BOUNDING_PLANES`) planes (K, 4) float64, rows
+    (a, b, c, d) with a x + b y + c z + d = 0 in camera space and the camera on the positive
+    side, each holding at least BOUNDING_PLANE_MIN_FRACTION of the frame's geometry with
+    (nearly) no visible point behind it: a ground, a floor, a room's wall.
+
+    A surface that bounds everything visible continues where the frame does not show it (off
+    screen, behind the objects standing on it) as far as any single view can tell; a table top
+    or a box face has visible points behind its plane and is not one. Candidates are the
+    tangent planes of ``candidates`` geometry samples (from ``normals``); the best candidate is
+    refitted to its inliers' positions by least squares (depth is exact where bump-mapped
+    normals are not). About 2 ms per frame (``samples`` x ``candidates`` tests, any size).
+    """
+    k_max = BOUNDING_PLANES if max_planes is None else int(max_planes)
+    out = np.zeros((0, 4), np.float64)
+    h, w = depth.shape
+    if k_max <= 0 or h * w == 0:
+        return out
+    step = max(1, int(math.sqrt(h * w / samples)))
+    ys, xs = np.mgrid[step // 2:h:step, step // 2:w:step]
+    z = depth[ys, xs].astype(np.float64)
+    ok = np.isfinite(z)
+    m = int(ok.sum())
+    if m < 64:
+        return out
+    z = z[ok]
+    f, cx, cy = float(camera.f_px), float(camera.cx), float(camera.cy)
+    pts = np.stack(((xs[ok] + 0.5 - cx) / f * z, -(ys[ok] + 0.5 - cy) / f * z, -z), axis=1)
+    nrm = normals[ys[ok], xs[ok]].astype(np.float64)
+    tol = BOUNDING_PLANE_TOL_REL * z
+    pick = np.linspace(0, m - 1, min(candidates, m)).astype(np.int64)
+    cn = nrm[pick]
+    cn_len = np.linalg.norm(cn, axis=1)
+    good = cn_len > 0.5
+    cn = cn[good] / cn_len[good, None]
+    cd = -np.einsum("ij,ij->i", cn, pts[pick][good])
+    free = np.ones(m, bool)
+    planes = []
+    for _ in range(k_max):
+        if cn.shape[0] == 0:
+            break
+        dist = pts @ cn.T + cd[None, :]                     # (m, C) signed distances
+        inl = (np.abs(dist) < tol[:, None]) & free[:, None]
+        behind = (dist < -tol[:, None]).mean(axis=0)
+        score = np.where(behind <= BOUNDING_PLANE_BEHIND, inl.sum(axis=0), -1)
+        best = int(np.argmax(score))
+        if score[best] < BOUNDING_PLANE_MIN_FRACTION * m:
+            break
+        plane = np.append(cn[best], cd[best])
+        for shrink in (1.0, 0.2, 0.2):                      # refit on the inliers' positions
+            sel = (np.abs(pts @ plane[:3] + plane[3]) < shrink * tol) & free
+            if sel.sum() < 3:
+                break
+            # weighted by 1 / z^2: each residual relative to its depth, as the tolerance
+            wgt = 1.0 / (z[sel] * z[sel])
+            c0 = (pts[sel] * wgt[:, None]).sum(axis=0) / wgt.sum()
+            e = pts[sel] - c0
+            n_fit = np.linalg.eigh((e * wgt[:, None]).T @ e)[1][:, 0]
+            d_fit = -float(n_fit @ c0)
+            if d_fit < 0.0:                                 # the camera on the positive side
+                n_fit, d_fit = -n_fit, -d_fit
+            plane = np.append(n_fit, d_fit)
+        dist = pts @ plane[:3] + plane[3]
+        sel = (np.abs(dist) < tol) & free
+        if (dist < -tol).mean() > BOUNDING_PLANE_BEHIND or sel.sum() < BOUNDING_PLANE_MIN_FRACTION * m:
+            break
+        planes.append(plane)
+        free &= ~sel
+    return np.array(planes, np.float64).reshape(-1, 4) if planes else out
 
 
 def _normals(depth, normal_view, camera):

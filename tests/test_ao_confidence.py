@@ -50,6 +50,7 @@ def test_ground_in_front_of_a_wall_darkens_its_base(monkeypatch):
     rows[:, 40:-40] = True
     sel = wall & rows & (height > 0.05) & (height < 0.7 * radius)
     errs = {}
+    monkeypatch.setattr(gtao_mod, "BOUNDING_PLANES", 0)    # the continuation alone
     for on in (False, True):
         monkeypatch.setattr(gtao_mod, "PLANE_JOIN", on)
         ao = compute_gtao(depth, normals, cam, AOSettings(quality="high"), radius).ao

@@ -42,6 +42,9 @@ Passes (each a row kernel: a band of rows writes only its own rows, bands run in
    visibility of the known part of their own slice. (A "down" prior - free directions of an
    extended side pointing to camera -Y count as partly blocked - was measured and dropped: see
    ``ssaopost.gtao``.)
+   With ``planes`` (rows a, b, c, d: ``ssaopost.gtao.bounding_planes``), each plane's chord
+   within R in the slice is marked too, for P above it (:func:`_bounding_plane_bits`): a ground
+   or wall continues off screen and behind objects.
    With ``conf_out`` the same pass also measures the confidence (see CONF_GUESS_SCALE; a
    separately compiled variant, :func:`_make_pixel`).
 5. :func:`denoise` on the grid, then :func:`upsample` (joint bilateral, 2x2 taps) when div > 1.
@@ -455,6 +458,45 @@ def thickness_map(y0, y1, depth_view, normals, f_px, cx, cy, thickness_world, cu
             depth_thick[y, x, 1] = th
 
 
+@kernel
+def _bounding_plane_bits(qa, qb, qc, qd, px, py, pz, vx, vy, vz, ox, oy, oz, radius_world, r2,
+                         min_h, nx, ny, nz, wx, wy, wz, inv_pn, gamma, sg, cg, f_mid, g_lo, g_mid,
+                         inv_total):
+    """Bits of the slice blocked by the plane qa x + qb y + qc z + qd = 0 (camera space, the
+    camera on its positive side) within R of P, for P above it: the plane's line in the slice
+    plane (P + s V + t O), clipped to the sphere, marked as a segment."""
+    gd = qa * px + qb * py + qc * pz + qd
+    if not (gd > min_h and gd < radius_world):
+        return np.int64(0)
+    pv = qa * vx + qb * vy + qc * vz
+    po = qa * ox + qb * oy + qc * oz
+    k2 = pv * pv + po * po
+    if not (gd * gd < r2 * k2):
+        return np.int64(0)
+    kl = math.sqrt(k2)
+    fs = -gd * pv / k2
+    ft = -gd * po / k2
+    half = 0.9999 * math.sqrt(r2 - gd * gd / k2)
+    es = -po / kl * half
+    et = pv / kl * half
+    as_ = fs + es
+    at_ = ft + et
+    bs_ = fs - es
+    bt_ = ft - et
+    ax_ = as_ * vx + at_ * ox
+    ay_ = as_ * vy + at_ * oy
+    az_ = as_ * vz + at_ * oz
+    bx_ = bs_ * vx + bt_ * ox
+    by_ = bs_ * vy + bt_ * oy
+    bz_ = bs_ * vz + bt_ * oz
+    ha = ax_ * nx + ay_ * ny + az_ * nz
+    hb = bx_ * nx + by_ * ny + bz_ * nz
+    if not (ha > min_h or hb > min_h):
+        return np.int64(0)
+    return _mark_segment(np.int64(0), ax_, ay_, az_, bx_, by_, bz_, ha, hb, r2, min_h, nx, ny,
+                         nz, wx, wy, wz, inv_pn, gamma, sg, cg, f_mid, g_lo, g_mid, inv_total)
+
+
 def _make_pixel(with_conf):
     """The per-pixel sample pass, compiled with or without the confidence: ``with_conf`` is a
     closure constant, so the default kernel carries none of the confidence code (as a runtime
@@ -467,7 +509,7 @@ def _make_pixel(with_conf):
     def _gtao_pixel(xo, yo, depth_view, normals, depth_thick, lev_off, lev_w, lev_dt, n_levels,
                     f_px, cx, cy, radius_world, thickness_world, slices, steps, div, max_search_px,
                     min_known_fraction, seed, seed_shift, want_bent, ao_out, bent_out, slice_prior,
-                    c_rot, s_rot, step_off, step_lvl, plane_join, conf_out):
+                    c_rot, s_rot, step_off, step_lvl, plane_join, conf_out, planes):
         """AO of grid pixel (xo, yo) into ao_out (and bent_out): the body of :func:`gtao_main`.
 
         Compile time: a numba helper is compiled once per argument signature, and this is the
@@ -768,6 +810,14 @@ def _make_pixel(with_conf):
                     pfh = fh
                     pzs = zs
                     pj = si       # its normal is read only if the border extension needs it
+            for q in range(planes.shape[0]):
+                _pb = _bounding_plane_bits(planes[q, 0], planes[q, 1], planes[q, 2],
+                                           planes[q, 3], px, py, pz, vx, vy, vz, ox, oy, oz,
+                                           radius_world, r2, min_h, nx, ny, nz, wx, wy, wz,
+                                           inv_pn, gamma, sg, cg, f_mid, g_lo, g_mid, inv_total)
+                if with_conf:
+                    assumed |= _pb & ~mask
+                mask |= _pb
             weight = pn_len * f_total
             # a direction already seen blocked is known, whatever lies beyond the border
             n_unk = _popcount32(unknown & ~mask)
@@ -847,7 +897,7 @@ _gtao_pixel_conf = _make_pixel(True)
 def _gtao_rows(y0, y1, depth_view, normals, depth_thick, lev_off, lev_w, lev_dt, n_levels, f_px,
                cx, cy, radius_world, thickness_world, slices, steps, div, ao_out,
                max_search_px, min_known_fraction, seed, seed_shift, want_bent, bent_out,
-               slice_prior, plane_join, conf_out):
+               slice_prior, plane_join, conf_out, planes):
     """Rows y0..y1 of the grid through :func:`_make_pixel`'s variant: without the confidence
     when ``conf_out`` is None (that branch is pruned at compile time for each signature)."""
     wo = ao_out.shape[1]
@@ -863,7 +913,7 @@ def _gtao_rows(y0, y1, depth_view, normals, depth_thick, lev_off, lev_w, lev_dt,
                                   lev_dt, n_levels, f_px, cx, cy, radius_world, thickness_world,
                                   slices, steps, div, max_search_px, min_known_fraction, seed,
                                   seed_shift, want_bent, ao_out, bent_out, slice_prior, c_rot,
-                                  s_rot, step_off, step_lvl, plane_join, no_conf)
+                                  s_rot, step_off, step_lvl, plane_join, no_conf, planes)
     else:
         for yo in range(y0, y1):
             for xo in range(wo):
@@ -871,7 +921,7 @@ def _gtao_rows(y0, y1, depth_view, normals, depth_thick, lev_off, lev_w, lev_dt,
                                  lev_dt, n_levels, f_px, cx, cy, radius_world, thickness_world,
                                  slices, steps, div, max_search_px, min_known_fraction, seed,
                                  seed_shift, want_bent, ao_out, bent_out, slice_prior, c_rot,
-                                 s_rot, step_off, step_lvl, plane_join, conf_out)
+                                 s_rot, step_off, step_lvl, plane_join, conf_out, planes)
 
 
 @row_parallel(rows_of(0, 0))  # entries of lev_idx
@@ -894,7 +944,8 @@ def _gather_depth_thick(i0, i1, lev_idx, depth_thick_flat, w, lev_dt):
 
 def gtao_main(depth_view, normals, depth_thick, pyramid, n_levels, f_px, cx, cy, radius_world,
               thickness_world, slices, steps, div, max_search_px, min_known_fraction, seed,
-              want_bent, ao_out, bent_out, slice_prior=False, plane_join=False, conf_out=None):
+              want_bent, ao_out, bent_out, slice_prior=False, plane_join=False, conf_out=None,
+              planes=None):
     """Raw (noisy) AO on the grid of every ``div``-th pixel; see the module docstring, pass 4.
 
     depth_thick: (H, W, 2) depth and slab depth (:func:`thickness_map`). Packs the pyramid
@@ -923,11 +974,13 @@ def gtao_main(depth_view, normals, depth_thick, pyramid, n_levels, f_px, cx, cy,
     lev_dt = np.empty((lev_idx.size, 4), np.float32)
     _gather_depth_thick(lev_idx, depth_thick.reshape(-1, 2), w, lev_dt)
     del lev_idx, idx_parts      # the sample loop reads lev_dt only
+    planes = (np.zeros((0, 4), np.float64) if planes is None
+              else np.ascontiguousarray(planes, dtype=np.float64).reshape(-1, 4))
     _gtao_rows(depth_view, normals, depth_thick, lev_off, lev_w, lev_dt, int(n_levels),
                float(f_px), float(cx), float(cy), float(radius_world), float(thickness_world),
                int(slices), int(steps), int(div), ao_out, float(max_search_px),
                float(min_known_fraction), int(seed), seed_shift, bool(want_bent), bent_out,
-               bool(slice_prior), bool(plane_join), conf_out)
+               bool(slice_prior), bool(plane_join), conf_out, planes)
 
 
 @kernel
