@@ -337,13 +337,13 @@ def bounding_planes(depth, normals, camera, max_planes=None, samples=2048, candi
     cd = -np.einsum("ij,ij->i", cn, pts[pick][good])
     free = np.ones(m, bool)
     planes = []
+    if cn.shape[0] == 0:
+        return out
+    dist = pts @ cn.T + cd[None, :]                         # (m, C) signed distances
+    near = np.abs(dist) < tol[:, None]
+    bounding = (dist < -tol[:, None]).mean(axis=0) <= BOUNDING_PLANE_BEHIND
     for _ in range(k_max):
-        if cn.shape[0] == 0:
-            break
-        dist = pts @ cn.T + cd[None, :]                     # (m, C) signed distances
-        inl = (np.abs(dist) < tol[:, None]) & free[:, None]
-        behind = (dist < -tol[:, None]).mean(axis=0)
-        score = np.where(behind <= BOUNDING_PLANE_BEHIND, inl.sum(axis=0), -1)
+        score = np.where(bounding, free.astype(np.int32) @ near, -1)
         best = int(np.argmax(score))
         if score[best] < BOUNDING_PLANE_MIN_FRACTION * m:
             break

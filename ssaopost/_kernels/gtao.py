@@ -562,6 +562,12 @@ def _make_pixel(with_conf):
         bx = 0.0
         by = 0.0
         bz = 0.0
+        # the bounding planes P stands above within R (the only ones a slice can meet)
+        plane_on = 0
+        for q in range(min(planes.shape[0], 30)):
+            gd = planes[q, 0] * px + planes[q, 1] * py + planes[q, 2] * pz + planes[q, 3]
+            if gd > min_h and gd < radius_world:
+                plane_on |= 1 << q
         phi0 = noise_slice * math.pi / slices
         dsx_next = math.cos(phi0)
         dsy_next = math.sin(phi0)
@@ -810,7 +816,9 @@ def _make_pixel(with_conf):
                     pfh = fh
                     pzs = zs
                     pj = si       # its normal is read only if the border extension needs it
-            for q in range(planes.shape[0]):
+            for q in range(planes.shape[0] if plane_on else 0):
+                if not (plane_on >> q) & 1:
+                    continue
                 _pb = _bounding_plane_bits(planes[q, 0], planes[q, 1], planes[q, 2],
                                            planes[q, 3], px, py, pz, vx, vy, vz, ox, oy, oz,
                                            radius_world, r2, min_h, nx, ny, nz, wx, wy, wz,
