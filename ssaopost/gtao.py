@@ -115,7 +115,10 @@ PLANE_JOIN = True
 
 #: Bounding planes: at most this many large planes of the frame with no visible point behind
 #: them (a ground, a floor, a room's walls: see :func:`bounding_planes`) are taken to continue
-#: where the depth buffer cannot show them (off screen, behind objects); 0 disables.
+#: where the depth buffer cannot show them (off screen, behind objects); 0 disables. Measured
+#: with ``benchmarks/ao_accuracy.py`` (docs/ao-accuracy.md): no scene of the 9 refscenes and 7
+#: generated ones loses; column_rows +3.9, organic +3.3, cornell +3.7, corner_contact +7.6 dB;
+#: a fourth plane changed nothing, one plane left cornell and corner_contact 3.4-7.3 dB lower.
 BOUNDING_PLANES = 3
 #: A bounding plane must hold at least this fraction of the frame's geometry samples, within
 #: BOUNDING_PLANE_TOL_REL of their depth; at most BOUNDING_PLANE_BEHIND of them may lie
