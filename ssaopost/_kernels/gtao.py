@@ -42,6 +42,9 @@ Passes (each a row kernel: a band of rows writes only its own rows, bands run in
    visibility of the known part of their own slice. (A "down" prior - free directions of an
    extended side pointing to camera -Y count as partly blocked - was measured and dropped: see
    ``ssaopost.gtao``.)
+   With ``planes`` (rows a, b, c, d: ``ssaopost.gtao.bounding_planes``), each plane's chord
+   within R in the slice is marked too, for P above it (:func:`_bounding_plane_bits`): a ground
+   or wall continues off screen and behind objects.
    With ``conf_out`` the same pass also measures the confidence (see CONF_GUESS_SCALE; a
    separately compiled variant, :func:`_make_pixel`).
 5. :func:`denoise` on the grid, then :func:`upsample` (joint bilateral, 2x2 taps) when div > 1.
@@ -941,6 +944,41 @@ def _estimate(num_all, den_all, num_known, den_known, num_slice, slice_prior,
     return ao
 
 
+@inline_kernel
+def _bounding_plane_bits(plane, p, basis, frame, cdf, radius_world, r2, min_h):
+    """Bits of the slice blocked by the plane a x + b y + c z + d = 0 (camera space, the camera
+    on its positive side) within R of P, for P above it: the plane's line in the slice plane
+    (P + s V + t O), clipped to the sphere, marked as a segment (:func:`_mark_segment`)."""
+    qa, qb, qc, qd = plane
+    px, py, pz = p
+    vx, vy, vz, ox, oy, oz = basis[3], basis[4], basis[5], basis[6], basis[7], basis[8]
+    nx, ny, nz = frame[0], frame[1], frame[2]
+    bits = np.int64(0)
+    gd = qa * px + qb * py + qc * pz + qd
+    pv = qa * vx + qb * vy + qc * vz
+    po = qa * ox + qb * oy + qc * oz
+    k2 = pv * pv + po * po
+    # (one return at the end, as the other inlined stages)
+    if gd > min_h and gd < radius_world and gd * gd < r2 * k2:
+        kl = math.sqrt(k2)
+        fs = -gd * pv / k2
+        ft = -gd * po / k2
+        half = 0.9999 * math.sqrt(r2 - gd * gd / k2)
+        es = -po / kl * half
+        et = pv / kl * half
+        as_ = fs + es
+        at_ = ft + et
+        bs_ = fs - es
+        bt_ = ft - et
+        a = (as_ * vx + at_ * ox, as_ * vy + at_ * oy, as_ * vz + at_ * oz)
+        b = (bs_ * vx + bt_ * ox, bs_ * vy + bt_ * oy, bs_ * vz + bt_ * oz)
+        ha = a[0] * nx + a[1] * ny + a[2] * nz
+        hb = b[0] * nx + b[1] * ny + b[2] * nz
+        if ha > min_h or hb > min_h:
+            bits = _mark_segment(np.int64(0), a, b, ha, hb, r2, min_h, frame, cdf)
+    return bits
+
+
 def _make_pixel(with_conf):
     """The per-pixel sample pass, compiled with or without the confidence: ``with_conf`` is a
     closure constant, so the default kernel carries none of the confidence code (as a runtime
@@ -951,14 +989,15 @@ def _make_pixel(with_conf):
     process, ``tests/test_kernel_cache.py``)."""
     @kernel
     def _gtao_pixel(xo, yo, depth_view, normals, depth_thick, lev_off, lev_w, lev_dt, cst,
-                    step_off, step_lvl, ao_out, bent_out, conf_out):
+                    step_off, step_lvl, ao_out, bent_out, conf_out, planes):
         """AO of grid pixel (xo, yo) into ao_out (and bent_out, conf_out): the body of
         :func:`gtao_main`, cst its :class:`GTAOConstants`.
 
         Compile time: a numba helper is compiled once per argument signature. Callers pass
         int64 indices and the helpers get float64 scalars and int64 masks, never float32 reads
         or literals (each mix was a full extra compile of the helper). step_off, step_lvl:
-        scratch arrays of ``steps`` entries (:func:`_step_table`).
+        scratch arrays of ``steps`` entries (:func:`_step_table`); planes (n, 4) float64: the
+        bounding planes (:func:`_bounding_plane_bits`).
         """
         h, w = depth_view.shape
         x = min(xo * cst.div, w - 1)
@@ -998,6 +1037,14 @@ def _make_pixel(with_conf):
         bx = 0.0
         by = 0.0
         bz = 0.0
+        # the bounding planes P stands above within R (the only ones a slice can meet)
+        r2 = radius_world * radius_world
+        min_h = DEPTH_NOISE_REL * z
+        plane_on = 0
+        for q in range(min(planes.shape[0], 30)):
+            gd = planes[q, 0] * px + planes[q, 1] * py + planes[q, 2] * pz + planes[q, 3]
+            if gd > min_h and gd < radius_world:
+                plane_on |= 1 << q
         phi0 = noise_slice * math.pi / cst.slices
         dsx_next = math.cos(phi0)
         dsy_next = math.sin(phi0)
@@ -1027,6 +1074,16 @@ def _make_pixel(with_conf):
                 seen |= se
                 assumed |= a
                 hidden |= hd
+            # a bounding plane continues where the depth buffer cannot show it
+            for q in range(planes.shape[0] if plane_on else 0):
+                if not (plane_on >> q) & 1:
+                    continue
+                pb = _bounding_plane_bits((planes[q, 0], planes[q, 1], planes[q, 2],
+                                           planes[q, 3]), p, basis, frame, cdf, radius_world,
+                                          r2, min_h)
+                if with_conf:
+                    assumed |= pb & ~mask
+                mask |= pb
             # the slice's visibility, weighted by its measure |n_proj| (cos g + g sin g)
             weight = pn_len * f_total
             t_all, t_den, t_known, t_den_known, t_slice, t_guess = _slice_visibility(
@@ -1066,7 +1123,7 @@ _gtao_pixel_conf = _make_pixel(True)
 
 @row_parallel(rows_of(6, 0, weight=64))  # rows of ao_out
 def _gtao_rows(y0, y1, depth_view, normals, depth_thick, lev_off, lev_w, lev_dt, ao_out,
-               bent_out, conf_out, cst):
+               bent_out, conf_out, cst, planes):
     """Rows y0..y1 of the grid through :func:`_make_pixel`'s variant: without the confidence
     when ``conf_out`` is None (that branch is pruned at compile time for each signature)."""
     wo = ao_out.shape[1]
@@ -1077,12 +1134,14 @@ def _gtao_rows(y0, y1, depth_view, normals, depth_thick, lev_off, lev_w, lev_dt,
         for yo in range(y0, y1):
             for xo in range(wo):
                 _gtao_pixel_plain(xo, yo, depth_view, normals, depth_thick, lev_off, lev_w,
-                                  lev_dt, cst, step_off, step_lvl, ao_out, bent_out, no_conf)
+                                  lev_dt, cst, step_off, step_lvl, ao_out, bent_out, no_conf,
+                                  planes)
     else:
         for yo in range(y0, y1):
             for xo in range(wo):
                 _gtao_pixel_conf(xo, yo, depth_view, normals, depth_thick, lev_off, lev_w,
-                                 lev_dt, cst, step_off, step_lvl, ao_out, bent_out, conf_out)
+                                 lev_dt, cst, step_off, step_lvl, ao_out, bent_out, conf_out,
+                                 planes)
 
 
 @row_parallel(rows_of(0, 0))  # entries of lev_idx
@@ -1104,11 +1163,12 @@ def _gather_depth_thick(i0, i1, lev_idx, depth_thick_flat, w, lev_dt):
 
 
 def gtao_main(depth_view, normals, depth_thick, pyramid, consts: GTAOConstants, ao_out, bent_out,
-              conf_out=None):
+              conf_out=None, planes=None):
     """Raw (noisy) AO on the grid of every ``div``-th pixel; see the module docstring, pass 4.
 
     depth_thick: (H, W, 2) depth and slab depth (:func:`thickness_map`); consts: the pass's
-    scalars (:func:`gtao_constants`). Packs the pyramid for the sample loop, then runs
+    scalars (:func:`gtao_constants`); planes: (n, 4) bounding planes or None. Packs the pyramid
+    for the sample loop, then runs
     :func:`_make_pixel`'s kernel over the grid rows.
     """
     # the pyramid levels packed without padding, each entry's depth, slab depth, column and row
@@ -1134,8 +1194,10 @@ def gtao_main(depth_view, normals, depth_thick, pyramid, consts: GTAOConstants, 
     lev_dt = np.empty((lev_idx.size, 4), np.float32)
     _gather_depth_thick(lev_idx, depth_thick.reshape(-1, 2), w, lev_dt)
     del lev_idx, idx_parts      # the sample loop reads lev_dt only
+    planes = (np.zeros((0, 4), np.float64) if planes is None
+              else np.ascontiguousarray(planes, dtype=np.float64).reshape(-1, 4))
     _gtao_rows(depth_view, normals, depth_thick, lev_off, lev_w, lev_dt, ao_out, bent_out,
-               conf_out, consts)
+               conf_out, consts, planes)
 
 
 @kernel
