@@ -129,6 +129,27 @@ def test_the_cache_folder_depends_on_the_kernel_sources_not_their_place(tmp_path
     assert out[1] != here
 
 
+def test_the_same_kernels_under_another_package_name_get_their_own_cache_folder(tmp_path,
+                                                                               monkeypatch):
+    # the cached signatures name the kernels' constants tuples by module (GTAOConstants): a
+    # copy imported as another package (a benchmark's copy of another checkout) cannot load
+    # them, so it must not share the folder (numba raises ModuleNotFoundError reading it)
+    from ssaopost import _kernels
+
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "cache"))
+    here = _kernels.kernel_cache_dir()
+    copy = tmp_path / "copy"
+    shutil.copytree(os.path.dirname(_kernels.__file__), copy / "otherpkg" / "_kernels",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    (copy / "otherpkg" / "__init__.py").write_text("")
+    code = ("import sys; sys.path.insert(0, sys.argv[1]); import otherpkg._kernels as k; "
+            "print(k.kernel_cache_dir())")
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+    out = subprocess.run([sys.executable, "-c", code, str(copy)], capture_output=True,
+                         text=True, env=env, check=True).stdout.split()
+    assert os.path.dirname(out[0]) == str(tmp_path / "cache") and out[0] != here
+
+
 def test_a_partly_filled_cache_is_not_warm_for_the_stages_it_lacks(tmp_path, monkeypatch):
     """Another run's entries (other effects, a killed cold run) leave the stages it did not
     finish cold: the compile notice and the DOF helper still come."""

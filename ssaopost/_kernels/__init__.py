@@ -22,12 +22,15 @@ _source_key = None
 
 
 def source_key() -> str:
-    """A digest of every kernel source file of this package (names and contents): copies of
-    the same code share it; an edit to any of them (a helper inlined into another file's
-    kernels included, which numba's per-file check misses) gives a new one."""
+    """A digest of every kernel source file of this package (names and contents) and of the
+    package's import name: copies of the same code share it; an edit to any of them (a helper
+    inlined into another file's kernels included, which numba's per-file check misses) gives
+    a new one, and so does the same code imported under another name (a benchmark's copy of
+    another checkout: the cached signatures name the kernels' tuple types by module, which
+    that copy could not import)."""
     global _source_key
     if _source_key is None:
-        h = _hashlib.sha256()
+        h = _hashlib.sha256(__name__.encode() + b"\0")
         for name in sorted(f for f in _os.listdir(_HERE) if f.endswith(".py")):
             with open(_os.path.join(_HERE, name), "rb") as fh:
                 h.update(name.encode() + b"\0" + fh.read() + b"\0")
