@@ -80,7 +80,8 @@ RADIUS_STEPS_PER_PX = 32
 
 
 @functools.lru_cache(maxsize=16)
-def aperture_tables(blades: int, rotation_deg: float) -> tuple[np.ndarray, float]:
+def aperture_tables(blades: int, rotation_deg: float,
+                    ratio: float = 1.0) -> tuple[np.ndarray, float]:
     """Integrated left/right edges of the unit aperture (circumradius 1) and its area.
 
     Returns (tabs, area) with tabs (2, 2, T) float64: [far/near][left/right] integral from -1 to
@@ -90,14 +91,21 @@ def aperture_tables(blades: int, rotation_deg: float) -> tuple[np.ndarray, float
     (``regular_polygon_sample``: each blade's triangle spans rotation +- pi / blades, so an edge
     faces the rotation angle); on the refscene ``bokeh_lights`` (6 blades, 15 degrees) it lines
     our hexagons up with Cycles' (tone-mapped PSNR 33.3 -> 35.9 dB at base 64).
+
+    ``ratio``: Cycles' aperture ratio (``camera_sample_aperture`` divides the sampled aperture
+    point's x by it after the blades' rotation): the shape is 1 / ratio as wide as it is tall,
+    its height the CoC; above 1 a vertical oval, below 1 a horizontal one. The refscene
+    ``bokeh_anamorphic`` (ratio 2) confirms the axis: its isolated lamps' bokeh are twice as
+    tall as wide (benchmarks/lens_character.py). At 1 the tables are the round/bladed ones
+    bit for bit (x / 1.0 is exact).
     """
     t = np.linspace(-1.0, 1.0, SHAPE_TABLE_SIZE)
     if blades == 0:
-        half = np.sqrt(np.clip(1.0 - t * t, 0.0, None))
+        half = np.sqrt(np.clip(1.0 - t * t, 0.0, None)) / ratio
         left, right = -half, half
     else:
         ang = math.radians(rotation_deg) + math.pi * (1.0 + 2.0 * np.arange(blades)) / blades
-        vx = np.cos(ang)
+        vx = np.cos(ang) / ratio
         vy = -np.sin(ang)                     # image-down coordinates
         left = np.zeros_like(t)
         right = np.zeros_like(t)
@@ -124,7 +132,7 @@ def aperture_tables(blades: int, rotation_deg: float) -> tuple[np.ndarray, float
 
 
 @functools.lru_cache(maxsize=16)
-def span_tables(blades: int, rotation_deg: float, base: float):
+def span_tables(blades: int, rotation_deg: float, base: float, ratio: float = 1.0):
     """Per quantised radius q (r = q / RADIUS_STEPS_PER_PX) and row offset dy: the span of the
     aperture in the one-pixel band [dy - 1/2, dy + 1/2] as (start offset, length), with the
     band's exact area as length, plus each radius's reach (max |dy|) and total area.
@@ -132,7 +140,7 @@ def span_tables(blades: int, rotation_deg: float, base: float):
     Returns (rmax, nq, lut_off, lut_len, lut_reach, lut_area) with arrays indexed [shape, q,
     dy + rmax], shape 0 = far field, 1 = near field (point-reflected aperture).
     """
-    tabs, _area = aperture_tables(blades, rotation_deg)
+    tabs, _area = aperture_tables(blades, rotation_deg, ratio)
     rmax = int(math.ceil(base)) + 1
     nq = int(math.ceil(base * RADIUS_STEPS_PER_PX)) + 2
     t = np.linspace(-1.0, 1.0, SHAPE_TABLE_SIZE)
@@ -163,7 +171,8 @@ MATCH_RADIUS_PX = 4.0
 
 
 @functools.lru_cache(maxsize=16)
-def level0_radius_map(blades: int, rotation_deg: float, table_radius: float) -> np.ndarray:
+def level0_radius_map(blades: int, rotation_deg: float, table_radius: float,
+                      ratio: float = 1.0) -> np.ndarray:
     """Per quantised radius q of a level-0 disc, the quantised radius whose area-sampled
     disc has the variance the thin lens gives radius q (q / RADIUS_STEPS_PER_PX px).
 
@@ -176,12 +185,16 @@ def level0_radius_map(blades: int, rotation_deg: float, table_radius: float) -> 
     than the smallest spreading table disc stay in their pixel, as do those of radius up to
     1/2 (inside their pixel).
     """
-    rmax, nq, lut_off, lut_len, _reach, _area = span_tables(blades, rotation_deg, table_radius)
-    tabs, _a = aperture_tables(blades, rotation_deg)
+    rmax, nq, lut_off, lut_len, _reach, _area = span_tables(blades, rotation_deg, table_radius,
+                                                            ratio)
+    tabs, _a = aperture_tables(blades, rotation_deg, ratio)
     t = np.linspace(-1.0, 1.0, SHAPE_TABLE_SIZE)
     width = np.diff(tabs[0, 1] - tabs[0, 0])            # aperture width per t step, times dt
     tm = 0.5 * (t[1:] + t[:-1])
     m2 = float((tm * tm * width).sum() / width.sum())
+    # x scaled by 1 / ratio scales the x moment by 1 / ratio^2 (the polygon's and disc's
+    # moments are isotropic); both axes' mean is the target (exactly m2 at ratio 1)
+    m2 = 0.5 * (m2 + m2 / (ratio * ratio))
     steps = float(RADIUS_STEPS_PER_PX)
     r = np.maximum(np.arange(nq, dtype=np.float64), 0.5) / steps
     qm = min(nq - 1, int(MATCH_RADIUS_PX * steps))
@@ -244,9 +257,9 @@ def own_pixel_radius(lut_off, lut_len, lut_reach, rmax: int, base: float) -> int
 
 
 @functools.lru_cache(maxsize=16)
-def _own_pixel_q(blades: int, rotation_deg: float, base: float) -> int:
+def _own_pixel_q(blades: int, rotation_deg: float, base: float, ratio: float = 1.0) -> int:
     """:func:`own_pixel_radius` of the (cached) span tables: computed once per lens."""
-    rmax, _nq, lut_off, lut_len, lut_reach, _area = span_tables(blades, rotation_deg, base)
+    rmax, _nq, lut_off, lut_len, lut_reach, _area = span_tables(blades, rotation_deg, base, ratio)
     return own_pixel_radius(lut_off, lut_len, lut_reach, rmax, base)
 
 
@@ -463,12 +476,13 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
         row_mask = None
 
     # the span tables reach the largest level-0 radius (a highlight's may pass base)
+    ratio = float(settings.aperture_ratio)
     rmax, nq, lut_off, lut_len, lut_reach, lut_area = span_tables(
-        int(settings.blades), float(settings.blade_rotation_deg), table_radius)
+        int(settings.blades), float(settings.blade_rotation_deg), table_radius, ratio)
     rq = float(RADIUS_STEPS_PER_PX)
-    q_self = _own_pixel_q(int(settings.blades), float(settings.blade_rotation_deg), base)
+    q_self = _own_pixel_q(int(settings.blades), float(settings.blade_rotation_deg), base, ratio)
     q_map = level0_radius_map(int(settings.blades), float(settings.blade_rotation_deg),
-                              table_radius)
+                              table_radius, ratio)
 
     def scatter_level(lev):
         # block sums of the level's share, its sources, their spans (into level_view(lev))

@@ -126,6 +126,7 @@ class SceneSpec:
     sensor_width_mm: float = 36.0
     lighting: Lighting = field(default_factory=Lighting)
     up: tuple = (0.0, 0.0, 1.0)
+    aperture_ratio: float = 1.0             # Cycles' anamorphic ratio of the thin lens
 
 
 def _fence_bars():
@@ -314,6 +315,44 @@ SCENES: dict = {
 }
 
 
+def _lamp_grid(depth_y: float, eye_z: float):
+    # small square lamps facing the camera just before the wall, spread over the whole frame
+    # (85 mm at 640 px: the frame is 2 x 2.64 m by 2 x 1.48 m at 12.45 m)
+    out = []
+    for row, z in enumerate((eye_z + 1.05, eye_z + 0.35, eye_z - 0.35, eye_z - 1.05)):
+        for col in range(5):
+            x = -2.2 + 1.1 * col + (0.25 if row % 2 else 0.0)
+            out.append(Box((x, depth_y - 0.03, z), (0.025, 0.01, 0.025), "lamp"))
+    return tuple(out)
+
+
+#: Scenes for the lens-character figures (bench's "lens character" table and
+#: benchmarks/lens_character.py), not part of the default bench catalogue: the lamps of
+#: refscene bokeh_lights (emission 40 before a dark wall 12.45 m away, 85 mm f/1.4 focused at
+#: 2.45 m: 30 px bokeh) as bright boxes lit by a uniform ambient term, rendered through a thin
+#: lens of Cycles' aperture ratio 2 (refscene bokeh_anamorphic's lens).
+LENS_SCENES: dict = {
+    "bokeh_lamps_anamorphic": SceneSpec(
+        name="bokeh_lamps_anamorphic",
+        description="Small bright lamps spread over a dark wall 12.45 m away, a grey ball in "
+                    "focus at 2.45 m; thin lens of aperture ratio 2 (oval bokeh).",
+        exercises="isolated HDR highlights across the frame: bokeh shape (anamorphic ratio)",
+        materials={
+            "wall": Material((0.02, 0.018, 0.016)),
+            "lamp": Material((40.0, 36.0, 30.0)),
+            "ball": Material((0.5, 0.5, 0.5), (0.2, 0.2, 0.2), "checker", 0.05),
+        },
+        primitives=(Plane((0.0, 11.85, 0.0), (0.0, -1.0, 0.0), "wall"),
+                    Sphere((0.0, 1.85, 1.2), 0.12, "ball")) + _lamp_grid(11.85, 1.25),
+        eye=(0.0, -0.6, 1.25), target=(0.0, 11.85, 1.25),
+        focal_length_mm=85.0, fstop=1.4, focus_point=(0.0, 1.85, 1.25), ao_distance_m=0.3,
+        lighting=Lighting(sun_rgb=(0.0, 0.0, 0.0), ambient_above=(1.0, 1.0, 1.0),
+                          ambient_below=(1.0, 1.0, 1.0)),
+        aperture_ratio=2.0,
+    ),
+}
+
+
 # ----------------------------------------------------------------------------- flattening
 
 def _rotation_xyz(deg):
@@ -435,9 +474,9 @@ def render_scene(name, width: int = 640, height: int = 360, *, ao_rays: int = DE
     pinhole and DOF colour a second time with ``seed + 1`` and fills :attr:`RenderedScene.noise`
     (sigma of one render = RMS difference / sqrt 2), roughly doubling the time.
     """
-    if isinstance(name, str) and name not in SCENES:
+    if isinstance(name, str) and name not in SCENES and name not in LENS_SCENES:
         raise SettingsError("scene", name, "must be one of " + ", ".join(SCENES))
-    spec = SCENES[name] if isinstance(name, str) else name
+    spec = (SCENES.get(name) or LENS_SCENES[name]) if isinstance(name, str) else name
     for opt, v in (("width", width), ("height", height)):
         if not isinstance(v, int) or isinstance(v, bool) or not 1 <= v <= 16384:
             raise SettingsError(opt, v, "must be an integer from 1 to 16384")
@@ -469,7 +508,7 @@ def render_scene(name, width: int = 640, height: int = 360, *, ao_rays: int = DE
     def colour_pass(radius, strata, s):
         out = np.empty((height, width, 3), np.float32)
         rk.render_colour(prims, mats, env, m, cam.f_px, cam.cx, cam.cy, float(radius),
-                         focus if radius > 0 else 1.0, strata, s, out)
+                         focus if radius > 0 else 1.0, strata, s, out, float(spec.aperture_ratio))
         return out
 
     t0 = time.perf_counter()
@@ -615,6 +654,7 @@ def scene_json(r: RenderedScene) -> dict:
             "sensor_width_mm": spec.sensor_width_mm,
             "aperture_radius_m": r.aperture_radius,
             "aperture_blades": 0,
+            "aperture_ratio": float(spec.aperture_ratio),
             "focus_plane": "planar (the lens focuses on the plane z_cam = -focus_distance)",
             "predicted_coc_diameter_px": {
                 "model": "thin lens: (f/N) * f_px * |1/S - 1/z|, z planar (exact for this renderer)",

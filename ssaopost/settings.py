@@ -179,6 +179,9 @@ class DOFSettings(_FromMapping):
     blade_rotation_deg : rotation of the polygonal aperture in degrees, counter-clockwise, as
         Cycles' ``aperture_rotation``: at 0 an edge's midpoint faces +x (vertices at
         rotation + 180/blades + k 360/blades).
+    aperture_ratio : Cycles' aperture ratio (anamorphic bokeh): the aperture is 1/ratio as wide
+        as it is tall (its height the CoC), after the blades' rotation; 1 is round, above 1 a
+        vertical oval, below 1 a horizontal one. Method 'lens' only.
     units_per_metre : scene units per metre, to turn the focal length in mm into scene units.
     lens_base_coc_px : method 'lens': the largest CoC diameter scattered at full resolution
         (bigger ones blend into half, quarter... resolution, each level holding diameters of
@@ -195,6 +198,7 @@ class DOFSettings(_FromMapping):
     max_coc_px: float | None = None
     blades: int = 0
     blade_rotation_deg: float = 0.0
+    aperture_ratio: float = 1.0
     units_per_metre: float = 1.0
     lens_base_coc_px: float = 6.0
     lens_far_layers: int = 3
@@ -216,6 +220,7 @@ class DOFSettings(_FromMapping):
         if self.blades != 0:
             _integer("--blades", self.blades, 3, 64)
         _finite("--blade-rotation", self.blade_rotation_deg)
+        _finite("--aperture-ratio", self.aperture_ratio, 0.1, 10.0)
         _finite("--units-per-metre", self.units_per_metre, 0, lo_open=True)
         _finite("--lens-base-coc", self.lens_base_coc_px, 1, 64)
         _integer("--lens-far-layers", self.lens_far_layers, 1, 8)

@@ -421,13 +421,14 @@ def render_gbuffer(y0, y1, prims, cam_to_world, f_px, cx, cy, depth_view, normal
 
 @row_parallel(rows_of(11, 0, weight=64))  # rows of out_rgb
 def render_colour(y0, y1, prims, materials, env, cam_to_world, f_px, cx, cy, lens_radius,
-                  focus_distance, strata, seed, out_rgb):
+                  focus_distance, strata, seed, out_rgb, aperture_ratio):
     """Colour through a thin lens: ``strata**2`` samples per pixel, box pixel filter.
 
     Each sample takes a sub-pixel position (R2 + per-pixel shift) and a point of the circular
     aperture of radius ``lens_radius`` (stratified concentric disk), and aims at the point of the
     pinhole ray through that sub-pixel position on the plane z_cam = -focus_distance. With
-    ``lens_radius = 0`` this is the anti-aliased pinhole render.
+    ``lens_radius = 0`` this is the anti-aliased pinhole render. ``aperture_ratio``: Cycles'
+    anamorphic ratio, the aperture point's camera x divided by it (``camera_sample_aperture``).
     """
     height, width = out_rgb.shape[0], out_rgb.shape[1]
     m = cam_to_world
@@ -447,7 +448,7 @@ def render_colour(y0, y1, prims, materials, env, cam_to_world, f_px, cx, cy, len
                 jv = pixel_random(i, j, 2 * s + 1, seed)
                 lu, lv = concentric_disk(((s % strata) + ju) / strata,
                                          ((s // strata) + jv) / strata)
-                lx = lu * lens_radius
+                lx = lu * lens_radius / aperture_ratio
                 ly = lv * lens_radius
                 # focus point of the pinhole ray (camera space), then the ray from the lens point
                 fx = (i + su - cx) / f_px * focus_distance - lx
