@@ -58,6 +58,10 @@ def bench_cmd(ctx, scene_dirs, report_dir, quick, repeats, no_hd, generate_size,
             # the blur sweep is timing only: at least 3 repeats even with --quick
             blur_rows = bench.run_blur_cost(scene_dirs, repeats=repeats or (3 if quick else 5),
                                             progress=step)
+            from ssaopost import lens_bench
+
+            character = lens_bench.lens_character_table(lens_bench.anamorphic_rows(scene_dirs),
+                                                        lens_bench.energy_rows())
     except SsaoPostError as exc:
         raise click.ClickException(str(exc)) from None
     finally:
@@ -77,7 +81,12 @@ def bench_cmd(ctx, scene_dirs, report_dir, quick, repeats, no_hd, generate_size,
           "## Lens DOF cost against blur", "",
           "The aperture opened until each frame's largest CoC is 64 px, then `--max-coc` set to "
           "each value; DOF time alone, and the ratio for the frame's compute (default AO + DOF).",
-          "", bench.blur_cost_table(blur_rows), ""]
+          "", bench.blur_cost_table(blur_rows), "",
+          "## Lens character", "",
+          "Aperture shapes against their truth: tone-mapped PSNR (x / (1 + x) on both images) "
+          "on scenes whose lens has an aperture ratio (anamorphic), and the total light of a "
+          "frame of isolated highlights through each aperture (1 is exact).", "",
+          character, ""]
     (out / "bench.md").write_text("\n".join(md))
     plotted = bench.plot(rows, out / "bench.png")
     if not quiet:

@@ -62,6 +62,7 @@ class BenchScene:
     max_coc_px: float = 0.0
     blades: int = 0                     # the lens's aperture (the JSON's dof block)
     blade_rotation_deg: float = 0.0
+    aperture_ratio: float = 1.0         # Cycles' anamorphic ratio (the JSON's dof block)
     dof_alpha: np.ndarray | None = None          # thin-lens alpha, where the film is transparent
     blender_alpha: np.ndarray | None = None
 
@@ -124,6 +125,7 @@ def load_scene(folder, name) -> BenchScene:
         blender_seconds=_get(meta, "blender_defocus", "defocus_node_s_estimate"),
         max_coc_px=float(_get(dof, "predicted_coc_diameter_px", "max_over_geometry", default=0.0) or 0.0),
         blades=_blades(dof), blade_rotation_deg=float(dof.get("aperture_rotation_deg") or 0.0),
+        aperture_ratio=float(dof.get("aperture_ratio") or 1.0),
         # the alpha is scored only where the film is transparent (elsewhere it is 1 throughout)
         dof_alpha=dof_alpha if dof_alpha is not None and float(color[..., 3].min()) < 1.0 else None,
         blender_alpha=blender_alpha)
@@ -280,7 +282,7 @@ def run_point(point: Point, scene: BenchScene) -> np.ndarray:
 
 def dof_output(point: Point, scene: BenchScene) -> np.ndarray:
     """A DOF point's whole output (colour and alpha) on a scene, with the scene's lens (f-stop,
-    focus, blades and their rotation from its JSON)."""
+    focus, blades, their rotation and the aperture ratio from its JSON)."""
     lens = _lens(scene)
     coc = coc_px(scene.depth_view, lens)
     if isinstance(point.settings, tuple):
@@ -291,7 +293,8 @@ def dof_output(point: Point, scene: BenchScene) -> np.ndarray:
 
     s = dataclasses.replace(point.settings, fstop=scene.fstop, focus_distance=scene.focus_distance,
                             max_coc_px=_bench_max_coc(scene), blades=scene.blades,
-                            blade_rotation_deg=scene.blade_rotation_deg)
+                            blade_rotation_deg=scene.blade_rotation_deg,
+                            aperture_ratio=scene.aperture_ratio)
     return apply_lens_dof(scene.color, scene.depth_view, coc, s)
 
 
@@ -316,7 +319,8 @@ def blur_cost(scene: BenchScene, repeats: int, sweep=BLUR_SWEEP_PX) -> list[dict
     for target in sweep:
         s = DOFSettings(method="lens", fstop=scene.fstop, focus_distance=scene.focus_distance,
                         max_coc_px=float(target), blades=scene.blades,
-                        blade_rotation_deg=scene.blade_rotation_deg)
+                        blade_rotation_deg=scene.blade_rotation_deg,
+                        aperture_ratio=scene.aperture_ratio)
         runs[target] = (np.clip(coc0, -target, target), s)
     times = {target: [] for target in sweep}
     for rnd in range(max(1, repeats) + 1):

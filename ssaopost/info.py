@@ -8,6 +8,7 @@ and lists what ``apply`` would still need (values that would fall back to defaul
 
 from __future__ import annotations
 
+import json
 import math
 import warnings
 
@@ -82,6 +83,7 @@ def describe_file(path, settings: Settings | None = None) -> dict:
             "data_window": data, "display_window": disp, "windows": relation,
             "tiled": bool(p.tile_width),
             "attributes": {n: _short(v) for n, _t, v in p.attributes}})
+    out["recorded_dof"] = recorded_dof(image)
     notes = []
     try:
         roles = find_roles(image, settings.channels)
@@ -155,6 +157,20 @@ def describe_file(path, settings: Settings | None = None) -> dict:
     return out
 
 
+def recorded_dof(image) -> dict | None:
+    """The DOF settings (lens and aperture: blades, aperture ratio...) that ssaopost recorded
+    in a file it wrote (``ssaopost:settings`` of the first part holding it), else None."""
+    for p in image.parts:
+        rec = p.attribute("ssaopost:settings")
+        if isinstance(rec, str):
+            try:
+                dof = json.loads(rec).get("dof")
+            except (ValueError, AttributeError):
+                return None
+            return dof if isinstance(dof, dict) else None
+    return None
+
+
 def format_text(d: dict) -> str:
     """The human-readable form of :func:`describe_file`'s dict."""
     lines = [f"{d['path']}"]
@@ -170,6 +186,9 @@ def format_text(d: dict) -> str:
                      + (", tiled" if p["tiled"] else ""))
         chans = ", ".join(f"{c['name']}:{c['type']}" for c in p["channels"])
         lines.append(f"    channels: {chans}")
+    if d.get("recorded_dof"):
+        lines.append("written by ssaopost with DOF: " + ", ".join(
+            f"{k} {v}" for k, v in sorted(d["recorded_dof"].items()) if v is not None))
     if d.get("roles") is None:
         lines.append(f"roles: {d.get('error')}")
         return "\n".join(lines)

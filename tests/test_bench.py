@@ -94,6 +94,7 @@ def test_bench_cli(scene_dir, tmp_path, monkeypatch):
     assert (out / "bench.md").exists() and (out / "bench.csv").exists()
     md = (out / "bench.md").read_text()
     assert "hemisphere" in md and "Lens DOF cost against blur" in md
+    assert "## Lens character" in md and "| ratio 2 |" in md
 
 
 def test_blur_cost_sweep(scene_dir):

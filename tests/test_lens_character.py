@@ -1,0 +1,137 @@
+"""Lens character (issue 25): the anamorphic aperture ratio, checked analytically (bokeh extent,
+orientation and second moments of an isolated highlight, energy, ratio 1 = round), on hard
+inputs, through the settings and the command line."""
+
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from ssaopost import lens_bench
+from ssaopost.dof_lens import apply_lens_dof, aperture_tables, span_tables
+from ssaopost.errors import SettingsError
+from ssaopost.exr import read_exr
+from ssaopost.settings import DOFSettings
+from ssaopost_cli.main import cli
+
+
+def _point_bokeh(settings, coc=20.0, size=65, sign=1.0):
+    """One bright pixel on a black background behind the focus (CoC ``coc``); a near
+    highlight (sign -1) sits on the same far background."""
+    color = np.zeros((size, size, 3), np.float32)
+    c = size // 2
+    color[c, c] = 100.0
+    cocs = np.full((size, size), coc, np.float32)
+    cocs[c, c] = sign * coc
+    out = apply_lens_dof(color, np.ones((size, size), np.float32), cocs, settings)
+    return out[..., 0].astype(np.float64), c
+
+
+def _moments(img, c):
+    yy, xx = np.mgrid[:img.shape[0], :img.shape[1]]
+    s = img.sum()
+    my, mx = (img * yy).sum() / s, (img * xx).sum() / s
+    return (my - c, mx - c, (img * (yy - my) ** 2).sum() / s, (img * (xx - mx) ** 2).sum() / s,
+            (img * (yy - my) * (xx - mx)).sum() / s)
+
+
+@pytest.mark.parametrize("ratio", [2.0, 0.5, 1.5])
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_ratio_scales_the_bokeh_width_by_one_over_ratio(ratio, sign):
+    # Cycles divides the aperture point's x by the ratio: the bokeh keeps its height (the CoC)
+    # and is 1/ratio as wide; a disc of diameter c has variance c^2 / 16 per axis (plus the
+    # spans' 1 px box, 1/12, in x)
+    s = DOFSettings(method="lens", lens_base_coc_px=64.0, aperture_ratio=ratio)
+    img, c = _point_bokeh(s, coc=20.0, sign=sign)
+    dy, dx, vy, vx, cxy = _moments(img, c)
+    assert abs(dy) < 0.05 and abs(dx) < 0.05 and abs(cxy) < 0.05
+    assert vy == pytest.approx(20.0 ** 2 / 16, rel=0.03)
+    assert vx == pytest.approx(20.0 ** 2 / 16 / ratio ** 2 + 1 / 12, rel=0.05)
+    # pixels touched: the extent plus up to two partly covered pixels at the ends
+    rows = np.flatnonzero(img.sum(axis=1) > 1e-6)
+    cols = np.flatnonzero(img.sum(axis=0) > 1e-6)
+    assert 20 <= rows.size <= 20 + 2
+    assert 20 / ratio <= cols.size <= 20 / ratio + 2
+
+
+def test_ratio_with_blades_squeezes_the_polygon():
+    s = DOFSettings(method="lens", lens_base_coc_px=64.0, blades=6, blade_rotation_deg=15.0,
+                    aperture_ratio=2.0)
+    img, c = _point_bokeh(s)
+    rnd = DOFSettings(method="lens", lens_base_coc_px=64.0, blades=6, blade_rotation_deg=15.0)
+    ref, _ = _point_bokeh(rnd)
+    _dy, _dx, vy, vx, _ = _moments(img, c)
+    _dy, _dx, vy0, vx0, _ = _moments(ref, c)
+    assert vy == pytest.approx(vy0, rel=0.02)
+    assert vx - 1 / 12 == pytest.approx((vx0 - 1 / 12) / 4, rel=0.05)
+
+
+def test_ratio_one_is_the_round_aperture_bit_for_bit():
+    for blades, rot in ((0, 0.0), (6, 15.0)):
+        a = span_tables(blades, rot, 8.0)
+        b = span_tables(blades, rot, 8.0, 1.0)
+        for x, y in zip(a[2:], b[2:]):
+            np.testing.assert_array_equal(x, y)
+    rng = np.random.default_rng(3)
+    color = rng.random((40, 56, 3), dtype=np.float32)
+    coc = (rng.random((40, 56), dtype=np.float32) - 0.4) * 30
+    depth = np.ones((40, 56), np.float32)
+    np.testing.assert_array_equal(
+        apply_lens_dof(color, depth, coc, DOFSettings(aperture_ratio=1.0)),
+        apply_lens_dof(color, depth, coc, DOFSettings()))
+
+
+def test_ratio_table_area_is_the_ellipse():
+    _tabs, area = aperture_tables(0, 0.0, 2.0)
+    assert area == pytest.approx(np.pi / 2, rel=1e-4)
+
+
+def test_energy_of_isolated_highlights_within_half_a_percent():
+    for row in lens_bench.energy_rows():
+        assert row["energy_levels"] == pytest.approx(1.0, abs=0.005), row
+        assert row["energy_full"] == pytest.approx(1.0, abs=0.005), row
+
+
+def test_ratio_non_finite_inputs_give_finite_output():
+    color = np.ones((24, 30, 3), np.float32)
+    color[3, 4] = np.nan
+    color[10, 10] = np.inf
+    coc = np.full((24, 30), 9.0, np.float32)
+    coc[5, 5] = np.inf
+    coc[6, 6] = np.nan
+    coc[7, 7] = -np.inf
+    with pytest.warns(Warning):
+        out = apply_lens_dof(color, np.ones((24, 30), np.float32), coc,
+                             DOFSettings(aperture_ratio=0.5, max_coc_px=12.0))
+    assert np.isfinite(out).all()
+
+
+@pytest.mark.parametrize("bad", [0.0, 0.05, 11.0, float("nan"), float("inf"), "2"])
+def test_ratio_validated(bad):
+    with pytest.raises(SettingsError, match="--aperture-ratio"):
+        DOFSettings(aperture_ratio=bad)
+
+
+def test_cli_apply_and_preset_record_the_ratio(tmp_path, frame_file):
+    runner = CliRunner()
+    out = tmp_path / "o.exr"
+    r = runner.invoke(cli, ["apply", str(frame_file), "-o", str(out), "--fov", "60", "--no-ao",
+                            "--fstop", "1.4", "--focus-distance", "3", "--aperture-ratio", "2"])
+    assert r.exit_code == 0, r.output
+    rec = json.loads(read_exr(out).parts[0].attribute("ssaopost:settings"))
+    assert rec["dof"]["aperture_ratio"] == 2.0
+    r = runner.invoke(cli, ["info", str(out)])
+    assert r.exit_code == 0 and "aperture_ratio" in r.output
+    preset = tmp_path / "look.toml"
+    preset.write_text("aperture-ratio = 0.5\n")
+    out2 = tmp_path / "p.exr"
+    r = runner.invoke(cli, ["apply", str(frame_file), "-o", str(out2), "--fov", "60", "--no-ao",
+                            "--config", str(preset)])
+    assert r.exit_code == 0, r.output
+    assert json.loads(read_exr(out2).parts[0].attribute("ssaopost:settings"))["dof"][
+        "aperture_ratio"] == 0.5
+    r = runner.invoke(cli, ["apply", str(frame_file), "-o", str(tmp_path / "x.exr"),
+                            "--aperture-ratio", "0"])
+    assert r.exit_code == 2 and "--aperture-ratio" in r.output and "Traceback" not in r.output
+    assert not (tmp_path / "x.exr").exists()
