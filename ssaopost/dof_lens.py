@@ -131,6 +131,172 @@ def aperture_tables(blades: int, rotation_deg: float,
     return np.ascontiguousarray(tabs), area
 
 
+#: Largest side (pixels) an aperture image is reduced to (area average) before its span tables
+#: are built: finer detail than 1/128 of the bokeh is below a pixel up to 128 px CoCs.
+APERTURE_IMAGE_MAX_PX = 128
+#: Grey levels of an aperture image's band profiles: a band's row of the picture becomes runs of
+#: one level each (one span per run, its length the run's exact area, at its centroid).
+APERTURE_IMAGE_LEVELS = 4
+#: Runs narrower than this (px) join their neighbour (an anti-aliased edge column is not a span
+#: of its own: like the convex apertures' edge bands it shortens the span beside it).
+APERTURE_IMAGE_MIN_RUN_PX = 2.0
+#: Radius steps (of 1 / RADIUS_STEPS_PER_PX px) between the radii whose aperture-image tables
+#: are built; the radii between take the next smaller built one's spans (4: within 1/8 px).
+APERTURE_IMAGE_Q_STEP = 4
+#: Most spans per band of an aperture image (the nearest runs are merged beyond it); the
+#: scatter's cost grows with the spans per band.
+APERTURE_IMAGE_MAX_SPANS = 6
+
+
+def aperture_image_key(path) -> tuple:
+    """(absolute path, mtime, size) of an aperture image: the cache key of its tables, so a
+    changed file is read again. SettingsError if it is not a readable file."""
+    import os
+
+    from .errors import SettingsError
+
+    try:
+        st = os.stat(path)
+    except OSError as exc:
+        raise SettingsError("--aperture-image", path,
+                            f"cannot be read ({exc.strerror or exc}); give a greyscale picture, "
+                            "white where the aperture is open") from None
+    return (os.path.abspath(path), st.st_mtime_ns, st.st_size)
+
+
+@functools.lru_cache(maxsize=4)
+def aperture_mask(key: tuple) -> np.ndarray:
+    """The aperture image of ``key`` (:func:`aperture_image_key`) as float64 transmission in
+    [0, 1] (scaled by its maximum, non-finite and negative values 0), reduced to at most
+    APERTURE_IMAGE_MAX_PX a side and padded to a square (the CoC spans its larger side)."""
+    from .errors import SettingsError
+    from .exr import read_grey_image
+
+    img = np.asarray(read_grey_image(key[0]), np.float64)
+    img = np.where(np.isfinite(img) & (img > 0.0), img, 0.0)
+    if img.size == 0 or img.max() <= 0.0:
+        raise SettingsError("--aperture-image", key[0], "is black everywhere; white is open")
+    img /= img.max()
+    f = max(1, -(-max(img.shape) // APERTURE_IMAGE_MAX_PX))
+    if f > 1:
+        h, w = -(-img.shape[0] // f) * f, -(-img.shape[1] // f) * f
+        img = np.pad(img, ((0, h - img.shape[0]), (0, w - img.shape[1])))
+        img = img.reshape(h // f, f, w // f, f).mean(axis=(1, 3))
+    n = max(img.shape)
+    out = np.zeros((n, n))
+    y0, x0 = (n - img.shape[0]) // 2, (n - img.shape[1]) // 2
+    out[y0:y0 + img.shape[0], x0:x0 + img.shape[1]] = img
+    return out
+
+
+def _profile_runs(prof, x_edges):
+    """Spans (start, length) of one band's profile (coverage per column, columns between
+    x_edges): runs of one grey level, narrow runs merged into a neighbour, at most
+    APERTURE_IMAGE_MAX_SPANS; each span's length is its run's area, centred on its centroid."""
+    lev = np.ceil(np.clip(prof, 0.0, 1.0) * APERTURE_IMAGE_LEVELS - 1e-9).astype(np.int64)
+    lev[prof <= 1e-12] = 0
+    if not lev.any():
+        return []
+    cut = np.flatnonzero(np.diff(lev)) + 1
+    starts = np.concatenate([[0], cut])
+    ends = np.concatenate([cut, [lev.size]])
+    wid = np.diff(x_edges)
+    mid = 0.5 * (x_edges[1:] + x_edges[:-1])
+    runs = []       # [x0, x1, area, moment, level]
+    for a, b in zip(starts, ends):
+        if lev[a] == 0:
+            continue
+        area = float((prof[a:b] * wid[a:b]).sum())
+        runs.append([x_edges[a], x_edges[b], area, float((prof[a:b] * wid[a:b] * mid[a:b]).sum()),
+                     int(lev[a])])
+
+    def merge(i):      # run i with run i + 1
+        r, o = runs[i], runs.pop(i + 1)
+        r[1] = o[1]
+        r[2] += o[2]
+        r[3] += o[3]
+        r[4] = max(r[4], o[4])
+    changed = True
+    while changed and len(runs) > 1:
+        changed = False
+        for i, r in enumerate(runs):
+            if r[1] - r[0] < APERTURE_IMAGE_MIN_RUN_PX:
+                # join the touching neighbour nearest in level (else the nearer one)
+                cands = [j for j in (i - 1, i + 1) if 0 <= j < len(runs)]
+                touch = [j for j in cands if (runs[j][1] == r[0] or runs[j][0] == r[1])]
+                if not touch:
+                    continue
+                j = min(touch, key=lambda j: abs(runs[j][4] - r[4]))
+                merge(min(i, j))
+                changed = True
+                break
+    while len(runs) > APERTURE_IMAGE_MAX_SPANS:
+        gaps = [runs[i + 1][0] - runs[i][1] for i in range(len(runs) - 1)]
+        merge(int(np.argmin(gaps)))
+    return [(r[3] / r[2] - 0.5 * r[2], r[2]) for r in runs if r[2] > 1e-12]
+
+
+@functools.lru_cache(maxsize=8)
+def image_span_tables(key: tuple, base: float, ratio: float = 1.0):
+    """:func:`span_tables` of an aperture image (``key``: :func:`aperture_image_key`): the
+    picture (row 0 at the top, as seen behind the focus; point-reflected in front of it)
+    scaled so that its larger side is the CoC, x divided by ``ratio``; each band holds up to
+    APERTURE_IMAGE_MAX_SPANS spans (the last axis is (dy + rmax) * nseg + span)."""
+    mask = aperture_mask(key)
+    n = mask.shape[0]
+    rmax = int(math.ceil(base)) + 1
+    nq = int(math.ceil(base * RADIUS_STEPS_PER_PX)) + 2
+    ndy = 2 * rmax + 1
+    t_edges = np.linspace(-1.0, 1.0, n + 1)
+    spans = {}
+    nseg = 1
+    for shape in range(2):
+        m = mask if shape == 0 else mask[::-1, ::-1]
+        cum = np.concatenate([np.zeros((1, n)), np.cumsum(m, axis=0) * (2.0 / n)])  # t units
+        for q in range(nq):
+            # radii are built every APERTURE_IMAGE_Q_STEP steps and shared by their neighbours
+            # above them (an edge moves by under 1/8 px; energy stays exact, each q being
+            # normalised by its own spans' area)
+            qb = APERTURE_IMAGE_Q_STEP * (q // APERTURE_IMAGE_Q_STEP)
+            if qb != q and q >= APERTURE_IMAGE_Q_STEP:
+                for iy in range(ndy):
+                    if (shape, qb, iy) in spans:
+                        spans[(shape, q, iy)] = spans[(shape, qb, iy)]
+                continue
+            r = max(q, 0.5) / RADIUS_STEPS_PER_PX
+            x_edges = r * t_edges / ratio
+            for iy, dy in enumerate(range(-rmax, rmax + 1)):
+                t0 = min(max((dy - 0.5) / r, -1.0), 1.0)
+                t1 = min(max((dy + 0.5) / r, -1.0), 1.0)
+                if t1 <= t0:
+                    continue
+                prof = (_interp_rows(cum, t_edges, t1) - _interp_rows(cum, t_edges, t0)) * r
+                runs = _profile_runs(prof, x_edges)
+                if runs:
+                    spans[(shape, q, iy)] = runs
+                    nseg = max(nseg, len(runs))
+    lut_off = np.zeros((2, nq, ndy, nseg))
+    lut_len = np.zeros((2, nq, ndy, nseg))
+    for (shape, q, iy), runs in spans.items():
+        for k, (start, length) in enumerate(runs):
+            lut_off[shape, q, iy, k] = start + 0.5          # pixel i spans [i, i + 1]
+            lut_len[shape, q, iy, k] = length
+    lut_area = lut_len.sum(axis=(2, 3))
+    reach = np.abs(np.arange(-rmax, rmax + 1))
+    lut_reach = np.where(lut_len.sum(axis=3) > 0.0, reach[None, None, :], 0).max(axis=2)
+    return (rmax, nq, lut_off.reshape(2, nq, ndy * nseg), lut_len.reshape(2, nq, ndy * nseg),
+            lut_reach, lut_area)
+
+
+def _interp_rows(cum, t_edges, t):
+    """Row-interpolated cumulative sums: cum (n + 1, n) at t (t_edges the row edges)."""
+    n = cum.shape[0] - 1
+    u = (t - t_edges[0]) / (t_edges[-1] - t_edges[0]) * n
+    i = min(max(int(math.floor(u)), 0), n - 1)
+    f = u - i
+    return cum[i] * (1.0 - f) + cum[i + 1] * f
+
+
 @functools.lru_cache(maxsize=16)
 def span_tables(blades: int, rotation_deg: float, base: float, ratio: float = 1.0):
     """Per quantised radius q (r = q / RADIUS_STEPS_PER_PX) and row offset dy: the span of the
@@ -172,7 +338,7 @@ MATCH_RADIUS_PX = 4.0
 
 @functools.lru_cache(maxsize=16)
 def level0_radius_map(blades: int, rotation_deg: float, table_radius: float,
-                      ratio: float = 1.0) -> np.ndarray:
+                      ratio: float = 1.0, image: tuple | None = None) -> np.ndarray:
     """Per quantised radius q of a level-0 disc, the quantised radius whose area-sampled
     disc has the variance the thin lens gives radius q (q / RADIUS_STEPS_PER_PX px).
 
@@ -185,30 +351,37 @@ def level0_radius_map(blades: int, rotation_deg: float, table_radius: float,
     than the smallest spreading table disc stay in their pixel, as do those of radius up to
     1/2 (inside their pixel).
     """
-    rmax, nq, lut_off, lut_len, _reach, _area = span_tables(blades, rotation_deg, table_radius,
-                                                            ratio)
-    tabs, _a = aperture_tables(blades, rotation_deg, ratio)
-    t = np.linspace(-1.0, 1.0, SHAPE_TABLE_SIZE)
-    width = np.diff(tabs[0, 1] - tabs[0, 0])            # aperture width per t step, times dt
-    tm = 0.5 * (t[1:] + t[:-1])
-    m2 = float((tm * tm * width).sum() / width.sum())
-    # x scaled by 1 / ratio scales the x moment by 1 / ratio^2 (the polygon's and disc's
-    # moments are isotropic); both axes' mean is the target (exactly m2 at ratio 1)
-    m2 = 0.5 * (m2 + m2 / (ratio * ratio))
+    rmax, nq, lut_off, lut_len, _reach, _area = lens_tables(blades, rotation_deg, table_radius,
+                                                            ratio, image)
+    if image is None:
+        tabs, _a = aperture_tables(blades, rotation_deg, ratio)
+        t = np.linspace(-1.0, 1.0, SHAPE_TABLE_SIZE)
+        width = np.diff(tabs[0, 1] - tabs[0, 0])            # aperture width per t step, times dt
+        tm = 0.5 * (t[1:] + t[:-1])
+        m2 = float((tm * tm * width).sum() / width.sum())
+        # x scaled by 1 / ratio scales the x moment by 1 / ratio^2 (the polygon's and disc's
+        # moments are isotropic); both axes' mean is the target (exactly m2 at ratio 1)
+        m2 = 0.5 * (m2 + m2 / (ratio * ratio))
+    else:
+        m2 = _image_second_moment(aperture_mask(image), ratio)
+    nseg = lut_len.shape[2] // (2 * rmax + 1)
     steps = float(RADIUS_STEPS_PER_PX)
     r = np.maximum(np.arange(nq, dtype=np.float64), 0.5) / steps
     qm = min(nq - 1, int(MATCH_RADIUS_PX * steps))
     # discrete variance of table radii 0..qm (both axes), from the spans of the far shape
-    ln = lut_len[0, :qm + 1]
-    a = lut_off[0, :qm + 1]
+    # (an aperture image's several spans per band: the last axis; an image's x extent may
+    # pass rmax)
+    ln = lut_len[0, :qm + 1].reshape(qm + 1, 2 * rmax + 1, nseg)
+    a = lut_off[0, :qm + 1].reshape(ln.shape)
     b = a + ln
     dy = np.arange(-rmax, rmax + 1, dtype=np.float64)
-    tot = ln.sum(axis=1)
-    var_y = (ln * dy * dy).sum(axis=1) / np.maximum(tot, 1e-300)
+    tot = ln.sum(axis=(1, 2))
+    var_y = (ln.sum(axis=2) * dy * dy).sum(axis=1) / np.maximum(tot, 1e-300)
     var_x = np.zeros(qm + 1)
-    for j in range(-rmax - 1, rmax + 2):                # pixel j spans [j, j + 1]
+    xr = rmax if image is None else int(math.ceil(rmax / min(ratio, 1.0))) + 1
+    for j in range(-xr - 1, xr + 2):                # pixel j spans [j, j + 1]
         cover = np.clip(np.minimum(b, j + 1.0) - np.maximum(a, float(j)), 0.0, None)
-        var_x += (cover * ln.astype(bool)).sum(axis=1) * j * j
+        var_x += (cover * ln.astype(bool)).sum(axis=(1, 2)) * j * j
     var_d = 0.5 * (var_y + var_x / np.maximum(tot, 1e-300))
     var_d[0] = 0.0
     target = m2 * r * r
@@ -257,10 +430,41 @@ def own_pixel_radius(lut_off, lut_len, lut_reach, rmax: int, base: float) -> int
 
 
 @functools.lru_cache(maxsize=16)
-def _own_pixel_q(blades: int, rotation_deg: float, base: float, ratio: float = 1.0) -> int:
+def _own_pixel_q(blades: int, rotation_deg: float, base: float, ratio: float = 1.0,
+                 image: tuple | None = None) -> int:
     """:func:`own_pixel_radius` of the (cached) span tables: computed once per lens."""
-    rmax, _nq, lut_off, lut_len, lut_reach, _area = span_tables(blades, rotation_deg, base, ratio)
+    rmax, _nq, lut_off, lut_len, lut_reach, _area = lens_tables(blades, rotation_deg, base, ratio,
+                                                                image)
+    nseg = lut_len.shape[2] // (2 * rmax + 1)
+    if nseg > 1:
+        # an aperture image: a disc inside its pixel has one span in band 0
+        second = lut_len.reshape(2, -1, 2 * rmax + 1, nseg)[:, :, rmax, 1:].sum(axis=2) > 0.0
+        lut_reach = np.where(second, 1, lut_reach)
+        lut_off = lut_off.reshape(2, -1, 2 * rmax + 1, nseg)[..., 0]
+        lut_len = lut_len.reshape(2, -1, 2 * rmax + 1, nseg)[..., 0]
     return own_pixel_radius(lut_off, lut_len, lut_reach, rmax, base)
+
+
+def lens_tables(blades: int, rotation_deg: float, base: float, ratio: float = 1.0,
+                image: tuple | None = None):
+    """The span tables of the lens's aperture: :func:`image_span_tables` with an aperture
+    image (``image``: its :func:`aperture_image_key`; blades are then ignored), else
+    :func:`span_tables`."""
+    if image is not None:
+        return image_span_tables(image, base, ratio)
+    return span_tables(blades, rotation_deg, base, ratio)
+
+
+def _image_second_moment(mask, ratio: float) -> float:
+    """Mean over both axes of the aperture image's second moment (unit half-side 1, x / ratio)."""
+    n = mask.shape[0]
+    c = (np.arange(n) + 0.5) / n * 2.0 - 1.0
+    tot = mask.sum()
+    my = (mask.sum(axis=1) * c).sum() / tot
+    mx = (mask.sum(axis=0) * c).sum() / tot
+    vy = (mask.sum(axis=1) * (c - my) ** 2).sum() / tot
+    vx = (mask.sum(axis=0) * (c - mx) ** 2).sum() / tot / (ratio * ratio)
+    return float(0.5 * (vy + vx))
 
 
 def _far_edges(c_far: float, n_far: int) -> np.ndarray:
@@ -477,12 +681,14 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
 
     # the span tables reach the largest level-0 radius (a highlight's may pass base)
     ratio = float(settings.aperture_ratio)
-    rmax, nq, lut_off, lut_len, lut_reach, lut_area = span_tables(
-        int(settings.blades), float(settings.blade_rotation_deg), table_radius, ratio)
+    image = aperture_image_key(settings.aperture_image) if settings.aperture_image else None
+    rmax, nq, lut_off, lut_len, lut_reach, lut_area = lens_tables(
+        int(settings.blades), float(settings.blade_rotation_deg), table_radius, ratio, image)
     rq = float(RADIUS_STEPS_PER_PX)
-    q_self = _own_pixel_q(int(settings.blades), float(settings.blade_rotation_deg), base, ratio)
+    q_self = _own_pixel_q(int(settings.blades), float(settings.blade_rotation_deg), base, ratio,
+                          image)
     q_map = level0_radius_map(int(settings.blades), float(settings.blade_rotation_deg),
-                              table_radius, ratio)
+                              table_radius, ratio, image)
 
     def scatter_level(lev):
         # block sums of the level's share, its sources, their spans (into level_view(lev))

@@ -1197,3 +1197,23 @@ def part_compression(part: ExrPart) -> str | None:
     if name.split(":")[0] in ("dwaa", "dwab") and ":" not in name and level is not None:
         return f"{name}:{float(level):g}"
     return name
+
+
+def read_grey_image(path) -> np.ndarray:
+    """A picture of any format OpenImageIO reads (PNG, TIFF, EXR...) as one float32 (H, W)
+    channel: the mean of its colour channels (alpha left out). InputError if unreadable."""
+    path = os.fspath(path)
+    inp = oiio.ImageInput.open(path)
+    if inp is None:
+        raise InputError(path, f"cannot open image: {_oiio_error()}")
+    try:
+        spec = inp.spec()
+        pixels = inp.read_image(0, 0, 0, spec.nchannels, "float")
+        if pixels is None:
+            raise InputError(path, f"cannot read image pixels: {_oiio_error(inp)}")
+    finally:
+        inp.close()
+    pixels = np.asarray(pixels, np.float32).reshape(spec.height, spec.width, spec.nchannels)
+    ncol = spec.nchannels - 1 if spec.alpha_channel == spec.nchannels - 1 and spec.nchannels > 1 \
+        else spec.nchannels
+    return np.ascontiguousarray(pixels[..., :max(ncol, 1)].mean(axis=-1), dtype=np.float32)

@@ -24,6 +24,7 @@ the pinhole one.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -127,6 +128,8 @@ class SceneSpec:
     lighting: Lighting = field(default_factory=Lighting)
     up: tuple = (0.0, 0.0, 1.0)
     aperture_ratio: float = 1.0             # Cycles' anamorphic ratio of the thin lens
+    aperture_image: str | None = None       # a name of APERTURE_SHAPES: the aperture's picture
+    cats_eye: float = 0.0                   # barrel stop (lens DOF --cats-eye's meaning)
 
 
 def _fence_bars():
@@ -353,6 +356,20 @@ LENS_SCENES: dict = {
 }
 
 
+LENS_SCENES["bokeh_lamps_star"] = dataclasses.replace(
+    LENS_SCENES["bokeh_lamps_anamorphic"], name="bokeh_lamps_star", aperture_ratio=1.0,
+    aperture_image="star",
+    description="The lamps of bokeh_lamps_anamorphic through a star-shaped aperture (the "
+                "built-in aperture picture 'star', importance-sampled).",
+    exercises="isolated HDR highlights: a custom aperture picture (--aperture-image)")
+LENS_SCENES["bokeh_lamps_cats_eye"] = dataclasses.replace(
+    LENS_SCENES["bokeh_lamps_anamorphic"], name="bokeh_lamps_cats_eye", aperture_ratio=1.0,
+    cats_eye=1.0,
+    description="The lamps of bokeh_lamps_anamorphic, round aperture, clipped by a barrel "
+                "stop (cat's eye 1: a disc displaced one radius at the corners).",
+    exercises="isolated HDR highlights across the frame: optical vignetting (--cats-eye)")
+
+
 # ----------------------------------------------------------------------------- flattening
 
 def _rotation_xyz(deg):
@@ -505,10 +522,14 @@ def render_scene(name, width: int = 640, height: int = 360, *, ao_rays: int = DE
                              float(spec.ao_distance_m), k_ao, s, out)
         return out
 
+    cdf_rows, cdf_cols = aperture_cdf(spec.aperture_image)
+    barrel = barrel_stop(spec.cats_eye, lens_radius, cam)
+
     def colour_pass(radius, strata, s):
         out = np.empty((height, width, 3), np.float32)
         rk.render_colour(prims, mats, env, m, cam.f_px, cam.cx, cam.cy, float(radius),
-                         focus if radius > 0 else 1.0, strata, s, out, float(spec.aperture_ratio))
+                         focus if radius > 0 else 1.0, strata, s, out, float(spec.aperture_ratio),
+                         cdf_rows, cdf_cols, *(barrel if radius > 0 else (0.0, 0.0)))
         return out
 
     t0 = time.perf_counter()
@@ -539,6 +560,50 @@ def render_scene(name, width: int = 640, height: int = 360, *, ao_rays: int = DE
         focus_distance=focus, aperture_radius=lens_radius,
         samples={"ao_rays": ao_rays, "dof_rays": dof_rays, "aa_rays": aa_rays, "seed": seed},
         timings=timings, noise=noise)
+
+
+def aperture_shape(name: str, n: int = 64) -> np.ndarray:
+    """A built-in aperture picture (n x n float32, 1 open, row 0 at the top), 4x4
+    supersampled: 'star' (five points, one up)."""
+    if name not in APERTURE_SHAPES:
+        raise SettingsError("aperture image", name, "must be one of " + ", ".join(APERTURE_SHAPES))
+    k = 4
+    c = (np.arange(n * k) + 0.5) / (n * k) * 2.0 - 1.0
+    u, v = np.meshgrid(c, -c)                      # x right, y up
+    mask = APERTURE_SHAPES[name](u, v).astype(np.float32)
+    return mask.reshape(n, k, n, k).mean(axis=(1, 3))
+
+
+APERTURE_SHAPES = {
+    "star": lambda u, v: np.hypot(u, v) < 0.4 + 0.58 * np.abs(np.cos(2.5 * (np.arctan2(v, u) - np.pi / 2))) ** 3,
+}
+
+
+def aperture_cdf(name):
+    """Cumulative distributions (rows, then columns per row) of a built-in aperture picture for
+    the ray caster's importance sampling; (1,) and (1, 1) zeros for the round aperture."""
+    if name is None:
+        return np.zeros(1), np.zeros((1, 1))
+    m = aperture_shape(name).astype(np.float64)
+    rows = m.sum(axis=1)
+    cdf_rows = np.concatenate([[0.0], np.cumsum(rows)]) / rows.sum()
+    cols = np.cumsum(m, axis=1)
+    cdf_cols = np.concatenate([np.zeros((m.shape[0], 1)), cols], axis=1)
+    cdf_cols /= np.maximum(cols[:, -1:], 1e-300)
+    return cdf_rows, np.ascontiguousarray(cdf_cols)
+
+
+def barrel_stop(amount: float, lens_radius: float, cam: Camera) -> tuple:
+    """(distance, radius) of the barrel stop that gives the lens DOF's ``--cats-eye AMOUNT``:
+    a stop of the aperture's radius at a distance d in front of it clips the rays of image
+    point p (camera units p / f_px) to the aperture points within its radius of -d p (for a
+    point at infinity; a point at depth Z: d / (1 - d / Z), 1 % more at Z = 12 m, d = 0.12 m),
+    i.e. a disc displaced by AMOUNT radii at the frame's corner: d = AMOUNT r f_px / r_corner.
+    (0, 0) when AMOUNT is 0."""
+    if amount <= 0.0:
+        return (0.0, 0.0)
+    r_corner = math.hypot(0.5 * cam.width, 0.5 * cam.height)
+    return (float(amount * lens_radius * cam.f_px / r_corner), float(lens_radius))
 
 
 def _diff_stats(a, b, mask=None) -> dict:
@@ -655,6 +720,8 @@ def scene_json(r: RenderedScene) -> dict:
             "aperture_radius_m": r.aperture_radius,
             "aperture_blades": 0,
             "aperture_ratio": float(spec.aperture_ratio),
+            "aperture_image": spec.aperture_image,
+            "cats_eye": float(spec.cats_eye),
             "focus_plane": "planar (the lens focuses on the plane z_cam = -focus_distance)",
             "predicted_coc_diameter_px": {
                 "model": "thin lens: (f/N) * f_px * |1/S - 1/z|, z planar (exact for this renderer)",

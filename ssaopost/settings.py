@@ -182,6 +182,10 @@ class DOFSettings(_FromMapping):
     aperture_ratio : Cycles' aperture ratio (anamorphic bokeh): the aperture is 1/ratio as wide
         as it is tall (its height the CoC), after the blades' rotation; 1 is round, above 1 a
         vertical oval, below 1 a horizontal one. Method 'lens' only.
+    aperture_image : path of a greyscale picture of the aperture (white open, grey partly
+        transmitting), scaled to each pixel's CoC (its larger side the CoC; x / aperture_ratio);
+        seen upright behind the focus, rotated 180 degrees in front. Replaces the blades.
+        Method 'lens' only.
     units_per_metre : scene units per metre, to turn the focal length in mm into scene units.
     lens_base_coc_px : method 'lens': the largest CoC diameter scattered at full resolution
         (bigger ones blend into half, quarter... resolution, each level holding diameters of
@@ -199,6 +203,7 @@ class DOFSettings(_FromMapping):
     blades: int = 0
     blade_rotation_deg: float = 0.0
     aperture_ratio: float = 1.0
+    aperture_image: str | None = None
     units_per_metre: float = 1.0
     lens_base_coc_px: float = 6.0
     lens_far_layers: int = 3
@@ -221,6 +226,10 @@ class DOFSettings(_FromMapping):
             _integer("--blades", self.blades, 3, 64)
         _finite("--blade-rotation", self.blade_rotation_deg)
         _finite("--aperture-ratio", self.aperture_ratio, 0.1, 10.0)
+        if self.aperture_image is not None and (not isinstance(self.aperture_image, str)
+                                                or not self.aperture_image.strip()):
+            raise SettingsError("--aperture-image", self.aperture_image,
+                                "must be the path of a greyscale picture (white open)")
         _finite("--units-per-metre", self.units_per_metre, 0, lo_open=True)
         _finite("--lens-base-coc", self.lens_base_coc_px, 1, 64)
         _integer("--lens-far-layers", self.lens_far_layers, 1, 8)

@@ -212,7 +212,8 @@ def _colour(spec, w, h, lens_radius, focus, strata, seed=0):
     f_px = spec.focal_length_mm / spec.sensor_width_mm * w
     out = np.empty((h, w, 3), np.float32)
     rk.render_colour(prims, mats, env, m, f_px, 0.5 * w, 0.5 * h, float(lens_radius),
-                     float(focus), strata, seed, out, 1.0)
+                     float(focus), strata, seed, out, 1.0, np.zeros(1),
+                     np.zeros((1, 1)), 0.0, 0.0)
     return out, f_px
 
 

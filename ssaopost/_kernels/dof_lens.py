@@ -606,24 +606,26 @@ def spread_source_row(yq, dy, row_start, reach_ge, rmax, src_x, src_k, src_q, sr
     width = diff.shape[1] - 2
     n = reach_ge[yq, abs(dy)]
     s0 = row_start[yq]
-    col = dy + rmax
+    nseg = lut_len.shape[2] // (2 * rmax + 1)
+    col0 = (dy + rmax) * nseg
     for i in range(s0, s0 + n):
         k = np.int64(src_k[i])
         shape = 1 if k == NEAR_LAYER else 0
         q = src_q[i]
-        length = lut_len[shape, q, col]
-        if length <= 0.0:
-            continue
-        a = src_x[i] + lut_off[shape, q, col]
-        b = a + length
-        if used[k] == 0:
-            clear_layer(diff, k)
-            used[k] = 1
-        add_span(diff, k, a, b, src_v, i)
-        if a < 0.0:
-            add_span(diff, k, -min(b, 0.0), -a, src_v, i)
-        if b > width:
-            add_span(diff, k, 2.0 * width - b, 2.0 * width - max(a, width), src_v, i)
+        for col in range(col0, col0 + nseg):
+            length = lut_len[shape, q, col]
+            if length <= 0.0:
+                break
+            a = src_x[i] + lut_off[shape, q, col]
+            b = a + length
+            if used[k] == 0:
+                clear_layer(diff, k)
+                used[k] = 1
+            add_span(diff, k, a, b, src_v, i)
+            if a < 0.0:
+                add_span(diff, k, -min(b, 0.0), -a, src_v, i)
+            if b > width:
+                add_span(diff, k, 2.0 * width - b, 2.0 * width - max(a, width), src_v, i)
 
 
 @kernel
@@ -650,6 +652,10 @@ def spread_row(y, nrows, row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, 
     len_flat = lut_len.reshape(lut_len.size)
     ncol = lut_len.shape[2]
     near_base = lut_len.shape[1] * ncol
+    # spans per band: 1 for a convex aperture, several for an aperture image (lut_len's last
+    # axis holds (dy + rmax) * nseg + segment)
+    nseg = ncol // (2 * rmax + 1)
+    nseg_u = np.uint64(nseg)
     u1 = np.uint64(1)
     u2 = np.uint64(2)
     u3 = np.uint64(3)
@@ -662,67 +668,68 @@ def spread_row(y, nrows, row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, 
         dy = y - yq
         n = reach_ge[yq, abs(dy)]
         s0 = row_start[yq]
-        col = dy + rmax
+        col = (dy + rmax) * nseg
         for i in range(np.uint64(s0), np.uint64(s0 + n)):
             k = np.int64(src_k[i])
-            t = np.uint64((near_base if k == NEAR_LAYER else 0) + np.int64(src_q[i]) * ncol + col)
-            length = len_flat[t]
-            if length <= 0.0:
-                continue
-            a = src_x[i] + off_flat[t]
-            b = a + length
-            if used[k] == 0:
-                clear_layer(diff, k)
-                used[k] = 1
-            if a < 0.0 or b > width:
-                si = np.int64(i)     # the helpers' signed signature (one compiled version)
-                add_span(diff, k, a, b, src_v, si)
-                if a < 0.0:
-                    add_span(diff, k, -min(b, 0.0), -a, src_v, si)
-                if b > width:
-                    add_span(diff, k, 2.0 * width - b, 2.0 * width - max(a, width), src_v, si)
-                continue
-            fa_floor = math.floor(a)
-            fb_floor = math.floor(b)
-            fa = a - fa_floor
-            fb = b - fb_floor
-            ia0 = int(fa_floor)
-            ib0 = int(fb_floor)
-            ia1 = ia0 + 1
-            ib1 = min(ib0 + 1, width2 - 1)
-            wa0 = 1.0 - fa
-            wb0 = fb - 1.0
-            if nc != 4:
-                si = np.int64(i)
-                splat_span(diff, k, ia0, ia1, ib0, ib1, wa0, fa, wb0, fb, src_v, si)
-                continue
-            # splat_span's RGB + coverage case written out: LLVM does not inline the helper
-            # (its array arguments travel as structs), and this is the hottest loop of the
-            # lens DOF (composite_full on stairs: 65 -> 39 ms on one thread, same values)
-            v0 = src_v[i, 0]
-            v1 = src_v[i, 1]
-            v2 = src_v[i, 2]
-            v3 = src_v[i, 3]
-            row = k * width2 * 4
-            pa = np.uint64(row + ia0 * 4)       # pixel ia0, then ia1 = ia0 + 1 at pa + 4
-            pb = np.uint64(row + ib0 * 4)
-            pc = np.uint64(row + ib1 * 4)
-            diff_flat[pa] += v0 * wa0
-            diff_flat[pa + u1] += v1 * wa0
-            diff_flat[pa + u2] += v2 * wa0
-            diff_flat[pa + u3] += v3 * wa0
-            diff_flat[pa + u4] += v0 * fa
-            diff_flat[pa + u5] += v1 * fa
-            diff_flat[pa + u6] += v2 * fa
-            diff_flat[pa + u7] += v3 * fa
-            diff_flat[pb] += v0 * wb0
-            diff_flat[pb + u1] += v1 * wb0
-            diff_flat[pb + u2] += v2 * wb0
-            diff_flat[pb + u3] += v3 * wb0
-            diff_flat[pc] -= v0 * fb
-            diff_flat[pc + u1] -= v1 * fb
-            diff_flat[pc + u2] -= v2 * fb
-            diff_flat[pc + u3] -= v3 * fb
+            t0 = np.uint64((near_base if k == NEAR_LAYER else 0) + np.int64(src_q[i]) * ncol + col)
+            for t in range(t0, t0 + nseg_u):
+                length = len_flat[t]
+                if length <= 0.0:
+                    break           # a band's spans come first, the unused ones are 0
+                a = src_x[i] + off_flat[t]
+                b = a + length
+                if used[k] == 0:
+                    clear_layer(diff, k)
+                    used[k] = 1
+                if a < 0.0 or b > width:
+                    si = np.int64(i)     # the helpers' signed signature (one compiled version)
+                    add_span(diff, k, a, b, src_v, si)
+                    if a < 0.0:
+                        add_span(diff, k, -min(b, 0.0), -a, src_v, si)
+                    if b > width:
+                        add_span(diff, k, 2.0 * width - b, 2.0 * width - max(a, width), src_v, si)
+                    continue
+                fa_floor = math.floor(a)
+                fb_floor = math.floor(b)
+                fa = a - fa_floor
+                fb = b - fb_floor
+                ia0 = int(fa_floor)
+                ib0 = int(fb_floor)
+                ia1 = ia0 + 1
+                ib1 = min(ib0 + 1, width2 - 1)
+                wa0 = 1.0 - fa
+                wb0 = fb - 1.0
+                if nc != 4:
+                    si = np.int64(i)
+                    splat_span(diff, k, ia0, ia1, ib0, ib1, wa0, fa, wb0, fb, src_v, si)
+                    continue
+                # splat_span's RGB + coverage case written out: LLVM does not inline the helper
+                # (its array arguments travel as structs), and this is the hottest loop of the
+                # lens DOF (composite_full on stairs: 65 -> 39 ms on one thread, same values)
+                v0 = src_v[i, 0]
+                v1 = src_v[i, 1]
+                v2 = src_v[i, 2]
+                v3 = src_v[i, 3]
+                row = k * width2 * 4
+                pa = np.uint64(row + ia0 * 4)       # pixel ia0, then ia1 = ia0 + 1 at pa + 4
+                pb = np.uint64(row + ib0 * 4)
+                pc = np.uint64(row + ib1 * 4)
+                diff_flat[pa] += v0 * wa0
+                diff_flat[pa + u1] += v1 * wa0
+                diff_flat[pa + u2] += v2 * wa0
+                diff_flat[pa + u3] += v3 * wa0
+                diff_flat[pa + u4] += v0 * fa
+                diff_flat[pa + u5] += v1 * fa
+                diff_flat[pa + u6] += v2 * fa
+                diff_flat[pa + u7] += v3 * fa
+                diff_flat[pb] += v0 * wb0
+                diff_flat[pb + u1] += v1 * wb0
+                diff_flat[pb + u2] += v2 * wb0
+                diff_flat[pb + u3] += v3 * wb0
+                diff_flat[pc] -= v0 * fb
+                diff_flat[pc + u1] -= v1 * fb
+                diff_flat[pc + u2] -= v2 * fb
+                diff_flat[pc + u3] -= v3 * fb
     # mirrored rows: virtual row -1 - y above the top, 2 nrows - 1 - y below the bottom
     for yq in range(0, min(nrows, rmax - y)):
         spread_source_row(yq, -1 - y - yq, row_start, reach_ge, rmax, src_x, src_k, src_q,

@@ -92,6 +92,37 @@ def concentric_disk(u, v):
 
 
 @kernel
+def _cdf_pick(cdf, u):
+    """Index i with cdf[i] <= u < cdf[i + 1] (cdf non-decreasing, cdf[0] = 0, cdf[-1] = 1) and
+    the position of u inside that bin, in [0, 1)."""
+    lo = 0
+    hi = cdf.shape[0] - 1
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if cdf[mid] <= u:
+            lo = mid
+        else:
+            hi = mid
+    w = cdf[lo + 1] - cdf[lo]
+    f = (u - cdf[lo]) / w if w > 0.0 else 0.5
+    return lo, min(max(f, 0.0), 0.999999)
+
+
+@kernel
+def aperture_image_point(cdf_rows, cdf_cols, u, v):
+    """A point of the aperture image's square [-1, 1]^2 (camera x right, y up; image row 0 at
+    the top) importance-sampled by its transmission: a row from the rows' cumulative
+    distribution, a column from that row's, uniform inside the pixel."""
+    n_r = cdf_rows.shape[0] - 1
+    n_c = cdf_cols.shape[1] - 1
+    i, fi = _cdf_pick(cdf_rows, v)
+    j, fj = _cdf_pick(cdf_cols[i], u)
+    x = (j + fj) / n_c * 2.0 - 1.0
+    y = 1.0 - (i + fi) / n_r * 2.0
+    return x, y
+
+
+@kernel
 def intersect(prims, k, ox, oy, oz, dx, dy, dz, tmin, tmax):
     """Ray parameter of the nearest hit of primitive ``k`` in (tmin, tmax), and a face code.
 
@@ -421,7 +452,8 @@ def render_gbuffer(y0, y1, prims, cam_to_world, f_px, cx, cy, depth_view, normal
 
 @row_parallel(rows_of(11, 0, weight=64))  # rows of out_rgb
 def render_colour(y0, y1, prims, materials, env, cam_to_world, f_px, cx, cy, lens_radius,
-                  focus_distance, strata, seed, out_rgb, aperture_ratio):
+                  focus_distance, strata, seed, out_rgb, aperture_ratio, cdf_rows, cdf_cols,
+                  barrel_distance, barrel_radius):
     """Colour through a thin lens: ``strata**2`` samples per pixel, box pixel filter.
 
     Each sample takes a sub-pixel position (R2 + per-pixel shift) and a point of the circular
@@ -429,6 +461,12 @@ def render_colour(y0, y1, prims, materials, env, cam_to_world, f_px, cx, cy, len
     pinhole ray through that sub-pixel position on the plane z_cam = -focus_distance. With
     ``lens_radius = 0`` this is the anti-aliased pinhole render. ``aperture_ratio``: Cycles'
     anamorphic ratio, the aperture point's camera x divided by it (``camera_sample_aperture``).
+    Aperture image: with ``cdf_rows`` longer than 1, aperture points are importance-sampled
+    from the picture (:func:`aperture_image_point`) over the square of half-side
+    ``lens_radius``. Cat's eye: with ``barrel_radius`` > 0 a second stop of that radius at
+    ``barrel_distance`` in front of the aperture (on the axis) stops the rays that miss it;
+    a pixel averages its rays that pass (each image point keeps its brightness, as the
+    vignetting-free lens DOF does).
     """
     height, width = out_rgb.shape[0], out_rgb.shape[1]
     m = cam_to_world
@@ -441,13 +479,18 @@ def render_colour(y0, y1, prims, materials, env, cam_to_world, f_px, cx, cy, len
             acc_r = 0.0
             acc_g = 0.0
             acc_b = 0.0
+            passed = 0
             for s in range(n):
                 su = _frac(0.5 + _R2_A1 * s + shift_u)
                 sv = _frac(0.5 + _R2_A2 * s + shift_v)
                 ju = pixel_random(i, j, 2 * s, seed)
                 jv = pixel_random(i, j, 2 * s + 1, seed)
-                lu, lv = concentric_disk(((s % strata) + ju) / strata,
-                                         ((s // strata) + jv) / strata)
+                if cdf_rows.shape[0] > 1:
+                    lu, lv = aperture_image_point(cdf_rows, cdf_cols, ((s % strata) + ju) / strata,
+                                                  ((s // strata) + jv) / strata)
+                else:
+                    lu, lv = concentric_disk(((s % strata) + ju) / strata,
+                                             ((s // strata) + jv) / strata)
                 lx = lu * lens_radius / aperture_ratio
                 ly = lv * lens_radius
                 # focus point of the pinhole ray (camera space), then the ray from the lens point
@@ -461,6 +504,13 @@ def render_colour(y0, y1, prims, materials, env, cam_to_world, f_px, cx, cy, len
                 ox = m[0, 3] + m[0, 0] * lx + m[0, 1] * ly
                 oy = m[1, 3] + m[1, 0] * lx + m[1, 1] * ly
                 oz = m[2, 3] + m[2, 0] * lx + m[2, 1] * ly
+                if barrel_radius > 0.0:
+                    # the ray (camera space) where it crosses the barrel's plane
+                    bx = lx + fx / -fz * barrel_distance
+                    by = ly + fy / -fz * barrel_distance
+                    if bx * bx + by * by > barrel_radius * barrel_radius:
+                        continue
+                passed += 1
                 dx = m[0, 0] * fx + m[0, 1] * fy + m[0, 2] * fz
                 dy = m[1, 0] * fx + m[1, 1] * fy + m[1, 2] * fz
                 dz = m[2, 0] * fx + m[2, 1] * fy + m[2, 2] * fz
@@ -473,9 +523,12 @@ def render_colour(y0, y1, prims, materials, env, cam_to_world, f_px, cx, cy, len
                 acc_r += r
                 acc_g += g
                 acc_b += b
+            if passed < n:
+                inv_n = 1.0 / max(passed, 1)
             out_rgb[j, i, 0] = acc_r * inv_n
             out_rgb[j, i, 1] = acc_g * inv_n
             out_rgb[j, i, 2] = acc_b * inv_n
+            inv_n = 1.0 / n
 
 
 @row_parallel(rows_of(8, 0, weight=64))  # rows of out_ao
