@@ -106,6 +106,7 @@ def effect_options(fn):
         click.option("--blades", type=int, help="Aperture blades: 0 round bokeh (default), 3+ polygon."),
         click.option("--blade-rotation", "blade_rotation_deg", type=float, metavar="DEG", help="Rotation of the polygonal aperture, as Cycles' aperture rotation (default 0: an edge faces +x)."),
         click.option("--aperture-image", "aperture_image", type=str, metavar="FILE", help="Custom bokeh: a greyscale picture of the aperture (white open; PNG, TIFF, EXR...) scaled to each pixel's CoC, energy kept (lens method; replaces --blades)."),
+        click.option("--cats-eye", "cats_eye", type=float, metavar="AMOUNT", help="Cat's-eye bokeh (optical vignetting): the aperture clipped by the lens barrel, a disc displaced AMOUNT radii at the frame corners, in proportion towards the centre (0 off, default; up to 1.5; lens method)."),
         click.option("--aperture-ratio", "aperture_ratio", type=float, metavar="R", help="Anamorphic bokeh, as Cycles' aperture ratio: the aperture 1/R as wide as tall (default 1 round; 2 a vertical oval; lens method)."),
         click.option("--units-per-metre", type=float, help="Scene units per metre, to convert the focal length (default 1: scene in metres; a USD --camera gives 1/metersPerUnit)."),
         # output
@@ -126,7 +127,7 @@ _GROUPS = {
     "ao": ("ao_method", "ao_radius", "ao_strength", "ao_power", "ao_samples", "ao_quality",
            "ao_grid", "ao_thickness", "ao_denoise", "ao_seed", "ao_bent_normals"),
     "dof": ("dof_method", "fstop", "focus_distance", "focus_pixel", "max_coc_px", "blades",
-            "blade_rotation_deg", "aperture_ratio", "aperture_image", "units_per_metre", "lens_base_coc_px", "lens_far_layers"),
+            "blade_rotation_deg", "aperture_ratio", "aperture_image", "cats_eye", "units_per_metre", "lens_base_coc_px", "lens_far_layers"),
     "channels": ("color_channels", "depth_channel", "normal_channels", "ao_layer", "view",
                  "albedo_layer"),
     "output": ("overwrite", "debug_dir", "debug_channels", "flatten", "compression"),

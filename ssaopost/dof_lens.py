@@ -99,6 +99,13 @@ def aperture_tables(blades: int, rotation_deg: float,
     tall as wide (benchmarks/lens_character.py). At 1 the tables are the round/bladed ones
     bit for bit (x / 1.0 is exact).
     """
+    t, left, right = aperture_edges(blades, rotation_deg, ratio)
+    return _integrated_edges(t, left, right)
+
+
+def aperture_edges(blades: int, rotation_deg: float, ratio: float = 1.0):
+    """(t, left, right): the far-field unit aperture's edges x(t) on SHAPE_TABLE_SIZE rows t
+    in [-1, 1] (image-down y / radius), as :func:`aperture_tables` describes them."""
     t = np.linspace(-1.0, 1.0, SHAPE_TABLE_SIZE)
     if blades == 0:
         half = np.sqrt(np.clip(1.0 - t * t, 0.0, None)) / ratio
@@ -118,6 +125,11 @@ def aperture_tables(blades: int, rotation_deg: float,
                 continue
             xs = x1[hit] + (tv - y1[hit]) * (x2[hit] - x1[hit]) / (y2[hit] - y1[hit])
             left[n], right[n] = xs.min(), xs.max()
+    return t, left, right
+
+
+def _integrated_edges(t, left, right):
+    """:func:`aperture_tables`' (tabs, area) from the far field's edges on rows t."""
     # near field: point reflection x -> -x, t -> -t
     near_left, near_right = -right[::-1], -left[::-1]
     dt = t[1] - t[0]
@@ -307,6 +319,12 @@ def span_tables(blades: int, rotation_deg: float, base: float, ratio: float = 1.
     dy + rmax], shape 0 = far field, 1 = near field (point-reflected aperture).
     """
     tabs, _area = aperture_tables(blades, rotation_deg, ratio)
+    return spans_of_tabs(tabs, base)
+
+
+def spans_of_tabs(tabs, base: float):
+    """:func:`span_tables` of an aperture given by its integrated edges (``tabs``, as
+    :func:`aperture_tables` returns them)."""
     rmax = int(math.ceil(base)) + 1
     nq = int(math.ceil(base * RADIUS_STEPS_PER_PX)) + 2
     t = np.linspace(-1.0, 1.0, SHAPE_TABLE_SIZE)
@@ -329,6 +347,61 @@ def span_tables(blades: int, rotation_deg: float, base: float, ratio: float = 1.
     reach = np.abs(dy).astype(np.int64)
     lut_reach = np.where(lut_len > 0.0, reach[None, None, :], 0).max(axis=2)
     return rmax, nq, lut_off, lut_len, lut_reach, lut_area
+
+
+#: Cat's eye: image-position bins along the frame's larger side (the other side in proportion);
+#: each bin has its own span tables, for the barrel disc displaced as at the bin's centre
+#: (at 640 x 360, 10 x 6 bins of 64 x 60 px: the displacement within 0.09 AMOUNT radii of
+#: exact). Fewer where the tables' radius count would overflow the sources' int16 index.
+CATS_EYE_BINS = 10
+
+
+def cats_eye_grid(width: int, height: int, nq: int) -> tuple[int, int]:
+    """(bins across, bins down) of the cat's eye tables for a frame."""
+    long_side = max(width, height, 1)
+    nbx = max(1, round(CATS_EYE_BINS * width / long_side))
+    nby = max(1, round(CATS_EYE_BINS * height / long_side))
+    while nbx * nby * nq > np.iinfo(np.int16).max and max(nbx, nby) > 1:
+        nbx, nby = max(1, nbx - 1), max(1, nby - 1)
+    return nbx, nby
+
+
+@functools.lru_cache(maxsize=4)
+def cats_eye_tables(blades: int, rotation_deg: float, base: float, ratio: float, amount: float,
+                    width: int, height: int):
+    """:func:`span_tables` of the cat's eye: per image-position bin, the aperture intersected
+    with the lens barrel, a disc of the aperture's radius (1, the aperture's height) displaced
+    towards the image centre by ``amount`` radii times the bin centre's distance from the
+    centre over the half diagonal (far field, on screen; the near field is its point
+    reflection, displaced away from the centre). Rows of the tables: bin * nq + q. Also
+    returns the per-pixel row offset (bin * nq, int16 (height, width)) for the kernels."""
+    t, left, right = aperture_edges(blades, rotation_deg, ratio)
+    rmax, nq = int(math.ceil(base)) + 1, int(math.ceil(base * RADIUS_STEPS_PER_PX)) + 2
+    nbx, nby = cats_eye_grid(width, height, nq)
+    r_corner = math.hypot(0.5 * width, 0.5 * height) or 1.0
+    parts = []
+    for by in range(nby):
+        for bx in range(nbx):
+            px = (bx + 0.5) / nbx * width - 0.5 * width
+            py = (by + 0.5) / nby * height - 0.5 * height
+            dx, dy = -amount * px / r_corner, -amount * py / r_corner
+            half = np.sqrt(np.clip(1.0 - (t - dy) ** 2, 0.0, None))
+            lo = np.maximum(left, dx - half)
+            hi = np.minimum(right, dx + half)
+            open_ = (hi > lo) & (np.abs(t - dy) < 1.0)
+            lo = np.where(open_, lo, 0.0)
+            hi = np.where(open_, hi, 0.0)
+            tabs, _area = _integrated_edges(t, lo, hi)
+            parts.append(spans_of_tabs(tabs, base))
+    lut_off = np.ascontiguousarray(np.concatenate([p[2] for p in parts], axis=1))
+    lut_len = np.ascontiguousarray(np.concatenate([p[3] for p in parts], axis=1))
+    lut_reach = np.ascontiguousarray(np.concatenate([p[4] for p in parts], axis=1))
+    lut_area = np.ascontiguousarray(np.concatenate([p[5] for p in parts], axis=1))
+    ix = np.minimum((np.arange(width) * nbx) // max(width, 1), nbx - 1)
+    iy = np.minimum((np.arange(height) * nby) // max(height, 1), nby - 1)
+    q_bin = ((iy[:, None] * nbx + ix[None, :]) * nq).astype(np.int16)
+    q_bin.setflags(write=False)
+    return rmax, nq, lut_off, lut_len, lut_reach, lut_area, q_bin
 
 
 #: Radii (px) up to which the level-0 discs are variance-matched on the tables; beyond it the
@@ -684,6 +757,11 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
     image = aperture_image_key(settings.aperture_image) if settings.aperture_image else None
     rmax, nq, lut_off, lut_len, lut_reach, lut_area = lens_tables(
         int(settings.blades), float(settings.blade_rotation_deg), table_radius, ratio, image)
+    q_bin = np.zeros((0, 0), dtype=np.int16)       # no position bins: one table per radius
+    if settings.cats_eye > 0.0 and image is None:
+        rmax, nq, lut_off, lut_len, lut_reach, lut_area, q_bin = cats_eye_tables(
+            int(settings.blades), float(settings.blade_rotation_deg), table_radius, ratio,
+            float(settings.cats_eye), w, h)
     rq = float(RADIUS_STEPS_PER_PX)
     q_self = _own_pixel_q(int(settings.blades), float(settings.blade_rotation_deg), base, ratio,
                           image)
@@ -699,11 +777,11 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
         _k.downsample_level(col, coc, lev0, levf, row_mask, far_edges, lev, acc, coc_acc, span)
         cnt = np.zeros((hl, rmax + 1), dtype=np.int64)
         scale = float(1 << lev)
-        _k.count_sources_level(acc, coc_acc, span, scale, rq, nq, lut_reach, cnt)
+        _k.count_sources_level(acc, coc_acc, span, scale, rq, nq, lut_reach, q_bin, cnt)
         row_start, reach_ge = _build_sources(cnt, rmax)
         sx, sk, sq, sv = _source_arrays(int(row_start[-1]), nc)
         _k.fill_sources_level(acc, coc_acc, span, scale, rmax, rq, nq, lut_reach, lut_area,
-                              row_start, reach_ge, sx, sk, sq, sv)
+                              q_bin, row_start, reach_ge, sx, sk, sq, sv)
         flag = up_flag[flag_off[lev]:flag_off[lev] + nlayers * hl].reshape(nlayers, hl)
         _k.spread_level(row_start, reach_ge, rmax, sx, sk, sq, sv, lut_off, lut_len,
                         level_view(lev, hl, wl), flag)
@@ -711,11 +789,11 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
     def full_sources():
         # the level-0 sources of the full-resolution pass (read only coc, lev0, levf)
         cnt = np.zeros((h, rmax + 1), dtype=np.int64)
-        _k.count_sources_full(coc, lev0, levf, rq, nq, q_map, q_self, lut_reach, cnt)
+        _k.count_sources_full(coc, lev0, levf, rq, nq, q_map, q_self, lut_reach, q_bin, cnt)
         row_start, reach_ge = _build_sources(cnt, rmax)
         sources = _source_arrays(int(row_start[-1]), nc)
         _k.fill_sources_full(col, coc, far_edges, lev0, levf, rmax, rq, nq, q_map, q_self, lut_reach,
-                             lut_area, row_start, reach_ge, *sources)
+                             lut_area, q_bin, row_start, reach_ge, *sources)
         return row_start, reach_ge, sources
 
     tasks = [functools.partial(scatter_level, lev) for lev in range(1, nlev)]

@@ -186,6 +186,10 @@ class DOFSettings(_FromMapping):
         transmitting), scaled to each pixel's CoC (its larger side the CoC; x / aperture_ratio);
         seen upright behind the focus, rotated 180 degrees in front. Replaces the blades.
         Method 'lens' only.
+    cats_eye : optical vignetting (cat's-eye bokeh): the aperture is intersected with the lens
+        barrel, a disc of its radius displaced towards the image centre by cats_eye radii times
+        the pixel's distance from the centre over the half diagonal; 0 is off, 1 a barrel
+        disc one radius off at the corners. Not with aperture_image. Method 'lens' only.
     units_per_metre : scene units per metre, to turn the focal length in mm into scene units.
     lens_base_coc_px : method 'lens': the largest CoC diameter scattered at full resolution
         (bigger ones blend into half, quarter... resolution, each level holding diameters of
@@ -204,6 +208,7 @@ class DOFSettings(_FromMapping):
     blade_rotation_deg: float = 0.0
     aperture_ratio: float = 1.0
     aperture_image: str | None = None
+    cats_eye: float = 0.0
     units_per_metre: float = 1.0
     lens_base_coc_px: float = 6.0
     lens_far_layers: int = 3
@@ -230,6 +235,10 @@ class DOFSettings(_FromMapping):
                                                 or not self.aperture_image.strip()):
             raise SettingsError("--aperture-image", self.aperture_image,
                                 "must be the path of a greyscale picture (white open)")
+        _finite("--cats-eye", self.cats_eye, 0.0, 1.5)
+        if self.cats_eye > 0.0 and self.aperture_image is not None:
+            raise SettingsError("--cats-eye", self.cats_eye,
+                                "does not combine with --aperture-image; leave one out")
         _finite("--units-per-metre", self.units_per_metre, 0, lo_open=True)
         _finite("--lens-base-coc", self.lens_base_coc_px, 1, 64)
         _integer("--lens-far-layers", self.lens_far_layers, 1, 8)

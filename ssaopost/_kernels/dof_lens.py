@@ -126,7 +126,8 @@ def level0_radius(a, rq_per_px, nq, q_map):
 # --------------------------------------------------------------------------------------------
 
 @row_parallel(rows_of(0, 0, weight=0.25))  # rows of coc (cheap per pixel, see WEIGHTS)
-def count_sources_full(y0, y1, coc, lev0, levf, rq_per_px, nq, q_map, q_self, lut_reach, cnt):
+def count_sources_full(y0, y1, coc, lev0, levf, rq_per_px, nq, q_map, q_self, lut_reach, q_bin,
+                       cnt):
     """Level-0 sources per row and reach: defocused pixels (|c| >= 0.5) with level-0 weight
     (from :func:`level_prep`'s lev0 and levf; empty arrays: no coarse level, all weights 1),
     except discs that stay in their own pixel (quantised radius <= q_self, see
@@ -144,12 +145,14 @@ def count_sources_full(y0, y1, coc, lev0, levf, rq_per_px, nq, q_map, q_self, lu
             q = level0_radius(a, rq_per_px, nq, q_map)
             if q <= q_self:
                 continue
+            if q_bin.shape[0] != 0:
+                q += q_bin[y, x]          # the cat's eye: the tables of the pixel's position bin
             cnt[y, lut_reach[1 if c <= -0.5 else 0, q]] += 1
 
 
 @row_parallel(rows_of(1, 0))  # rows of coc
 def fill_sources_full(y0, y1, color, coc, far_edges, lev0, levf, rmax, rq_per_px, nq, q_map, q_self, lut_reach,
-                      lut_area, row_start, reach_ge, src_x, src_k, src_q, src_v):
+                      lut_area, q_bin, row_start, reach_ge, src_x, src_k, src_q, src_v):
     """Write the level-0 sources counted by :func:`count_sources_full`: position, layer,
     radius and colour/area (last channel: 1/area)."""
     h, w = coc.shape
@@ -170,6 +173,8 @@ def fill_sources_full(y0, y1, color, coc, far_edges, lev0, levf, rmax, rq_per_px
             q = level0_radius(a, rq_per_px, nq, q_map)
             if q <= q_self:
                 continue
+            if q_bin.shape[0] != 0:
+                q += q_bin[y, x]
             k = layer_of(c, far_edges)
             shape = 1 if k == NEAR_LAYER else 0
             j = lut_reach[shape, q]
@@ -516,8 +521,18 @@ def level_source(coc_acc, k, y, x, wt, scale, rq_per_px, nq):
     return quantise_radius(r, rq_per_px, nq)
 
 
+@kernel
+def level_bin(q_bin, y, x, scale):
+    """The cat's-eye table offset of coarse pixel (y, x) at ``scale``: its centre's full-resolution
+    pixel's."""
+    yy = min(int((y + 0.5) * scale), q_bin.shape[0] - 1)
+    xx = min(int((x + 0.5) * scale), q_bin.shape[1] - 1)
+    return q_bin[yy, xx]
+
+
 @row_parallel(rows_of(0, 1, weight=1 / 16))  # rows of acc
-def count_sources_level(y0, y1, acc, coc_acc, row_span, scale, rq_per_px, nq, lut_reach, cnt):
+def count_sources_level(y0, y1, acc, coc_acc, row_span, scale, rq_per_px, nq, lut_reach, q_bin,
+                        cnt):
     nk, h, w, nc = acc.shape
     for y in range(y0, y1):
         for k in range(nk):
@@ -526,12 +541,14 @@ def count_sources_level(y0, y1, acc, coc_acc, row_span, scale, rq_per_px, nq, lu
                 if wt <= 0.0:
                     continue
                 q = level_source(coc_acc, k, y, x, wt, scale, rq_per_px, nq)
+                if q_bin.shape[0] != 0:
+                    q += level_bin(q_bin, y, x, scale)
                 cnt[y, lut_reach[1 if k == NEAR_LAYER else 0, q]] += 1
 
 
 @row_parallel(rows_of(0, 1, weight=1 / 8))  # rows of acc
 def fill_sources_level(y0, y1, acc, coc_acc, row_span, scale, rmax, rq_per_px, nq, lut_reach,
-                       lut_area, row_start, reach_ge, src_x, src_k, src_q, src_v):
+                       lut_area, q_bin, row_start, reach_ge, src_x, src_k, src_q, src_v):
     nk, h, w, nc = acc.shape
     for y in range(y0, y1):
         pos = np.empty(rmax + 1, dtype=np.int64)
@@ -544,6 +561,8 @@ def fill_sources_level(y0, y1, acc, coc_acc, row_span, scale, rmax, rq_per_px, n
                     continue
                 shape = 1 if k == NEAR_LAYER else 0
                 q = level_source(coc_acc, k, y, x, wt, scale, rq_per_px, nq)
+                if q_bin.shape[0] != 0:
+                    q += level_bin(q_bin, y, x, scale)
                 j = lut_reach[shape, q]
                 i = pos[j]
                 pos[j] += 1
