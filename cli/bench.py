@@ -61,7 +61,8 @@ def bench_cmd(ctx, scene_dirs, report_dir, quick, repeats, no_hd, generate_size,
             from ssaopost import lens_bench
 
             character = lens_bench.lens_character_table(lens_bench.anamorphic_rows(scene_dirs),
-                                                        lens_bench.energy_rows())
+                                                        lens_bench.energy_rows(),
+                                                        lens_bench.generated_rows())
     except SsaoPostError as exc:
         raise click.ClickException(str(exc)) from None
     finally:
@@ -84,7 +85,8 @@ def bench_cmd(ctx, scene_dirs, report_dir, quick, repeats, no_hd, generate_size,
           "", bench.blur_cost_table(blur_rows), "",
           "## Lens character", "",
           "Aperture shapes against their truth: tone-mapped PSNR (x / (1 + x) on both images) "
-          "on scenes whose lens has an aperture ratio (anamorphic), and the total light of a "
+          "on scenes whose lens has an aperture ratio (anamorphic) and on the ray caster's lamp "
+          "scenes with an aperture picture or a barrel stop (cat's eye), and the total light of a "
           "frame of isolated highlights through each aperture (1 is exact).", "",
           character, ""]
     (out / "bench.md").write_text("\n".join(md))

@@ -351,18 +351,22 @@ def spans_of_tabs(tabs, base: float):
 
 #: Cat's eye: image-position bins along the frame's larger side (the other side in proportion);
 #: each bin has its own span tables, for the barrel disc displaced as at the bin's centre
-#: (at 640 x 360, 10 x 6 bins of 64 x 60 px: the displacement within 0.09 AMOUNT radii of
-#: exact). Fewer where the tables' radius count would overflow the sources' int16 index.
-CATS_EYE_BINS = 10
+#: (odd counts, so the centre bin is centred; at 640 x 360, 9 x 5 bins of 71 x 72 px: the
+#: displacement within 0.14 AMOUNT radii of exact). Fewer where the tables' radius count would
+#: overflow the sources' int16 index.
+CATS_EYE_BINS = 9
 
 
 def cats_eye_grid(width: int, height: int, nq: int) -> tuple[int, int]:
-    """(bins across, bins down) of the cat's eye tables for a frame."""
+    """(bins across, bins down), both odd, of the cat's eye tables for a frame."""
     long_side = max(width, height, 1)
-    nbx = max(1, round(CATS_EYE_BINS * width / long_side))
-    nby = max(1, round(CATS_EYE_BINS * height / long_side))
+
+    def odd(v):
+        return max(1, 2 * int(round((v - 1) / 2)) + 1)
+    nbx = odd(CATS_EYE_BINS * width / long_side)
+    nby = odd(CATS_EYE_BINS * height / long_side)
     while nbx * nby * nq > np.iinfo(np.int16).max and max(nbx, nby) > 1:
-        nbx, nby = max(1, nbx - 1), max(1, nby - 1)
+        nbx, nby = max(1, nbx - 2), max(1, nby - 2)
     return nbx, nby
 
 

@@ -5,6 +5,10 @@
   with the scene's ratio, the same with a round aperture (what a tool without the ratio gives)
   and Blender's Defocus, scored by tone-mapped PSNR (x / (1 + x) on both images) against the
   path-traced render.
+* **Aperture image, cat's eye**: on the ray caster's lamp scenes (``ssaopost.scenes.
+  LENS_SCENES``: the lamps of bokeh_lights through a star-shaped aperture, or clipped by a
+  barrel stop), the lens DOF with the same model and with a round aperture against the ray
+  caster's thin lens, tone-mapped PSNR.
 * **Energy**: a frame of isolated highlights (in front of and behind the focus) through every
   aperture; a highlight's light is unchanged by any aperture, so the output's total over the
   input's should be 1 (the issue's bound: within 0.5 %).
@@ -20,13 +24,64 @@ import numpy as np
 
 from .settings import DOFSettings
 
-#: Apertures of the energy table: (label, DOFSettings fields).
+#: Apertures of the energy table: (label, DOFSettings fields); "star" stands for the built-in
+#: aperture picture of that name (ssaopost.scenes.aperture_shape), written to a temporary EXR.
 ENERGY_APERTURES = (
     ("round", {}),
     ("ratio 2", {"aperture_ratio": 2.0}),
     ("ratio 0.5", {"aperture_ratio": 0.5}),
     ("6 blades 15 deg, ratio 2", {"blades": 6, "blade_rotation_deg": 15.0, "aperture_ratio": 2.0}),
+    ("aperture image star", {"aperture_image": "star"}),
+    ("cat's eye 0.5", {"cats_eye": 0.5}),
+    ("cat's eye 1", {"cats_eye": 1.0}),
 )
+
+#: The generated scenes of the table (ssaopost.scenes.LENS_SCENES) and the lens DOF fields
+#: that model their lens; rendered at GENERATED_SIZE with GENERATED_DOF_RAYS aperture samples.
+GENERATED = (("bokeh_lamps_star", {"aperture_image": "star"}),
+             ("bokeh_lamps_cats_eye", {"cats_eye": 1.0}))
+GENERATED_SIZE = (320, 180)
+GENERATED_DOF_RAYS = 64
+
+
+def _with_files(fields: dict, folder) -> dict:
+    """``fields`` with a built-in aperture picture's name replaced by an EXR of it in folder."""
+    if fields.get("aperture_image") is None:
+        return fields
+    import os
+
+    from . import exr, scenes
+
+    path = os.path.join(folder, f"aperture_{fields['aperture_image']}.exr")
+    if not os.path.exists(path):
+        exr.write_channels(path, {"Y": scenes.aperture_shape(fields["aperture_image"])})
+    return {**fields, "aperture_image": path}
+
+
+def generated_rows(size=GENERATED_SIZE, dof_rays: int = GENERATED_DOF_RAYS) -> list[dict]:
+    """Per generated lens scene: tone-mapped PSNR of the lens DOF with the scene's lens model
+    and with the round aperture against the ray caster's thin lens with that model."""
+    import tempfile
+
+    from . import bench, scenes
+
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, fields in GENERATED:
+            r = scenes.render_scene(name, size[0], size[1], ao_rays=1, dof_rays=dof_rays,
+                                    aa_rays=16, measure_noise=False)
+            coc = r.coc_px()
+            truth = bench.tone_map(r.colour_dof)
+            base = DOFSettings(method="lens", max_coc_px=float(np.abs(coc).max()) + 1.0)
+            row = {"scene": name, "model": ", ".join(f"{k} {v}" for k, v in fields.items())}
+            for key, f in (("psnr_tm_model", _with_files(fields, tmp)), ("psnr_tm_round", {})):
+                from .dof_lens import apply_lens_dof
+
+                out = apply_lens_dof(r.colour_pinhole, r.depth_view, coc,
+                                     dataclasses.replace(base, **f))
+                row[key] = bench.psnr_from_mse(float(np.mean((bench.tone_map(out) - truth) ** 2)))
+            rows.append(row)
+    return rows
 
 
 def highlight_frame(height: int = 180, width: int = 320, coc: float = 24.0):
@@ -51,17 +106,21 @@ def energy_rows(apertures=ENERGY_APERTURES, base: DOFSettings | None = None) -> 
     :func:`highlight_frame`, at full resolution (base 64) and with the default levels."""
     from .dof_lens import apply_lens_dof
 
+    import tempfile
+
     color, depth, coc = highlight_frame()
     total = color.astype(np.float64).sum(axis=(0, 1))
     base = base or DOFSettings(method="lens")
     rows = []
-    for label, fields in apertures:
-        row = {"aperture": label}
-        for key, lens_base in (("energy_levels", base.lens_base_coc_px), ("energy_full", 64.0)):
-            s = dataclasses.replace(base, lens_base_coc_px=float(lens_base), **fields)
-            out = apply_lens_dof(color, depth, coc, s)
-            row[key] = float((out.astype(np.float64).sum(axis=(0, 1)) / total).mean())
-        rows.append(row)
+    with tempfile.TemporaryDirectory() as tmp:
+        for label, fields in apertures:
+            row = {"aperture": label}
+            for key, lens_base in (("energy_levels", base.lens_base_coc_px), ("energy_full", 64.0)):
+                s = dataclasses.replace(base, lens_base_coc_px=float(lens_base),
+                                        **_with_files(fields, tmp))
+                out = apply_lens_dof(color, depth, coc, s)
+                row[key] = float((out.astype(np.float64).sum(axis=(0, 1)) / total).mean())
+            rows.append(row)
     return rows
 
 
@@ -98,8 +157,9 @@ def _fmt(v, nd=2):
     return "-" if v is None else f"{v:.{nd}f}"
 
 
-def lens_character_table(anamorphic: list[dict], energy: list[dict]) -> str:
-    """Markdown: the anamorphic scores, then the energy per aperture."""
+def lens_character_table(anamorphic: list[dict], energy: list[dict],
+                         generated: list[dict] | None = None) -> str:
+    """Markdown: the anamorphic scores, the generated scenes' scores, the energy per aperture."""
     lines = ["| scene | aperture ratio | lens, scene's ratio (tone-mapped dB) | lens, round | "
              "Blender Defocus | gain over round / Blender dB |", "|---|---|---|---|---|---|"]
     for r in anamorphic:
@@ -111,6 +171,13 @@ def lens_character_table(anamorphic: list[dict], energy: list[dict]) -> str:
                      f"{_fmt(gain_r)} / {_fmt(gain_b)} |")
     if not anamorphic:
         lines.append("| (no scene with an aperture ratio other than 1) | | | | | |")
+    if generated:
+        lines += ["", "| generated scene (ray-caster truth) | lens model | lens DOF, model "
+                  "(tone-mapped dB) | lens DOF, round | gain dB |", "|---|---|---|---|---|"]
+        for r in generated:
+            lines.append(f"| {r['scene']} | {r['model']} | {_fmt(r['psnr_tm_model'])} | "
+                         f"{_fmt(r['psnr_tm_round'])} | "
+                         f"{_fmt(r['psnr_tm_model'] - r['psnr_tm_round'])} |")
     lines += ["", "| aperture | energy out / in, default levels | full resolution (base 64) |",
               "|---|---|---|"]
     for r in energy:

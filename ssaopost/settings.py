@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from dataclasses import dataclass, field
 
 from .errors import SettingsError
@@ -239,6 +240,9 @@ class DOFSettings(_FromMapping):
         if self.cats_eye > 0.0 and self.aperture_image is not None:
             raise SettingsError("--cats-eye", self.cats_eye,
                                 "does not combine with --aperture-image; leave one out")
+        if self.aperture_image is not None and not os.path.isfile(self.aperture_image):
+            raise SettingsError("--aperture-image", self.aperture_image,
+                                "is not a readable file; give a greyscale picture (white open)")
         _finite("--units-per-metre", self.units_per_metre, 0, lo_open=True)
         _finite("--lens-base-coc", self.lens_base_coc_px, 1, 64)
         _integer("--lens-far-layers", self.lens_far_layers, 1, 8)

@@ -88,9 +88,22 @@ def test_ratio_table_area_is_the_ellipse():
 
 
 def test_energy_of_isolated_highlights_within_half_a_percent():
+    # every position-independent aperture; the cat's eye's far field is normalised by a
+    # coverage that its shapes' drift towards the centre raises (as the vignetted thin lens's
+    # per-pixel average does), see the next test
     for row in lens_bench.energy_rows():
+        if row["aperture"].startswith("cat's eye"):
+            continue
         assert row["energy_levels"] == pytest.approx(1.0, abs=0.005), row
         assert row["energy_full"] == pytest.approx(1.0, abs=0.005), row
+
+
+def test_cats_eye_keeps_the_near_field_light():
+    color, depth, coc = lens_bench.highlight_frame()
+    color[(coc > 0) & (color.max(axis=-1) > 0)] = 0.0       # the near highlights only
+    for base in (6.0, 64.0):
+        out = apply_lens_dof(color, depth, coc, DOFSettings(lens_base_coc_px=base, cats_eye=1.0))
+        assert out.sum() / color.sum() == pytest.approx(1.0, abs=1e-3)
 
 
 def test_ratio_non_finite_inputs_give_finite_output():
@@ -135,3 +148,141 @@ def test_cli_apply_and_preset_record_the_ratio(tmp_path, frame_file):
                             "--aperture-ratio", "0"])
     assert r.exit_code == 2 and "--aperture-ratio" in r.output and "Traceback" not in r.output
     assert not (tmp_path / "x.exr").exists()
+
+
+# --------------------------------------------------------------------------- aperture image
+
+def _write_aperture(path, mask):
+    from ssaopost.exr import write_channels
+
+    write_channels(path, {"Y": np.asarray(mask, np.float32)})
+    return str(path)
+
+
+def test_aperture_image_shape_orientation_and_energy(tmp_path):
+    # an L-shaped picture: the far bokeh shows it upright (row 0 at the top), the near one
+    # rotated 180 degrees; the light of the highlight is kept
+    m = np.zeros((32, 32), np.float32)
+    m[:, :8] = 1.0            # left bar
+    m[24:, :] = 1.0           # bottom bar
+    path = _write_aperture(tmp_path / "l.exr", m)
+    s = DOFSettings(method="lens", lens_base_coc_px=64.0, aperture_image=path)
+    for sign in (1.0, -1.0):
+        img, c = _point_bokeh(s, coc=32.0, sign=sign)
+        assert img.sum() == pytest.approx(100.0, rel=1e-4)
+        # quadrants relative to the highlight: the L's corner is bottom-left when upright
+        bl = img[c + 4:, :c - 4].sum()
+        tr = img[:c - 4, c + 4:].sum()
+        if sign > 0:
+            assert bl > 0.2 * img.sum() and tr < 1e-6 * img.sum()
+        else:
+            assert tr > 0.2 * img.sum() and bl < 1e-6 * img.sum()
+
+
+def test_aperture_image_of_a_disc_matches_the_round_aperture(tmp_path):
+    n = 128
+    c = (np.arange(n) + 0.5) / n * 2 - 1
+    disc = (np.hypot(*np.meshgrid(c, c)) <= 1.0).astype(np.float32)
+    path = _write_aperture(tmp_path / "disc.exr", disc)
+    a, cc = _point_bokeh(DOFSettings(lens_base_coc_px=64.0, aperture_image=path), coc=24.0)
+    b, _ = _point_bokeh(DOFSettings(lens_base_coc_px=64.0), coc=24.0)
+    ma, mb = _moments(a, cc), _moments(b, cc)
+    assert ma[2] == pytest.approx(mb[2], rel=0.03) and ma[3] == pytest.approx(mb[3], rel=0.03)
+    assert np.abs(a - b).sum() < 0.05 * b.sum()
+
+
+def test_aperture_image_errors(tmp_path):
+    with pytest.raises(SettingsError, match="--aperture-image"):
+        DOFSettings(aperture_image=str(tmp_path / "missing.png"))
+    with pytest.raises(SettingsError, match="--aperture-image"):
+        DOFSettings(aperture_image=str(tmp_path))
+    black = _write_aperture(tmp_path / "black.exr", np.zeros((8, 8)))
+    with pytest.raises(SettingsError, match="black"):
+        apply_lens_dof(np.ones((8, 8, 3), np.float32), np.ones((8, 8), np.float32),
+                       np.full((8, 8), 5.0, np.float32), DOFSettings(aperture_image=black))
+    with pytest.raises(SettingsError, match="--aperture-image"):
+        DOFSettings(aperture_image="")
+
+
+def test_aperture_image_non_finite_pixels_are_closed(tmp_path):
+    m = np.ones((16, 16), np.float32)
+    m[3, 3] = np.nan
+    m[4, 4] = np.inf
+    m[5, 5] = -1.0
+    path = _write_aperture(tmp_path / "bad.exr", m)
+    img, _ = _point_bokeh(DOFSettings(lens_base_coc_px=64.0, aperture_image=path), coc=16.0)
+    assert np.isfinite(img).all() and img.sum() == pytest.approx(100.0, rel=1e-4)
+
+
+# --------------------------------------------------------------------------- cat's eye
+
+def test_cats_eye_zero_is_off_bit_for_bit():
+    rng = np.random.default_rng(5)
+    color = rng.random((40, 56, 3), dtype=np.float32)
+    coc = (rng.random((40, 56), dtype=np.float32) - 0.4) * 30
+    depth = np.ones((40, 56), np.float32)
+    np.testing.assert_array_equal(
+        apply_lens_dof(color, depth, coc, DOFSettings(cats_eye=0.0)),
+        apply_lens_dof(color, depth, coc, DOFSettings()))
+
+
+def _corner_bokeh(amount, sign=1.0, coc=20.0, h=90, w=160):
+    # a highlight near the top-left corner and one at the centre, on a far black background
+    color = np.zeros((h, w, 3), np.float32)
+    cocs = np.full((h, w), coc, np.float32)
+    pts = ((15, 20), (h // 2, w // 2))
+    for y, x in pts:
+        color[y, x] = 100.0
+        cocs[y, x] = sign * coc
+    out = apply_lens_dof(color, np.ones((h, w), np.float32), cocs,
+                         DOFSettings(lens_base_coc_px=16.0, cats_eye=amount))[..., 0]
+    res = []
+    for y, x in pts:
+        win = out[y - 14:y + 15, x - 14:x + 15].astype(np.float64)
+        res.append(_moments(win, 14))
+    return res
+
+
+def test_cats_eye_lemon_toward_the_corners_points_at_the_centre():
+    (dy, dx, vy, vx, cxy), centre = _corner_bokeh(1.0)
+    (dy0, dx0, vy0, vx0, cxy0), _ = _corner_bokeh(0.0)
+    # at the centre the bokeh stays round and in place
+    assert abs(centre[0]) < 0.1 and abs(centre[1]) < 0.1
+    assert centre[2] == pytest.approx(vy0, rel=0.05) and centre[3] == pytest.approx(vx0, rel=0.05)
+    # toward the top-left corner: the far bokeh shifts towards the centre (down-right) and is
+    # narrower along the radial direction (the (1, 1) diagonal) than across it
+    assert dy > 0.5 and dx > 0.5
+    radial = 0.5 * (vy + vx) + cxy
+    across = 0.5 * (vy + vx) - cxy
+    assert radial < 0.8 * across
+    assert vy + vx < 0.9 * (vy0 + vx0)
+    # the near field is the point reflection: shifted away from the centre
+    (ndy, ndx, _vy, _vx, ncxy), _c = _corner_bokeh(1.0, sign=-1.0)
+    assert ndy < -0.5 and ndx < -0.5 and ncxy == pytest.approx(cxy, abs=0.3)
+
+
+@pytest.mark.parametrize("bad", [-0.1, 1.6, float("nan")])
+def test_cats_eye_validated(bad):
+    with pytest.raises(SettingsError, match="--cats-eye"):
+        DOFSettings(cats_eye=bad)
+
+
+def test_cats_eye_and_aperture_image_do_not_combine():
+    with pytest.raises(SettingsError, match="--cats-eye"):
+        DOFSettings(cats_eye=0.5, aperture_image="a.png")
+
+
+def test_cli_cats_eye_and_aperture_image(tmp_path, frame_file):
+    runner = CliRunner()
+    star = _write_aperture(tmp_path / "star.exr", np.eye(16) + np.eye(16)[::-1])
+    for args, key, value in ((["--cats-eye", "0.7"], "cats_eye", 0.7),
+                             (["--aperture-image", star], "aperture_image", star)):
+        out = tmp_path / f"{key}.exr"
+        r = runner.invoke(cli, ["apply", str(frame_file), "-o", str(out), "--fov", "60",
+                                "--no-ao", "--fstop", "1.4", "--focus-distance", "3"] + args)
+        assert r.exit_code == 0, r.output
+        assert json.loads(read_exr(out).parts[0].attribute("ssaopost:settings"))["dof"][key] == value
+    r = runner.invoke(cli, ["apply", str(frame_file), "-o", str(tmp_path / "m.exr"), "--fov", "60",
+                            "--no-ao", "--aperture-image", str(tmp_path / "nope.png")])
+    assert r.exit_code == 2 and "--aperture-image" in r.output and "Traceback" not in r.output
+    assert not (tmp_path / "m.exr").exists()
