@@ -5,6 +5,7 @@ docs picture.
     python benchmarks/lens_character.py score  [--scene-dir DIR]
     python benchmarks/lens_character.py cost   [--scene-dir DIR] [--rounds 5]
     python benchmarks/lens_character.py figure [--scene-dir DIR] [-o docs/lens_anamorphic.png]
+    python benchmarks/lens_character.py figures [--size 480 270] [--dof-rays 144]
 
 shape: the ray caster's thin lens with Cycles' aperture ratio 2 (ssaopost.scenes'
 ``bokeh_lamps_anamorphic``: the lamps of refscene bokeh_lights, 85 mm f/1.4 focused at 2.45 m,
@@ -23,6 +24,10 @@ kept), over the round aperture.
 figure: crops of bokeh_anamorphic: pinhole, lens DOF round, lens DOF ratio 2, Cycles (truth),
 Blender's Defocus; tone-mapped x / (1 + x), gamma 2.2; each title has the frame's tone-mapped
 PSNR against Cycles.
+
+figures: the same for the ray caster's star-aperture and cat's-eye lamp scenes (docs/lens_star.png,
+docs/lens_cats_eye.png, beside --output): pinhole, lens DOF round, lens DOF with the model, the
+ray caster's thin lens with the model (truth).
 
 Needs the refscenes at ../shared/refscenes (or --scene-dir); figure needs matplotlib.
 """
@@ -129,7 +134,8 @@ def cmd_score(args):
 
 
 APERTURES = (("round", {}), ("ratio 2", {"aperture_ratio": 2.0}),
-             ("ratio 0.5", {"aperture_ratio": 0.5}))
+             ("ratio 0.5", {"aperture_ratio": 0.5}), ("aperture image star", {"aperture_image": "star"}),
+             ("cat's eye 1", {"cats_eye": 1.0}))
 
 
 def cmd_cost(args):
@@ -139,6 +145,11 @@ def cmd_cost(args):
     from ssaopost.dof_lens import apply_lens_dof
     from ssaopost.settings import DOFSettings
 
+    import tempfile
+
+    from ssaopost import lens_bench
+
+    tmp = tempfile.mkdtemp()
     print("| scene | aperture | CPU ms per frame (fastest of rounds) | over round |")
     print("|---|---|---|---|")
     with threads(1):
@@ -148,7 +159,8 @@ def cmd_cost(args):
             base = DOFSettings(method="lens", fstop=sc.fstop, focus_distance=sc.focus_distance,
                                max_coc_px=bench._bench_max_coc(sc), blades=sc.blades,
                                blade_rotation_deg=sc.blade_rotation_deg)
-            runs = [(label, dataclasses.replace(base, **f)) for label, f in APERTURES]
+            runs = [(label, dataclasses.replace(base, **lens_bench._with_files(f, tmp)))
+                    for label, f in APERTURES]
             best = {label: float("inf") for label, _ in runs}
             for rnd in range(args.rounds + 1):
                 for label, s in runs:
@@ -178,7 +190,7 @@ def cmd_figure(args):
               ("Cycles, ratio 2 (truth)", sc.dof_truth),
               ("Blender Defocus", sc.blender_defocus)]
     crop = (slice(8, 136), slice(24, 264))
-    fig, axes = plt.subplots(1, len(panels), figsize=(3.2 * len(panels), 2.2))
+    fig, axes = plt.subplots(1, len(panels), figsize=(3.2 * len(panels), 2.5))
     for ax, (title, img) in zip(axes, panels):
         tm = bench.tone_map(img[..., :3])
         if title not in ("pinhole", "Cycles, ratio 2 (truth)"):
@@ -192,15 +204,61 @@ def cmd_figure(args):
     print(f"wrote {args.output}")
 
 
+def cmd_figures(args):
+    """One picture per generated lens scene: pinhole, lens DOF round, lens DOF with the model,
+    the ray caster's thin lens with the model (truth)."""
+    import tempfile
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ssaopost import bench, lens_bench, scenes
+    from ssaopost.dof_lens import apply_lens_dof
+    from ssaopost.settings import DOFSettings
+
+    w, h = args.size
+    with tempfile.TemporaryDirectory() as tmp:
+        for (name, fields), png in zip(lens_bench.GENERATED, ("lens_star.png", "lens_cats_eye.png")):
+            r = scenes.render_scene(name, w, h, ao_rays=1, dof_rays=args.dof_rays, aa_rays=16,
+                                    measure_noise=False)
+            coc = r.coc_px()
+            base = DOFSettings(method="lens", max_coc_px=float(np.abs(coc).max()) + 1.0)
+            truth = bench.tone_map(r.colour_dof)
+            panels = [("pinhole", r.colour_pinhole)]
+            for title, f in (("lens DOF, round", {}),
+                             ("lens DOF, " + ", ".join(f"{k} {v}" for k, v in fields.items()),
+                              lens_bench._with_files(fields, tmp))):
+                out = apply_lens_dof(r.colour_pinhole, r.depth_view, coc,
+                                     dataclasses.replace(base, **f))
+                p = bench.psnr_from_mse(float(np.mean((bench.tone_map(out) - truth) ** 2)))
+                panels.append((f"{title}\n{p:.1f} dB tone-mapped", out))
+            panels.append(("ray caster, same lens (truth)", r.colour_dof))
+            fig, axes = plt.subplots(1, len(panels), figsize=(3.4 * len(panels), 2.6))
+            for ax, (title, img) in zip(axes, panels):
+                ax.imshow(np.clip(bench.tone_map(img), 0, 1) ** (1 / 2.2))
+                ax.set_title(title, fontsize=8)
+                ax.axis("off")
+            fig.tight_layout()
+            path = Path(args.output).parent / png
+            fig.savefig(path, dpi=100)
+            plt.close(fig)
+            print(f"wrote {path} ({w}x{h}, {args.dof_rays} aperture samples)")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("what", choices=("shape", "score", "cost", "figure"))
+    ap.add_argument("what", choices=("shape", "score", "cost", "figure", "figures"))
     ap.add_argument("--scene-dir", default=str(HERE.parent / "shared" / "refscenes"))
     ap.add_argument("--dof-rays", type=int, default=256)
     ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--size", type=int, nargs=2, default=(480, 270), metavar=("W", "H"),
+                    help="figures: resolution of the generated scenes")
     ap.add_argument("-o", "--output", default=str(HERE / "docs" / "lens_anamorphic.png"))
     args = ap.parse_args(argv)
-    {"shape": cmd_shape, "score": cmd_score, "cost": cmd_cost, "figure": cmd_figure}[args.what](args)
+    {"shape": cmd_shape, "score": cmd_score, "cost": cmd_cost, "figure": cmd_figure,
+     "figures": cmd_figures}[args.what](args)
     return 0
 
 
