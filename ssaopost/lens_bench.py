@@ -58,12 +58,16 @@ def _with_files(fields: dict, folder) -> dict:
     return {**fields, "aperture_image": path}
 
 
-def generated_rows(size=GENERATED_SIZE, dof_rays: int = GENERATED_DOF_RAYS) -> list[dict]:
+def generated_rows(size=None, dof_rays: int | None = None) -> list[dict]:
     """Per generated lens scene: tone-mapped PSNR of the lens DOF with the scene's lens model
-    and with the round aperture against the ray caster's thin lens with that model."""
+    and with the round aperture against the ray caster's thin lens with that model (default
+    GENERATED_SIZE and GENERATED_DOF_RAYS)."""
     import tempfile
 
     from . import bench, scenes
+
+    size = size or GENERATED_SIZE
+    dof_rays = dof_rays or GENERATED_DOF_RAYS
 
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -84,7 +88,13 @@ def generated_rows(size=GENERATED_SIZE, dof_rays: int = GENERATED_DOF_RAYS) -> l
     return rows
 
 
-def highlight_frame(height: int = 180, width: int = 320, coc: float = 24.0):
+#: CoC (px) of the energy frame's highlights, and the lens base that scatters them at full
+#: resolution (a frame whose CoCs are under 2 base has no coarse level).
+ENERGY_COC_PX = 16.0
+ENERGY_FULL_BASE = 16.0
+
+
+def highlight_frame(height: int = 180, width: int = 320, coc: float = ENERGY_COC_PX):
     """A black background behind the focus (CoC +coc) with 3x3 px highlights (value 50) on a
     grid, alternately on the background and in front of the focus (-coc): (color RGB float32,
     depth, coc). (A far highlight amid in-focus pixels would be hidden by them: they are nearer.)"""
@@ -103,19 +113,21 @@ def highlight_frame(height: int = 180, width: int = 320, coc: float = 24.0):
 
 def energy_rows(apertures=ENERGY_APERTURES, base: DOFSettings | None = None) -> list[dict]:
     """Per aperture: the output's total light over the input's (mean of R, G, B) on
-    :func:`highlight_frame`, at full resolution (base 64) and with the default levels."""
+    :func:`highlight_frame`, at full resolution (base ENERGY_FULL_BASE) and with the default
+    levels."""
     from .dof_lens import apply_lens_dof
 
     import tempfile
 
-    color, depth, coc = highlight_frame()
+    color, depth, coc = highlight_frame(coc=ENERGY_COC_PX)
     total = color.astype(np.float64).sum(axis=(0, 1))
     base = base or DOFSettings(method="lens")
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for label, fields in apertures:
             row = {"aperture": label}
-            for key, lens_base in (("energy_levels", base.lens_base_coc_px), ("energy_full", 64.0)):
+            for key, lens_base in (("energy_levels", base.lens_base_coc_px),
+                                   ("energy_full", ENERGY_FULL_BASE)):
                 s = dataclasses.replace(base, lens_base_coc_px=float(lens_base),
                                         **_with_files(fields, tmp))
                 out = apply_lens_dof(color, depth, coc, s)
@@ -178,7 +190,8 @@ def lens_character_table(anamorphic: list[dict], energy: list[dict],
             lines.append(f"| {r['scene']} | {r['model']} | {_fmt(r['psnr_tm_model'])} | "
                          f"{_fmt(r['psnr_tm_round'])} | "
                          f"{_fmt(r['psnr_tm_model'] - r['psnr_tm_round'])} |")
-    lines += ["", "| aperture | energy out / in, default levels | full resolution (base 64) |",
+    lines += ["", "| aperture | energy out / in, default levels | full resolution "
+              f"(base {ENERGY_FULL_BASE:g}) |",
               "|---|---|---|"]
     for r in energy:
         lines.append(f"| {r['aperture']} | {r['energy_levels']:.4f} | {r['energy_full']:.4f} |")

@@ -84,7 +84,11 @@ def test_every_method_has_four_quality_points():
 
 
 def test_bench_cli(scene_dir, tmp_path, monkeypatch):
-    # only the fast baseline points, to keep the test short
+    # only the fast baseline points and tiny lens-character scenes, to keep the test short
+    from ssaopost import lens_bench
+
+    monkeypatch.setattr(lens_bench, "GENERATED_SIZE", (48, 27))
+    monkeypatch.setattr(lens_bench, "GENERATED_DOF_RAYS", 4)
     monkeypatch.setattr(bench, "method_points", lambda: [
         bench.Point("ao", "hemisphere", "8spp", AOSettings(method="hemisphere", samples=8)),
         bench.Point("dof", "gather", "stride4", ("gather", 4))])
@@ -94,7 +98,7 @@ def test_bench_cli(scene_dir, tmp_path, monkeypatch):
     assert (out / "bench.md").exists() and (out / "bench.csv").exists()
     md = (out / "bench.md").read_text()
     assert "hemisphere" in md and "Lens DOF cost against blur" in md
-    assert "## Lens character" in md and "| ratio 2 |" in md
+    assert "## Lens character" in md and "| ratio 2 |" in md and "| bokeh_lamps_star |" in md
 
 
 def test_blur_cost_sweep(scene_dir):

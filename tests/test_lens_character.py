@@ -87,15 +87,23 @@ def test_ratio_table_area_is_the_ellipse():
     assert area == pytest.approx(np.pi / 2, rel=1e-4)
 
 
-def test_energy_of_isolated_highlights_within_half_a_percent():
-    # every position-independent aperture; the cat's eye's far field is normalised by a
-    # coverage that its shapes' drift towards the centre raises (as the vignetted thin lens's
-    # per-pixel average does), see the next test
-    for row in lens_bench.energy_rows():
-        if row["aperture"].startswith("cat's eye"):
-            continue
-        assert row["energy_levels"] == pytest.approx(1.0, abs=0.005), row
-        assert row["energy_full"] == pytest.approx(1.0, abs=0.005), row
+@pytest.mark.parametrize("coc", [16.0, 24.0])
+def test_energy_of_isolated_highlights(coc, monkeypatch):
+    # at full resolution every source is normalised by its own shape's area: exact for every
+    # position-independent aperture; the cat's eye's far field is divided by a coverage that its
+    # shapes' drift towards the centre changes (as the vignetted thin lens's per-pixel average
+    # does), see also the next test. With the default levels, a highlight scattered at level 0
+    # leaves a hole in the coarse far layer whose shape is the coarse approximation's, and the
+    # far layers' normalisation by coverage takes up to 1 % of its light (anisotropic shapes
+    # most: the coarse path's variance correction is isotropic; docs/lens-character.md).
+    monkeypatch.setattr(lens_bench, "ENERGY_COC_PX", coc)
+    monkeypatch.setattr(lens_bench, "ENERGY_FULL_BASE", coc)
+    color, depth, cocs = lens_bench.highlight_frame(coc=coc)
+    rows = lens_bench.energy_rows()
+    for row in rows:
+        cats = row["aperture"].startswith("cat's eye")
+        assert row["energy_full"] == pytest.approx(1.0, abs=0.01 if cats else 0.001), row
+        assert row["energy_levels"] == pytest.approx(1.0, abs=0.015), row
 
 
 def test_cats_eye_keeps_the_near_field_light():
