@@ -294,3 +294,20 @@ def test_cli_cats_eye_and_aperture_image(tmp_path, frame_file):
                             "--no-ao", "--aperture-image", str(tmp_path / "nope.png")])
     assert r.exit_code == 2 and "--aperture-image" in r.output and "Traceback" not in r.output
     assert not (tmp_path / "m.exr").exists()
+
+
+def test_batch_records_every_lens_option(tmp_path, frame_file):
+    import shutil
+
+    (tmp_path / "in").mkdir()
+    for i in (1, 2):
+        shutil.copy(frame_file, tmp_path / "in" / f"shot.{i:04d}.exr")
+    r = CliRunner().invoke(cli, ["batch", str(tmp_path / "in"), "-o", str(tmp_path / "out"),
+                                 "--fov", "60", "--no-ao", "--fstop", "1.4",
+                                 "--focus-distance", "3", "--aperture-ratio", "1.5",
+                                 "--cats-eye", "0.5", "-j", "1"])
+    assert r.exit_code == 0, r.output
+    for i in (1, 2):
+        rec = json.loads(read_exr(tmp_path / "out" / f"shot.{i:04d}.exr").parts[0].attribute(
+            "ssaopost:settings"))["dof"]
+        assert rec["aperture_ratio"] == 1.5 and rec["cats_eye"] == 0.5
