@@ -446,8 +446,8 @@ def level0_radius_map(blades: int, rotation_deg: float, table_radius: float,
     r = np.maximum(np.arange(nq, dtype=np.float64), 0.5) / steps
     qm = min(nq - 1, int(MATCH_RADIUS_PX * steps))
     # discrete variance of table radii 0..qm (both axes), from the spans of the far shape
-    # (an aperture image's several spans per band: the last axis; an image's x extent may
-    # pass rmax)
+    # (an aperture image's several spans per band: the last axis; below ratio 1 the x extent
+    # passes rmax)
     ln = lut_len[0, :qm + 1].reshape(qm + 1, 2 * rmax + 1, nseg)
     a = lut_off[0, :qm + 1].reshape(ln.shape)
     b = a + ln
@@ -455,7 +455,7 @@ def level0_radius_map(blades: int, rotation_deg: float, table_radius: float,
     tot = ln.sum(axis=(1, 2))
     var_y = (ln.sum(axis=2) * dy * dy).sum(axis=1) / np.maximum(tot, 1e-300)
     var_x = np.zeros(qm + 1)
-    xr = rmax if image is None else int(math.ceil(rmax / min(ratio, 1.0))) + 1
+    xr = rmax if ratio >= 1.0 and image is None else int(math.ceil(rmax / min(ratio, 1.0))) + 1
     for j in range(-xr - 1, xr + 2):                # pixel j spans [j, j + 1]
         cover = np.clip(np.minimum(b, j + 1.0) - np.maximum(a, float(j)), 0.0, None)
         var_x += (cover * ln.astype(bool)).sum(axis=(1, 2)) * j * j
