@@ -105,6 +105,7 @@ def effect_options(fn):
         click.option("--lens-far-layers", type=int, metavar="N", help=f"Lens method: depth layers behind the focus (1..8, {_d(dof, 'lens_far_layers')})."),
         click.option("--blades", type=int, help="Aperture blades: 0 round bokeh (default), 3+ polygon."),
         click.option("--blade-rotation", "blade_rotation_deg", type=float, metavar="DEG", help="Rotation of the polygonal aperture, as Cycles' aperture rotation (default 0: an edge faces +x)."),
+        click.option("--axial-ca", type=float, metavar="SHIFT", help="Lens method: axial chromatic aberration, the relative change of focus distance from blue to red (green at the focus; positive focuses red farther, e.g. 0.05; default 0: off)."),
         click.option("--units-per-metre", type=float, help="Scene units per metre, to convert the focal length (default 1: scene in metres; a USD --camera gives 1/metersPerUnit)."),
         # output
         click.option("--overwrite", is_flag=True, default=None, help="Replace existing outputs."),
@@ -124,7 +125,8 @@ _GROUPS = {
     "ao": ("ao_method", "ao_radius", "ao_strength", "ao_power", "ao_samples", "ao_quality",
            "ao_grid", "ao_thickness", "ao_denoise", "ao_seed", "ao_bent_normals"),
     "dof": ("dof_method", "fstop", "focus_distance", "focus_pixel", "max_coc_px", "blades",
-            "blade_rotation_deg", "units_per_metre", "lens_base_coc_px", "lens_far_layers"),
+            "blade_rotation_deg", "units_per_metre", "lens_base_coc_px", "lens_far_layers",
+            "axial_ca"),
     "channels": ("color_channels", "depth_channel", "normal_channels", "ao_layer", "view",
                  "albedo_layer"),
     "output": ("overwrite", "debug_dir", "debug_channels", "flatten", "compression"),

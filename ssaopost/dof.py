@@ -78,9 +78,14 @@ def apply_dof(color: np.ndarray, depth_view: np.ndarray, camera: Camera, setting
     if settings.method == "gather":
         out = apply_gather_dof(color, depth_view, coc)
     else:
+        from .axial_ca import axial_lens_dof
         from .dof_lens import apply_lens_dof
 
-        out = apply_lens_dof(color, depth_view, coc,
-                             dataclasses.replace(settings, max_coc_px=lens.max_coc_px),
-                             overwrite_input=overwrite_input)
+        lens_settings = dataclasses.replace(settings, max_coc_px=lens.max_coc_px)
+        if settings.axial_ca != 0.0:
+            out = axial_lens_dof(color, depth_view, coc, lens_settings, lens.coc_at_infinity_px,
+                                 overwrite_input=overwrite_input)
+        else:
+            out = apply_lens_dof(color, depth_view, coc, lens_settings,
+                                 overwrite_input=overwrite_input)
     return DOFResult(out, coc, focus, fstop, lens)

@@ -122,6 +122,8 @@ def describe_file(path, settings: Settings | None = None) -> dict:
         elif header.get(key) is not None:
             cam["sources"][key] = header["_source"].get(key, "header")
     out["camera"] = cam
+    if settings.dof is not None:
+        out["lens_character"] = {"axial_ca": settings.dof.axial_ca}
     out["depth_kind"] = src.get("depth_kind")
     out["normals"] = {"channels": _refs(roles.normals), "space": src.get("normal_space"),
                       "evidence": src.get("normal_space_evidence") or None,

@@ -186,6 +186,10 @@ class DOFSettings(_FromMapping):
         at full resolution). Smaller is faster on strong blur, larger keeps bokeh edges crisper.
     lens_far_layers : method 'lens': depth layers behind the focus (geometric in CoC), composited
         with occlusion; more layers separate a sharper far object from a blurrier one behind it.
+    axial_ca : method 'lens': axial chromatic aberration, the relative change of focus distance
+        from blue to red (green at the focus distance; 1/S_red = (1 - SHIFT/2)/S, 1/S_blue =
+        (1 + SHIFT/2)/S). Positive focuses red farther than blue; 0 is off. See
+        :mod:`ssaopost.axial_ca`.
     """
 
     method: str = "lens"
@@ -198,6 +202,7 @@ class DOFSettings(_FromMapping):
     units_per_metre: float = 1.0
     lens_base_coc_px: float = 6.0
     lens_far_layers: int = 3
+    axial_ca: float = 0.0
 
     def __post_init__(self):
         _choice("--dof-method", self.method, DOF_METHODS)
@@ -219,6 +224,9 @@ class DOFSettings(_FromMapping):
         _finite("--units-per-metre", self.units_per_metre, 0, lo_open=True)
         _finite("--lens-base-coc", self.lens_base_coc_px, 1, 64)
         _integer("--lens-far-layers", self.lens_far_layers, 1, 8)
+        _finite("--axial-ca", self.axial_ca, -1, 1)
+        if self.axial_ca != 0 and self.method != "lens":
+            raise SettingsError("--axial-ca", self.axial_ca, "needs --dof-method lens")
 
 
 @dataclass(frozen=True, kw_only=True)
