@@ -692,3 +692,59 @@ def write_scene(rendered: RenderedScene, out_dir, *, overwrite: bool = True) -> 
             json.dump(doc, fh, indent=2, allow_nan=False)
             fh.write("\n")
     return paths
+
+
+# ----------------------------------------------------------------------------- axial colour
+
+#: A scene built to show axial chromatic aberration (``--axial-ca``): high-contrast black and
+#: white checker boards before the focus (1.5 m, CoC about -10 px), at it (2.5 m) and behind
+#: it (a wall at 7 m, about +9 px), neutral grey so that every fringe is the lens's.
+AXIAL_CA_SCENE = SceneSpec(
+    name="axial_edges",
+    description="Black-and-white checker boards at 1.5 m (left, before the focus), 2.5 m "
+                "(centre, in focus) and a checker wall at 7 m (behind the focus).",
+    exercises="axial colour: fringes of high-contrast edges before and behind the focus",
+    materials={
+        "near": Material((0.92, 0.92, 0.92), (0.02, 0.02, 0.02), "checker", 0.12),
+        "focus": Material((0.92, 0.92, 0.92), (0.02, 0.02, 0.02), "checker", 0.10),
+        "wall": Material((0.92, 0.92, 0.92), (0.02, 0.02, 0.02), "checker", 0.45),
+    },
+    primitives=(
+        Plane((0.0, 7.0, 0.0), (0.0, -1.0, 0.0), "wall"),
+        Box((0.15, 2.5, 1.0), (0.35, 0.01, 0.4), "focus"),
+        Box((-0.55, 1.5, 1.0), (0.3, 0.01, 0.25), "near"),
+    ),
+    eye=(0.0, 0.0, 1.0), target=(0.0, 7.0, 1.0),
+    focal_length_mm=50.0, fstop=1.2, focus_point=(0.0, 2.5, 1.0), ao_distance_m=0.3,
+    lighting=Lighting(sun_elevation_deg=60.0, sun_azimuth_deg=-100.0,
+                      sun_rgb=(2.0, 2.0, 2.0), ambient_above=(0.4, 0.4, 0.4),
+                      ambient_below=(0.2, 0.2, 0.2)),
+)
+
+
+def channel_focus_distances(focus_distance: float, shift: float) -> tuple[float, float, float]:
+    """(red, green, blue) planar focus distances of axial colour ``shift`` (the model of
+    :mod:`ssaopost.axial_ca`: 1/S_red = (1 - shift/2)/S, 1/S_blue = (1 + shift/2)/S)."""
+    s = float(focus_distance)
+    return s / (1.0 - 0.5 * shift), s, s / (1.0 + 0.5 * shift)
+
+
+def render_axial_truth(spec: SceneSpec = AXIAL_CA_SCENE, shift: float = 0.2, width: int = 640,
+                       height: int = 360, *, dof_rays: int = DEFAULT_DOF_RAYS, seed: int = 0):
+    """The thin lens with a focus distance per colour channel: ``(rendered, truth)``, where
+    ``rendered`` is :func:`render_scene`'s result (its ``colour_dof`` the lens without axial
+    colour) and ``truth`` (H, W, 3) each channel rendered through the lens focused at that
+    channel's distance (:func:`channel_focus_distances`), with the same samples per pixel."""
+    r = render_scene(spec, width, height, ao_rays=1, dof_rays=dof_rays, seed=seed,
+                     measure_noise=False)
+    k_dof = _strata("dof_rays", dof_rays)
+    prims, mats, env = scene_arrays(spec)
+    cam = r.camera
+    truth = r.colour_dof.copy()
+    for ch, focus in ((0, channel_focus_distances(r.focus_distance, shift)[0]),
+                      (2, channel_focus_distances(r.focus_distance, shift)[2])):
+        out = np.empty((height, width, 3), np.float32)
+        rk.render_colour(prims, mats, env, r.cam_to_world, cam.f_px, cam.cx, cam.cy,
+                         float(r.aperture_radius), float(focus), k_dof, seed, out)
+        truth[..., ch] = out[..., ch]
+    return r, truth
