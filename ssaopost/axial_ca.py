@@ -10,18 +10,26 @@ infinity; focused at infinity there is none). In front of the focus (c < 0) SHIF
 more and blue less than green: a bright object there gets a red rim outside its edge and a
 blue-cyan one inside; behind the focus the colours swap (tests/test_axial_ca.py).
 
-Method: the lens DOF once per channel at that channel's CoC (green's run also carries the
-alpha), so every channel has its own layers, occlusion and near field, and keeps its energy.
-It costs three lens-DOF runs. A cheaper correction (each near-focus source's disc swapped
-for the channel's own in red and blue, on top of green's run) was measured at 2.5-5x a run on
-the refscenes: its per-channel spans cost more than the level-0 scatter it corrects, so the
-exact run is used (docs/axial-ca.md).
+Method (figures: docs/axial-ca.md, benchmarks/axial_ca.py). Green (and the alpha) is the
+lens DOF at green's CoC, bit for bit. Red and blue add a central difference taken at half
+resolution: L(c -+ d) ~ L(c) -+ (L_h(c + d) - L_h(c - d)) / 2, where L_h is the lens DOF of the
+2x2-averaged frame (CoCs and base halved), bilinearly upsampled. Both half-resolution runs have
+their own layers and near field, so the difference keeps the occlusion (the near field stays
+over the focus); each conserves energy, so the difference adds none. It costs one lens DOF
+plus about half of one; its error against the exact per-channel run (three full runs,
+:func:`exact_axial_lens_dof`) is second order in d plus the half resolution's: fringes are
+about 2 px soft, and a shift whose CoC change is under a half-resolution pixel at the focus
+(d < 0.5 px) leaves in-focus pixels sharp in every channel.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import math
+
 import numpy as np
 
+from ._kernels import axial_ca as _k
 from .dof_lens import apply_lens_dof
 from .settings import DOFSettings
 
@@ -43,6 +51,18 @@ def channel_coc(coc_px: np.ndarray, offset: float, max_coc_px: float | None) -> 
     return np.clip(c, -max_coc_px, max_coc_px) if max_coc_px is not None else c
 
 
+def _half_settings(settings: DOFSettings) -> DOFSettings:
+    """The lens of the half-resolution pair: CoCs and the base in half-resolution pixels (the
+    same pyramid levels as the full-resolution run: a smaller base put the axial_edges scene's
+    blur on coarse levels, whose softening changes with the CoC and entered the difference,
+    48.9 -> 42.8 dB against the exact run) and one far layer fewer (48.65 -> 48.87 dB)."""
+    m = settings.max_coc_px
+    return dataclasses.replace(settings, axial_ca=0.0,
+                               max_coc_px=None if m is None else max(0.5 * m, 1e-6),
+                               lens_base_coc_px=max(1.0, 0.5 * settings.lens_base_coc_px),
+                               lens_far_layers=max(1, settings.lens_far_layers - 1))
+
+
 def axial_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray,
                    settings: DOFSettings, coc_at_infinity_px: float, *,
                    overwrite_input: bool = False) -> np.ndarray:
@@ -52,8 +72,45 @@ def axial_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
     lens's CoC at infinity in px. SHIFT 0 (or a lens focused at infinity) is exactly the lens
     DOF."""
     offsets = channel_coc_offsets(settings.axial_ca, coc_at_infinity_px)
-    if settings.axial_ca == 0.0 or not all(np.isfinite(offsets)) or offsets[0] == 0.0:
+    if settings.axial_ca == 0.0 or not all(math.isfinite(d) for d in offsets) or offsets[1] == 0.0:
         return apply_lens_dof(color, depth_view, coc_px, settings, overwrite_input=overwrite_input)
+    col = np.ascontiguousarray(color, dtype=np.float32)
+    if col.ndim != 3 or col.shape[2] not in (3, 4) or np.shape(coc_px) != col.shape[:2] \
+            or np.shape(depth_view) != col.shape[:2]:
+        return apply_lens_dof(color, depth_view, coc_px, settings)   # (its own error)
+    h, w = col.shape[:2]
+    # the half-resolution frame (read before the full-resolution run may reuse the colour);
+    # non-finite values as the lens DOF takes them (its warning comes from the green run)
+    small = np.empty(((h + 1) // 2, (w + 1) // 2, col.shape[2]), np.float32)
+    small_coc = np.empty(small.shape[:2], np.float32)
+    small_depth = np.empty(small.shape[:2], np.float32)
+    limit = settings.max_coc_px
+    coc = np.asarray(coc_px, np.float32)
+    if not np.isfinite(coc).all():
+        finite = np.abs(coc[np.isfinite(coc)])
+        big = limit if limit is not None else float(finite.max()) if finite.size else 0.0
+        coc = np.nan_to_num(coc, nan=0.0, posinf=big, neginf=-big)
+    _k.downsample_half(small, np.nan_to_num(col, nan=0.0, posinf=0.0, neginf=0.0),
+                       np.ascontiguousarray(coc), np.ascontiguousarray(depth_view, np.float32),
+                       small_coc, small_depth)
+    half = _half_settings(settings)
+    d = 0.5 * offsets[1]                      # blue's offset in half-resolution pixels
+    hi = apply_lens_dof(small, small_depth, channel_coc(small_coc, d, half.max_coc_px), half)
+    lo = apply_lens_dof(small, small_depth, channel_coc(small_coc, -d, half.max_coc_px), half,
+                        overwrite_input=True)
+    out = apply_lens_dof(color, depth_view, coc_px, settings, overwrite_input=overwrite_input)
+    # red's CoC is green's - offset, blue's + offset: L(c +- d) ~ L(c) +- (L(c + d) - L(c - d)) / 2
+    np.subtract(hi, lo, out=hi)
+    _k.add_half_difference(out, hi, CHANNELS[0], 0.5 * CHANNEL_SIGN[0], CHANNELS[1],
+                           0.5 * CHANNEL_SIGN[1])
+    return out
+
+
+def exact_axial_lens_dof(color, depth_view, coc_px, settings: DOFSettings,
+                         coc_at_infinity_px: float) -> np.ndarray:
+    """The reference: the whole lens DOF once per channel at that channel's CoC (three runs;
+    each channel its own layers, occlusion and near field)."""
+    offsets = channel_coc_offsets(settings.axial_ca, coc_at_infinity_px)
     out = apply_lens_dof(color, depth_view, coc_px, settings)
     for ch, d in zip(CHANNELS, offsets):
         ck = channel_coc(coc_px, d, settings.max_coc_px)

@@ -687,3 +687,78 @@ def plot(rows, path) -> bool:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return True
+
+
+# ----------------------------------------------------------------------------- lens character
+
+#: The axial colour of the lens-character figure (red focused 10 % farther than blue, about
+#: a fast lens's at a few metres) and the rays per pixel of its ray-cast truth.
+AXIAL_BENCH_SHIFT = 0.1
+AXIAL_BENCH_RAYS = 256
+
+
+def axial_truth(cache_dir, *, shift: float = AXIAL_BENCH_SHIFT, dof_rays: int = AXIAL_BENCH_RAYS,
+                width: int = 640, height: int = 360) -> dict:
+    """The generated axial-colour scene (:data:`ssaopost.scenes.AXIAL_CA_SCENE`) and its
+    ray-cast truth with a focus per channel, rendered once into ``cache_dir`` (an .npz)."""
+    from . import scenes
+
+    path = Path(cache_dir) / f"axial_edges_{width}x{height}_{dof_rays}rays_shift{shift:g}.npz"
+    if not path.exists():
+        r, truth = scenes.render_axial_truth(shift=shift, width=width, height=height,
+                                             dof_rays=dof_rays)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp.npz")
+        np.savez(tmp, pinhole=r.colour_pinhole, depth=r.depth_view, truth=truth,
+                 plain_truth=r.colour_dof, f_px=r.camera.f_px,
+                 aperture=2.0 * r.aperture_radius, focus=r.focus_distance)
+        os.replace(tmp, path)
+    with np.load(path) as d:
+        return {k: d[k] for k in d.files}
+
+
+def axial_ca_rows(cache_dir, *, repeats: int = 5, shift: float = AXIAL_BENCH_SHIFT,
+                  dof_rays: int = AXIAL_BENCH_RAYS) -> list[dict]:
+    """Lens-character rows for ``--axial-ca``: tone-mapped PSNR against the ray-cast truth
+    (a focus per channel) of the lens DOF without axial colour, with it (the half-resolution
+    difference) and the exact per-channel run, and each one's CPU time over the plain lens
+    DOF's (interleaved rounds, the fastest of each)."""
+    from .axial_ca import axial_lens_dof, exact_axial_lens_dof
+
+    d = axial_truth(cache_dir, shift=shift, dof_rays=dof_rays)
+    lens = LensConstants(float(d["aperture"]), float(d["f_px"]), float(d["focus"]), 64.0)
+    coc = coc_px(d["depth"], lens)
+    s = DOFSettings(focus_distance=float(d["focus"]), max_coc_px=64.0, axial_ca=shift)
+    plain = dataclasses.replace(s, axial_ca=0.0)
+    from .dof_lens import apply_lens_dof
+
+    runs = {"lens DOF, no axial colour": lambda: apply_lens_dof(d["pinhole"], d["depth"], coc, plain),
+            f"--axial-ca {shift:g}": lambda: axial_lens_dof(d["pinhole"], d["depth"], coc, s,
+                                                            lens.coc_at_infinity_px),
+            f"--axial-ca {shift:g}, exact per channel (3 runs)":
+                lambda: exact_axial_lens_dof(d["pinhole"], d["depth"], coc, s,
+                                             lens.coc_at_infinity_px)}
+    outs = {k: f() for k, f in runs.items()}
+    best = {k: math.inf for k in runs}
+    for _ in range(max(1, repeats)):
+        for k, f in runs.items():
+            t = time.process_time()
+            f()
+            best[k] = min(best[k], time.process_time() - t)
+    base = best["lens DOF, no axial colour"]
+    rows = []
+    for k, out in outs.items():
+        tm = error_stats(tone_map(out[..., :3]), tone_map(d["truth"]), 0.0)["psnr"]
+        rows.append({"feature": "axial colour", "scene": "axial_edges (ray-cast truth)",
+                     "variant": k, "psnr_tm": tm, "cost": best[k] / base})
+    return rows
+
+
+def lens_character_table(rows) -> str:
+    """Markdown of lens-character rows (feature, scene, variant, tone-mapped PSNR, cost)."""
+    lines = ["| feature | scene | variant | PSNR tone-mapped (dB) | CPU time / lens DOF |",
+             "|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['feature']} | {r['scene']} | {r['variant']} | {r['psnr_tm']:.2f} "
+                     f"| {r['cost']:.2f}x |")
+    return "\n".join(lines)
