@@ -58,6 +58,10 @@ def bench_cmd(ctx, scene_dirs, report_dir, quick, repeats, no_hd, generate_size,
             # the blur sweep is timing only: at least 3 repeats even with --quick
             blur_rows = bench.run_blur_cost(scene_dirs, repeats=repeats or (3 if quick else 5),
                                             progress=step)
+            # lens character: the generated axial-colour scene against its ray-cast truth
+            # (rendered once into the report folder; --quick: fewer rays, a noisier truth)
+            lens_rows = bench.axial_ca_rows(out / "lens-character", repeats=repeats or (3 if quick else 5),
+                                            dof_rays=16 if quick else bench.AXIAL_BENCH_RAYS)
     except SsaoPostError as exc:
         raise click.ClickException(str(exc)) from None
     finally:
@@ -77,7 +81,11 @@ def bench_cmd(ctx, scene_dirs, report_dir, quick, repeats, no_hd, generate_size,
           "## Lens DOF cost against blur", "",
           "The aperture opened until each frame's largest CoC is 64 px, then `--max-coc` set to "
           "each value; DOF time alone, and the ratio for the frame's compute (default AO + DOF).",
-          "", bench.blur_cost_table(blur_rows), ""]
+          "", bench.blur_cost_table(blur_rows), "",
+          "## Lens character", "",
+          "Tone-mapped PSNR against a ray-cast thin lens with the same lens character (CPU "
+          "time over the round lens DOF's, interleaved rounds, the fastest of each).", "",
+          bench.lens_character_table(lens_rows), ""]
     (out / "bench.md").write_text("\n".join(md))
     plotted = bench.plot(rows, out / "bench.png")
     if not quiet:

@@ -106,6 +106,7 @@ def effect_options(fn):
         click.option("--blades", type=int, help="Aperture blades: 0 round bokeh (default), 3+ polygon."),
         click.option("--blade-rotation", "blade_rotation_deg", type=float, metavar="DEG", help="Rotation of the polygonal aperture, as Cycles' aperture rotation (default 0: an edge faces +x)."),
         click.option("--axial-ca", type=float, metavar="SHIFT", help="Lens method: axial chromatic aberration, the relative change of focus distance from blue to red (green at the focus; positive focuses red farther, e.g. 0.05; default 0: off)."),
+        click.option("--axial-ca-exact", is_flag=True, default=None, help="With --axial-ca: the lens DOF once per colour channel (exact, 3x the time) instead of the half-resolution difference (about 1.5x)."),
         click.option("--units-per-metre", type=float, help="Scene units per metre, to convert the focal length (default 1: scene in metres; a USD --camera gives 1/metersPerUnit)."),
         # output
         click.option("--overwrite", is_flag=True, default=None, help="Replace existing outputs."),
@@ -126,7 +127,7 @@ _GROUPS = {
            "ao_grid", "ao_thickness", "ao_denoise", "ao_seed", "ao_bent_normals"),
     "dof": ("dof_method", "fstop", "focus_distance", "focus_pixel", "max_coc_px", "blades",
             "blade_rotation_deg", "units_per_metre", "lens_base_coc_px", "lens_far_layers",
-            "axial_ca"),
+            "axial_ca", "axial_ca_exact"),
     "channels": ("color_channels", "depth_channel", "normal_channels", "ao_layer", "view",
                  "albedo_layer"),
     "output": ("overwrite", "debug_dir", "debug_channels", "flatten", "compression"),

@@ -17,9 +17,11 @@ resolution: L(c -+ d) ~ L(c) -+ (L_h(c + d) - L_h(c - d)) / 2, where L_h is the 
 their own layers and near field, so the difference keeps the occlusion (the near field stays
 over the focus); each conserves energy, so the difference adds none. It costs one lens DOF
 plus about half of one; its error against the exact per-channel run (three full runs,
-:func:`exact_axial_lens_dof`) is second order in d plus the half resolution's: fringes are
-about 2 px soft, and a shift whose CoC change is under a half-resolution pixel at the focus
-(d < 0.5 px) leaves in-focus pixels sharp in every channel.
+:func:`exact_axial_lens_dof`, ``--axial-ca-exact``) is second order in d plus the half
+resolution's: fringes are about 2 px soft and weaker, and a shift whose CoC change is under a
+half-resolution pixel at the focus (d < 0.5 px) leaves in-focus pixels sharp in every channel.
+On the generated axial_edges scene at SHIFT 0.2 the difference gains 1.5 dB over the lens DOF
+without axial colour against the ray-cast truth, the exact run 6.1 dB (docs/axial-ca.md).
 """
 
 from __future__ import annotations
@@ -112,6 +114,8 @@ def exact_axial_lens_dof(color, depth_view, coc_px, settings: DOFSettings,
     each channel its own layers, occlusion and near field)."""
     offsets = channel_coc_offsets(settings.axial_ca, coc_at_infinity_px)
     out = apply_lens_dof(color, depth_view, coc_px, settings)
+    if not all(math.isfinite(d) and d != 0.0 for d in offsets):
+        return out
     for ch, d in zip(CHANNELS, offsets):
         ck = channel_coc(coc_px, d, settings.max_coc_px)
         out[..., ch] = apply_lens_dof(color, depth_view, ck, settings)[..., ch]

@@ -78,11 +78,14 @@ def apply_dof(color: np.ndarray, depth_view: np.ndarray, camera: Camera, setting
     if settings.method == "gather":
         out = apply_gather_dof(color, depth_view, coc)
     else:
-        from .axial_ca import axial_lens_dof
+        from .axial_ca import axial_lens_dof, exact_axial_lens_dof
         from .dof_lens import apply_lens_dof
 
         lens_settings = dataclasses.replace(settings, max_coc_px=lens.max_coc_px)
-        if settings.axial_ca != 0.0:
+        if settings.axial_ca != 0.0 and settings.axial_ca_exact:
+            out = exact_axial_lens_dof(color, depth_view, coc, lens_settings,
+                                       lens.coc_at_infinity_px)
+        elif settings.axial_ca != 0.0:
             out = axial_lens_dof(color, depth_view, coc, lens_settings, lens.coc_at_infinity_px,
                                  overwrite_input=overwrite_input)
         else:

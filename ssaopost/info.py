@@ -123,7 +123,8 @@ def describe_file(path, settings: Settings | None = None) -> dict:
             cam["sources"][key] = header["_source"].get(key, "header")
     out["camera"] = cam
     if settings.dof is not None:
-        out["lens_character"] = {"axial_ca": settings.dof.axial_ca}
+        out["lens_character"] = {"axial_ca": settings.dof.axial_ca,
+                                 "axial_ca_exact": settings.dof.axial_ca_exact}
     out["depth_kind"] = src.get("depth_kind")
     out["normals"] = {"channels": _refs(roles.normals), "space": src.get("normal_space"),
                       "evidence": src.get("normal_space_evidence") or None,

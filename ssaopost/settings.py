@@ -190,6 +190,9 @@ class DOFSettings(_FromMapping):
         from blue to red (green at the focus distance; 1/S_red = (1 - SHIFT/2)/S, 1/S_blue =
         (1 + SHIFT/2)/S). Positive focuses red farther than blue; 0 is off. See
         :mod:`ssaopost.axial_ca`.
+    axial_ca_exact : with ``axial_ca``: run the lens DOF once per channel at its own CoC (three
+        runs, exact within the lens model) instead of the half-resolution difference (about
+        1.5 runs, fringes softer and weaker).
     """
 
     method: str = "lens"
@@ -203,6 +206,7 @@ class DOFSettings(_FromMapping):
     lens_base_coc_px: float = 6.0
     lens_far_layers: int = 3
     axial_ca: float = 0.0
+    axial_ca_exact: bool = False
 
     def __post_init__(self):
         _choice("--dof-method", self.method, DOF_METHODS)
@@ -225,6 +229,8 @@ class DOFSettings(_FromMapping):
         _finite("--lens-base-coc", self.lens_base_coc_px, 1, 64)
         _integer("--lens-far-layers", self.lens_far_layers, 1, 8)
         _finite("--axial-ca", self.axial_ca, -1, 1)
+        if not isinstance(self.axial_ca_exact, bool):
+            raise SettingsError("--axial-ca-exact", self.axial_ca_exact, "must be true or false")
         if self.axial_ca != 0 and self.method != "lens":
             raise SettingsError("--axial-ca", self.axial_ca, "needs --dof-method lens")
 

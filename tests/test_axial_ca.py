@@ -155,7 +155,14 @@ def test_cli_apply_preset_header_and_info(tmp_path, frame_file):
                             "--dof-method", "gather", "--axial-ca", "0.1"])
     assert r.exit_code == 2 and "needs --dof-method lens" in r.output
     desc = describe_file(frame_file, Settings(dof=DOFSettings(axial_ca=0.1)))
-    assert desc["lens_character"] == {"axial_ca": 0.1}
+    assert desc["lens_character"] == {"axial_ca": 0.1, "axial_ca_exact": False}
+    # the exact per-channel run: recorded, and the same as the library's
+    out3 = tmp_path / "e.exr"
+    r = runner.invoke(cli, ["apply", str(frame_file), "-o", str(out3), "--no-ao", "--fov", "60",
+                            "--fstop", "0.5", "--focus-distance", "3", "--axial-ca", "0.3",
+                            "--axial-ca-exact"])
+    assert r.exit_code == 0, r.output
+    assert json.loads(read_exr(out3).parts[0].attribute("ssaopost:settings"))["dof"]["axial_ca_exact"]
 
 
 def test_cli_batch_takes_the_option(tmp_path, frame_file):
