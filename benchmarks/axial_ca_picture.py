@@ -1,5 +1,6 @@
 """docs/axial_ca.png: the generated axial_edges scene through the lens DOF without axial colour,
-with ``--axial-ca`` and the ray-cast truth with a focus per channel, side by side, with 4x crops
+with ``--axial-ca``, with ``--axial-ca-exact`` and the ray-cast truth with a focus per channel
+(256 rays per pixel), side by side, with crops
 of an edge before the focus (the near board) and behind it (the wall).
 
     python benchmarks/axial_ca_picture.py [--shift 0.2] [-o docs/axial_ca.png]
@@ -17,14 +18,14 @@ from pathlib import Path
 import numpy as np
 
 from ssaopost import bench
-from ssaopost.axial_ca import axial_lens_dof
+from ssaopost.axial_ca import axial_lens_dof, exact_axial_lens_dof
 from ssaopost.camera import LensConstants, coc_px
 from ssaopost.dof_lens import apply_lens_dof
 from ssaopost.settings import DOFSettings
 
-#: Crops (y0, x0, size) at 640x360: the near board's lower-right corner (before the focus) and
+#: Crops (y0, x0, size) at 640x360: a checker edge of the near board (before the focus) and
 #: the checker wall right of the focus board (behind it).
-CROPS = ((228, 206, 48), (150, 524, 48))
+CROPS = ((90, 40, 48), (150, 524, 48))
 
 
 def display(x):
@@ -52,14 +53,16 @@ def main():
                                                     dataclasses.replace(s, axial_ca=0.0)),
         f"--axial-ca {args.shift:g}": axial_lens_dof(d["pinhole"], d["depth"], coc, s,
                                                     lens.coc_at_infinity_px),
+        f"--axial-ca {args.shift:g} --axial-ca-exact": exact_axial_lens_dof(
+            d["pinhole"], d["depth"], coc, s, lens.coc_at_infinity_px),
         "ray-cast truth (focus per channel)": d["truth"],
     }
-    fig, axes = plt.subplots(3, 3, figsize=(12, 9.6),
+    fig, axes = plt.subplots(3, 4, figsize=(16, 9.6),
                              gridspec_kw={"height_ratios": [0.5625, 1, 1]})
     for col, (title, img) in enumerate(images.items()):
         psnr = bench.error_stats(bench.tone_map(img[..., :3]), bench.tone_map(d["truth"]), 0.0)["psnr"]
         axes[0, col].imshow(display(img[..., :3]))
-        axes[0, col].set_title(title + ("" if col == 2 else f"\nPSNR {psnr:.1f} dB (tone-mapped)"),
+        axes[0, col].set_title(title + ("" if col == 3 else f"\nPSNR {psnr:.1f} dB (tone-mapped)"),
                                fontsize=9)
         for row, (y, x, n) in enumerate(CROPS, start=1):
             axes[0, col].add_patch(plt.Rectangle((x, y), n, n, fill=False, ec="yellow", lw=0.8))

@@ -81,9 +81,9 @@ def axial_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
             or np.shape(depth_view) != col.shape[:2]:
         return apply_lens_dof(color, depth_view, coc_px, settings)   # (its own error)
     h, w = col.shape[:2]
-    # the half-resolution frame (read before the full-resolution run may reuse the colour);
-    # non-finite values as the lens DOF takes them (its warning comes from the green run)
-    small = np.empty(((h + 1) // 2, (w + 1) // 2, col.shape[2]), np.float32)
+    # the half-resolution frame (read before the full-resolution run may reuse the colour;
+    # non-finite colour as the lens DOF takes it: its warning comes from the green run)
+    small = np.empty(((h + 1) // 2, (w + 1) // 2, 3), np.float32)   # RGB: alpha is green's
     small_coc = np.empty(small.shape[:2], np.float32)
     small_depth = np.empty(small.shape[:2], np.float32)
     limit = settings.max_coc_px
@@ -92,9 +92,8 @@ def axial_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
         finite = np.abs(coc[np.isfinite(coc)])
         big = limit if limit is not None else float(finite.max()) if finite.size else 0.0
         coc = np.nan_to_num(coc, nan=0.0, posinf=big, neginf=-big)
-    _k.downsample_half(small, np.nan_to_num(col, nan=0.0, posinf=0.0, neginf=0.0),
-                       np.ascontiguousarray(coc), np.ascontiguousarray(depth_view, np.float32),
-                       small_coc, small_depth)
+    _k.downsample_half(small, col, np.ascontiguousarray(coc),
+                       np.ascontiguousarray(depth_view, np.float32), small_coc, small_depth)
     half = _half_settings(settings)
     d = 0.5 * offsets[1]                      # blue's offset in half-resolution pixels
     hi = apply_lens_dof(small, small_depth, channel_coc(small_coc, d, half.max_coc_px), half)

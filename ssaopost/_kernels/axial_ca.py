@@ -9,12 +9,14 @@ from ._jit import row_parallel, rows_of
 
 @row_parallel(rows_of(0, 0, weight=0.5))  # rows of out
 def downsample_half(y0, y1, out, color, coc, depth, out_coc, out_depth):
-    """2x2 box means of colour (H, W, C) and CoC into out (h, w, C) and out_coc (h, w) (the
-    CoC halved: half-resolution pixels), with the edge pixel repeated where H or W is odd;
+    """2x2 box means of the first C colour channels (H, W, >= C) and of the CoC into out (h, w,
+    C) and out_coc (h, w) (the CoC halved: half-resolution pixels), with the edge pixel
+    repeated where H or W is odd, non-finite colour values as 0 (as the lens DOF takes them);
     out_depth gets the blocks' largest depth (+inf where a block shows sky)."""
     h, w = out_coc.shape
     hh, ww = coc.shape
-    nch = color.shape[2]
+    nch = out.shape[2]
+    inf = math.inf
     for y in range(y0, y1):
         ya = min(2 * y, hh - 1)
         yb = min(2 * y + 1, hh - 1)
@@ -22,8 +24,12 @@ def downsample_half(y0, y1, out, color, coc, depth, out_coc, out_depth):
             xa = min(2 * x, ww - 1)
             xb = min(2 * x + 1, ww - 1)
             for ch in range(nch):
-                out[y, x, ch] = 0.25 * (color[ya, xa, ch] + color[ya, xb, ch]
-                                        + color[yb, xa, ch] + color[yb, xb, ch])
+                acc = 0.0
+                for v in (color[ya, xa, ch], color[ya, xb, ch], color[yb, xa, ch],
+                          color[yb, xb, ch]):
+                    if abs(v) < inf:
+                        acc += v
+                out[y, x, ch] = 0.25 * acc
             out_coc[y, x] = 0.125 * (coc[ya, xa] + coc[ya, xb] + coc[yb, xa] + coc[yb, xb])
             out_depth[y, x] = max(max(depth[ya, xa], depth[ya, xb]),
                                   max(depth[yb, xa], depth[yb, xb]))
