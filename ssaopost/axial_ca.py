@@ -35,6 +35,11 @@ from ._kernels import axial_ca as _k
 from .dof_lens import apply_lens_dof
 from .settings import DOFSettings
 
+#: Channel CoC offsets (px) below which the half-resolution difference is skipped: a disc
+#: edge moves by under 1/40 px (refscene street, 0.02-0.03 px: PSNR against the exact run
+#: 70.01 with it, 70.02 without, at 1.78x the time).
+MIN_OFFSET_PX = 0.05
+
 #: The channels that take their own CoC (green, index 1, is the reference) and the sign of
 #: their CoC offset in units of SHIFT/2 * c_inf.
 CHANNELS = (0, 2)
@@ -71,10 +76,11 @@ def axial_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
     """The lens DOF with axial colour ``settings.axial_ca`` (see the module docstring).
 
     Arguments as :func:`ssaopost.dof_lens.apply_lens_dof` (``coc_px`` is green's CoC), plus the
-    lens's CoC at infinity in px. SHIFT 0 (or a lens focused at infinity) is exactly the lens
-    DOF."""
+    lens's CoC at infinity in px. SHIFT 0 (or a channel CoC offset under MIN_OFFSET_PX, as
+    with a lens focused at infinity) is exactly the lens DOF."""
     offsets = channel_coc_offsets(settings.axial_ca, coc_at_infinity_px)
-    if settings.axial_ca == 0.0 or not all(math.isfinite(d) for d in offsets) or offsets[1] == 0.0:
+    if settings.axial_ca == 0.0 or not all(math.isfinite(d) for d in offsets) \
+            or abs(offsets[1]) < MIN_OFFSET_PX:
         return apply_lens_dof(color, depth_view, coc_px, settings, overwrite_input=overwrite_input)
     col = np.ascontiguousarray(color, dtype=np.float32)
     if col.ndim != 3 or col.shape[2] not in (3, 4) or np.shape(coc_px) != col.shape[:2] \
