@@ -6,7 +6,7 @@ of each) of the round lens DOF, of ``--axial-ca`` and of the exact per-channel r
 DOFs), over the lens DOF's; tone-mapped PSNR (x / (1 + x) on both) of ``--axial-ca`` and of the
 plain lens DOF against the exact per-channel run. On ``axial_edges`` also the PSNR of all three
 against the ray-cast truth with a focus per channel (``ssaopost.scenes.render_axial_truth``;
-rendered once into --cache, 256 rays per pixel: a few minutes on two cores).
+rendered once into --cache (in the temporary folder), 256 rays per pixel: a few minutes on two cores).
 
     python benchmarks/axial_ca.py [--refscenes ../shared/refscenes] [--shift 0.1 0.2]
 """
@@ -14,6 +14,7 @@ rendered once into --cache, 256 rays per pixel: a few minutes on two cores).
 from __future__ import annotations
 
 import argparse
+import tempfile
 import dataclasses
 import math
 import time
@@ -55,7 +56,7 @@ def main():
     ap.add_argument("--shift", type=float, nargs="+", default=[0.1, 0.2])
     ap.add_argument("--rounds", type=int, default=7)
     ap.add_argument("--rays", type=int, default=bench.AXIAL_BENCH_RAYS)
-    ap.add_argument("--cache", default=str(here / "bench-out" / "axial-cache"))
+    ap.add_argument("--cache", default=str(Path(tempfile.gettempdir()) / "ssaopost-axial-cache"))
     args = ap.parse_args()
     print("| scene | SHIFT | channel offset px | axial / lens DOF | exact / lens DOF "
           "| PSNR axial vs exact | PSNR plain vs exact |")

@@ -5,13 +5,14 @@ of an edge before the focus (the near board) and behind it (the wall).
 
     python benchmarks/axial_ca_picture.py [--shift 0.2] [-o docs/axial_ca.png]
 
-Reuses benchmarks/axial_ca.py's cached truth (bench-out/axial-cache) or renders it (256 rays
+Reuses benchmarks/axial_ca.py's cached truth (--cache, in the temporary folder) or renders it (256 rays
 per pixel, a few minutes on two cores). Needs matplotlib (pip install 'ssaopost[plot]').
 """
 
 from __future__ import annotations
 
 import argparse
+import tempfile
 import dataclasses
 from pathlib import Path
 
@@ -37,7 +38,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--shift", type=float, default=0.2)
     ap.add_argument("--rays", type=int, default=bench.AXIAL_BENCH_RAYS)
-    ap.add_argument("--cache", default=str(here / "bench-out" / "axial-cache"))
+    ap.add_argument("--cache", default=str(Path(tempfile.gettempdir()) / "ssaopost-axial-cache"))
     ap.add_argument("-o", "--output", default=str(here / "docs" / "axial_ca.png"))
     args = ap.parse_args()
     import matplotlib
