@@ -13,9 +13,12 @@ blue-cyan one inside; behind the focus the colours swap (tests/test_axial_ca.py)
 Method (figures: docs/axial-ca.md, benchmarks/axial_ca.py). Green (and the alpha) is the
 lens DOF at green's CoC, bit for bit. Red and blue add a central difference taken at half
 resolution: L(c -+ d) ~ L(c) -+ (L_h(c + d) - L_h(c - d)) / 2, where L_h is the lens DOF of the
-2x2-averaged frame (CoCs and base halved), bilinearly upsampled. Both half-resolution runs have
-their own layers and near field, so the difference keeps the occlusion (the near field stays
-over the focus); each conserves energy, so the difference adds none. It costs one lens DOF
+2x2-averaged RGB (CoCs and base halved, one far layer fewer), bilinearly upsampled. Both
+half-resolution runs have their own layers and near field, so the difference keeps the
+occlusion (the near field stays over the focus); each keeps the frame's light up to the lens
+DOF's own change of it with the CoC, which the difference carries into red and blue (a lone
+highlight whose blur reaches sharp surroundings: the lens DOF at -13 px keeps 101.1 % of its
+light, at -10 px 100 %, so red gets 101.1 % and blue 98.9 %). It costs one lens DOF
 plus about half of one; its error against the exact per-channel run (three full runs,
 :func:`exact_axial_lens_dof`, ``--axial-ca-exact``) is second order in d plus the half
 resolution's: fringes are about 2 px soft and weaker, and a shift whose CoC change is under a

@@ -69,9 +69,9 @@ def test_fringe_colours_swap_across_the_focus(method, c):
 @pytest.mark.parametrize("method", METHODS)
 def test_energy_per_channel_is_kept(method):
     # isolated highlights at several depths (near, focus, far) on black, away from the borders
-    # (CoCs up to 8 px with the channel offsets: where the lens DOF itself keeps the light of a
-    # lone highlight exactly; at -10 px it keeps 99.2 %, and the half-resolution difference
-    # carries that change of its own with the CoC into red and blue)
+    # (each disc inside its CoC patch: where a blur reaches sharp surroundings the lens DOF
+    # itself changes the light with the CoC, and the half-resolution difference carries that
+    # change into red and blue, docs/axial-ca.md)
     h, w = 96, 128
     color = np.zeros((h, w, 3), np.float32)
     coc = np.zeros((h, w), np.float32)
