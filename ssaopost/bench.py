@@ -691,9 +691,10 @@ def plot(rows, path) -> bool:
 
 # ----------------------------------------------------------------------------- lens character
 
-#: The axial colour of the lens-character figure (red focused 10 % farther than blue, about
-#: a fast lens's at a few metres) and the rays per pixel of its ray-cast truth.
-AXIAL_BENCH_SHIFT = 0.1
+#: The axial colour of the lens-character figure (red focused 20 % farther than blue: a fast,
+#: uncorrected lens at a few metres; at 0.1 the fringes of axial_edges are under a pixel) and
+#: the rays per pixel of its ray-cast truth.
+AXIAL_BENCH_SHIFT = 0.2
 AXIAL_BENCH_RAYS = 256
 
 
