@@ -63,6 +63,11 @@ def bench_cmd(ctx, scene_dirs, report_dir, quick, repeats, no_hd, generate_size,
             character = lens_bench.lens_character_table(lens_bench.anamorphic_rows(scene_dirs),
                                                         lens_bench.energy_rows(),
                                                         lens_bench.generated_rows())
+            # axial colour: the generated axial-colour scene against its ray-cast truth
+            # (rendered once into the report folder; --quick: fewer rays, a noisier truth)
+            axial_rows = bench.axial_ca_rows(out / "lens-character",
+                                             repeats=repeats or (3 if quick else 5),
+                                             dof_rays=16 if quick else bench.AXIAL_BENCH_RAYS)
     except SsaoPostError as exc:
         raise click.ClickException(str(exc)) from None
     finally:
@@ -88,7 +93,11 @@ def bench_cmd(ctx, scene_dirs, report_dir, quick, repeats, no_hd, generate_size,
           "on scenes whose lens has an aperture ratio (anamorphic) and on the ray caster's lamp "
           "scenes with an aperture picture or a barrel stop (cat's eye), and the total light of a "
           "frame of isolated highlights through each aperture (1 is exact).", "",
-          character, ""]
+          character, "",
+          "Axial colour: tone-mapped PSNR against a ray-cast thin lens focusing each colour "
+          "channel at its own distance (CPU time over the round lens DOF's, interleaved rounds, "
+          "the fastest of each).", "",
+          bench.lens_character_table(axial_rows), ""]
     (out / "bench.md").write_text("\n".join(md))
     plotted = bench.plot(rows, out / "bench.png")
     if not quiet:

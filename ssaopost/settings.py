@@ -198,6 +198,13 @@ class DOFSettings(_FromMapping):
         at full resolution). Smaller is faster on strong blur, larger keeps bokeh edges crisper.
     lens_far_layers : method 'lens': depth layers behind the focus (geometric in CoC), composited
         with occlusion; more layers separate a sharper far object from a blurrier one behind it.
+    axial_ca : method 'lens': axial chromatic aberration, the relative change of focus distance
+        from blue to red (green at the focus distance; 1/S_red = (1 - SHIFT/2)/S, 1/S_blue =
+        (1 + SHIFT/2)/S). Positive focuses red farther than blue; 0 is off. See
+        :mod:`ssaopost.axial_ca`.
+    axial_ca_exact : with ``axial_ca``: run the lens DOF once per channel at its own CoC (three
+        runs, exact within the lens model) instead of the half-resolution difference (about
+        1.5 runs, fringes softer and weaker).
     """
 
     method: str = "lens"
@@ -213,6 +220,8 @@ class DOFSettings(_FromMapping):
     units_per_metre: float = 1.0
     lens_base_coc_px: float = 6.0
     lens_far_layers: int = 3
+    axial_ca: float = 0.0
+    axial_ca_exact: bool = False
 
     def __post_init__(self):
         _choice("--dof-method", self.method, DOF_METHODS)
@@ -246,6 +255,11 @@ class DOFSettings(_FromMapping):
         _finite("--units-per-metre", self.units_per_metre, 0, lo_open=True)
         _finite("--lens-base-coc", self.lens_base_coc_px, 1, 64)
         _integer("--lens-far-layers", self.lens_far_layers, 1, 8)
+        _finite("--axial-ca", self.axial_ca, -1, 1)
+        if not isinstance(self.axial_ca_exact, bool):
+            raise SettingsError("--axial-ca-exact", self.axial_ca_exact, "must be true or false")
+        if self.axial_ca != 0 and self.method != "lens":
+            raise SettingsError("--axial-ca", self.axial_ca, "needs --dof-method lens")
 
 
 @dataclass(frozen=True, kw_only=True)
