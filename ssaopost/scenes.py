@@ -879,7 +879,9 @@ def render_axial_truth(spec: SceneSpec = AXIAL_CA_SCENE, shift: float = 0.2, wid
     for ch, focus in ((0, channel_focus_distances(r.focus_distance, shift)[0]),
                       (2, channel_focus_distances(r.focus_distance, shift)[2])):
         out = np.empty((height, width, 3), np.float32)
+        # a round thin lens (ratio 1, no aperture picture, no barrel stop)
         rk.render_colour(prims, mats, env, r.cam_to_world, cam.f_px, cam.cx, cam.cy,
-                         float(r.aperture_radius), float(focus), k_dof, seed, out)
+                         float(r.aperture_radius), float(focus), k_dof, seed, out, 1.0,
+                         *aperture_cdf(None), 0.0, 0.0)
         truth[..., ch] = out[..., ch]
     return r, truth
