@@ -80,7 +80,8 @@ RADIUS_STEPS_PER_PX = 32
 
 
 @functools.lru_cache(maxsize=16)
-def aperture_tables(blades: int, rotation_deg: float) -> tuple[np.ndarray, float]:
+def aperture_tables(blades: int, rotation_deg: float,
+                    ratio: float = 1.0) -> tuple[np.ndarray, float]:
     """Integrated left/right edges of the unit aperture (circumradius 1) and its area.
 
     Returns (tabs, area) with tabs (2, 2, T) float64: [far/near][left/right] integral from -1 to
@@ -90,14 +91,28 @@ def aperture_tables(blades: int, rotation_deg: float) -> tuple[np.ndarray, float
     (``regular_polygon_sample``: each blade's triangle spans rotation +- pi / blades, so an edge
     faces the rotation angle); on the refscene ``bokeh_lights`` (6 blades, 15 degrees) it lines
     our hexagons up with Cycles' (tone-mapped PSNR 33.3 -> 35.9 dB at base 64).
+
+    ``ratio``: Cycles' aperture ratio (``camera_sample_aperture`` divides the sampled aperture
+    point's x by it after the blades' rotation): the shape is 1 / ratio as wide as it is tall,
+    its height the CoC; above 1 a vertical oval, below 1 a horizontal one. The refscene
+    ``bokeh_anamorphic`` (ratio 2) confirms the axis: its isolated lamps' bokeh are twice as
+    tall as wide (benchmarks/lens_character.py). At 1 the tables are the round/bladed ones
+    bit for bit (x / 1.0 is exact).
     """
+    t, left, right = aperture_edges(blades, rotation_deg, ratio)
+    return _integrated_edges(t, left, right)
+
+
+def aperture_edges(blades: int, rotation_deg: float, ratio: float = 1.0):
+    """(t, left, right): the far-field unit aperture's edges x(t) on SHAPE_TABLE_SIZE rows t
+    in [-1, 1] (image-down y / radius), as :func:`aperture_tables` describes them."""
     t = np.linspace(-1.0, 1.0, SHAPE_TABLE_SIZE)
     if blades == 0:
-        half = np.sqrt(np.clip(1.0 - t * t, 0.0, None))
+        half = np.sqrt(np.clip(1.0 - t * t, 0.0, None)) / ratio
         left, right = -half, half
     else:
         ang = math.radians(rotation_deg) + math.pi * (1.0 + 2.0 * np.arange(blades)) / blades
-        vx = np.cos(ang)
+        vx = np.cos(ang) / ratio
         vy = -np.sin(ang)                     # image-down coordinates
         left = np.zeros_like(t)
         right = np.zeros_like(t)
@@ -110,6 +125,11 @@ def aperture_tables(blades: int, rotation_deg: float) -> tuple[np.ndarray, float
                 continue
             xs = x1[hit] + (tv - y1[hit]) * (x2[hit] - x1[hit]) / (y2[hit] - y1[hit])
             left[n], right[n] = xs.min(), xs.max()
+    return t, left, right
+
+
+def _integrated_edges(t, left, right):
+    """:func:`aperture_tables`' (tabs, area) from the far field's edges on rows t."""
     # near field: point reflection x -> -x, t -> -t
     near_left, near_right = -right[::-1], -left[::-1]
     dt = t[1] - t[0]
@@ -123,8 +143,174 @@ def aperture_tables(blades: int, rotation_deg: float) -> tuple[np.ndarray, float
     return np.ascontiguousarray(tabs), area
 
 
+#: Largest side (pixels) an aperture image is reduced to (area average) before its span tables
+#: are built: finer detail than 1/128 of the bokeh is below a pixel up to 128 px CoCs.
+APERTURE_IMAGE_MAX_PX = 128
+#: Grey levels of an aperture image's band profiles: a band's row of the picture becomes runs of
+#: one level each (one span per run, its length the run's exact area, at its centroid).
+APERTURE_IMAGE_LEVELS = 4
+#: Runs narrower than this (px) join their neighbour (an anti-aliased edge column is not a span
+#: of its own: like the convex apertures' edge bands it shortens the span beside it).
+APERTURE_IMAGE_MIN_RUN_PX = 2.0
+#: Radius steps (of 1 / RADIUS_STEPS_PER_PX px) between the radii whose aperture-image tables
+#: are built; the radii between take the next smaller built one's spans (4: within 1/8 px).
+APERTURE_IMAGE_Q_STEP = 4
+#: Most spans per band of an aperture image (the nearest runs are merged beyond it); the
+#: scatter's cost grows with the spans per band.
+APERTURE_IMAGE_MAX_SPANS = 6
+
+
+def aperture_image_key(path) -> tuple:
+    """(absolute path, mtime, size) of an aperture image: the cache key of its tables, so a
+    changed file is read again. SettingsError if it is not a readable file."""
+    import os
+
+    from .errors import SettingsError
+
+    try:
+        st = os.stat(path)
+    except OSError as exc:
+        raise SettingsError("--aperture-image", path,
+                            f"cannot be read ({exc.strerror or exc}); give a greyscale picture, "
+                            "white where the aperture is open") from None
+    return (os.path.abspath(path), st.st_mtime_ns, st.st_size)
+
+
+@functools.lru_cache(maxsize=4)
+def aperture_mask(key: tuple) -> np.ndarray:
+    """The aperture image of ``key`` (:func:`aperture_image_key`) as float64 transmission in
+    [0, 1] (scaled by its maximum, non-finite and negative values 0), reduced to at most
+    APERTURE_IMAGE_MAX_PX a side and padded to a square (the CoC spans its larger side)."""
+    from .errors import SettingsError
+    from .exr import read_grey_image
+
+    img = np.asarray(read_grey_image(key[0]), np.float64)
+    img = np.where(np.isfinite(img) & (img > 0.0), img, 0.0)
+    if img.size == 0 or img.max() <= 0.0:
+        raise SettingsError("--aperture-image", key[0], "is black everywhere; white is open")
+    img /= img.max()
+    f = max(1, -(-max(img.shape) // APERTURE_IMAGE_MAX_PX))
+    if f > 1:
+        h, w = -(-img.shape[0] // f) * f, -(-img.shape[1] // f) * f
+        img = np.pad(img, ((0, h - img.shape[0]), (0, w - img.shape[1])))
+        img = img.reshape(h // f, f, w // f, f).mean(axis=(1, 3))
+    n = max(img.shape)
+    out = np.zeros((n, n))
+    y0, x0 = (n - img.shape[0]) // 2, (n - img.shape[1]) // 2
+    out[y0:y0 + img.shape[0], x0:x0 + img.shape[1]] = img
+    return out
+
+
+def _profile_runs(prof, x_edges):
+    """Spans (start, length) of one band's profile (coverage per column, columns between
+    x_edges): runs of one grey level, narrow runs merged into a neighbour, at most
+    APERTURE_IMAGE_MAX_SPANS; each span's length is its run's area, centred on its centroid."""
+    lev = np.ceil(np.clip(prof, 0.0, 1.0) * APERTURE_IMAGE_LEVELS - 1e-9).astype(np.int64)
+    lev[prof <= 1e-12] = 0
+    if not lev.any():
+        return []
+    cut = np.flatnonzero(np.diff(lev)) + 1
+    starts = np.concatenate([[0], cut])
+    ends = np.concatenate([cut, [lev.size]])
+    wid = np.diff(x_edges)
+    mid = 0.5 * (x_edges[1:] + x_edges[:-1])
+    runs = []       # [x0, x1, area, moment, level]
+    for a, b in zip(starts, ends):
+        if lev[a] == 0:
+            continue
+        area = float((prof[a:b] * wid[a:b]).sum())
+        runs.append([x_edges[a], x_edges[b], area, float((prof[a:b] * wid[a:b] * mid[a:b]).sum()),
+                     int(lev[a])])
+
+    def merge(i):      # run i with run i + 1
+        r, o = runs[i], runs.pop(i + 1)
+        r[1] = o[1]
+        r[2] += o[2]
+        r[3] += o[3]
+        r[4] = max(r[4], o[4])
+    changed = True
+    while changed and len(runs) > 1:
+        changed = False
+        for i, r in enumerate(runs):
+            if r[1] - r[0] < APERTURE_IMAGE_MIN_RUN_PX:
+                # join the touching neighbour nearest in level (else the nearer one)
+                cands = [j for j in (i - 1, i + 1) if 0 <= j < len(runs)]
+                touch = [j for j in cands if (runs[j][1] == r[0] or runs[j][0] == r[1])]
+                if not touch:
+                    continue
+                j = min(touch, key=lambda j: abs(runs[j][4] - r[4]))
+                merge(min(i, j))
+                changed = True
+                break
+    while len(runs) > APERTURE_IMAGE_MAX_SPANS:
+        gaps = [runs[i + 1][0] - runs[i][1] for i in range(len(runs) - 1)]
+        merge(int(np.argmin(gaps)))
+    return [(r[3] / r[2] - 0.5 * r[2], r[2]) for r in runs if r[2] > 1e-12]
+
+
+@functools.lru_cache(maxsize=8)
+def image_span_tables(key: tuple, base: float, ratio: float = 1.0):
+    """:func:`span_tables` of an aperture image (``key``: :func:`aperture_image_key`): the
+    picture (row 0 at the top, as seen behind the focus; point-reflected in front of it)
+    scaled so that its larger side is the CoC, x divided by ``ratio``; each band holds up to
+    APERTURE_IMAGE_MAX_SPANS spans (the last axis is (dy + rmax) * nseg + span)."""
+    mask = aperture_mask(key)
+    n = mask.shape[0]
+    rmax = int(math.ceil(base)) + 1
+    nq = int(math.ceil(base * RADIUS_STEPS_PER_PX)) + 2
+    ndy = 2 * rmax + 1
+    t_edges = np.linspace(-1.0, 1.0, n + 1)
+    spans = {}
+    nseg = 1
+    for shape in range(2):
+        m = mask if shape == 0 else mask[::-1, ::-1]
+        cum = np.concatenate([np.zeros((1, n)), np.cumsum(m, axis=0) * (2.0 / n)])  # t units
+        for q in range(nq):
+            # radii are built every APERTURE_IMAGE_Q_STEP steps and shared by their neighbours
+            # above them (an edge moves by under 1/8 px; energy stays exact, each q being
+            # normalised by its own spans' area)
+            qb = APERTURE_IMAGE_Q_STEP * (q // APERTURE_IMAGE_Q_STEP)
+            if qb != q and q >= APERTURE_IMAGE_Q_STEP:
+                for iy in range(ndy):
+                    if (shape, qb, iy) in spans:
+                        spans[(shape, q, iy)] = spans[(shape, qb, iy)]
+                continue
+            r = max(q, 0.5) / RADIUS_STEPS_PER_PX
+            x_edges = r * t_edges / ratio
+            for iy, dy in enumerate(range(-rmax, rmax + 1)):
+                t0 = min(max((dy - 0.5) / r, -1.0), 1.0)
+                t1 = min(max((dy + 0.5) / r, -1.0), 1.0)
+                if t1 <= t0:
+                    continue
+                prof = (_interp_rows(cum, t_edges, t1) - _interp_rows(cum, t_edges, t0)) * r
+                runs = _profile_runs(prof, x_edges)
+                if runs:
+                    spans[(shape, q, iy)] = runs
+                    nseg = max(nseg, len(runs))
+    lut_off = np.zeros((2, nq, ndy, nseg))
+    lut_len = np.zeros((2, nq, ndy, nseg))
+    for (shape, q, iy), runs in spans.items():
+        for k, (start, length) in enumerate(runs):
+            lut_off[shape, q, iy, k] = start + 0.5          # pixel i spans [i, i + 1]
+            lut_len[shape, q, iy, k] = length
+    lut_area = lut_len.sum(axis=(2, 3))
+    reach = np.abs(np.arange(-rmax, rmax + 1))
+    lut_reach = np.where(lut_len.sum(axis=3) > 0.0, reach[None, None, :], 0).max(axis=2)
+    return (rmax, nq, lut_off.reshape(2, nq, ndy * nseg), lut_len.reshape(2, nq, ndy * nseg),
+            lut_reach, lut_area)
+
+
+def _interp_rows(cum, t_edges, t):
+    """Row-interpolated cumulative sums: cum (n + 1, n) at t (t_edges the row edges)."""
+    n = cum.shape[0] - 1
+    u = (t - t_edges[0]) / (t_edges[-1] - t_edges[0]) * n
+    i = min(max(int(math.floor(u)), 0), n - 1)
+    f = u - i
+    return cum[i] * (1.0 - f) + cum[i + 1] * f
+
+
 @functools.lru_cache(maxsize=16)
-def span_tables(blades: int, rotation_deg: float, base: float):
+def span_tables(blades: int, rotation_deg: float, base: float, ratio: float = 1.0):
     """Per quantised radius q (r = q / RADIUS_STEPS_PER_PX) and row offset dy: the span of the
     aperture in the one-pixel band [dy - 1/2, dy + 1/2] as (start offset, length), with the
     band's exact area as length, plus each radius's reach (max |dy|) and total area.
@@ -132,7 +318,13 @@ def span_tables(blades: int, rotation_deg: float, base: float):
     Returns (rmax, nq, lut_off, lut_len, lut_reach, lut_area) with arrays indexed [shape, q,
     dy + rmax], shape 0 = far field, 1 = near field (point-reflected aperture).
     """
-    tabs, _area = aperture_tables(blades, rotation_deg)
+    tabs, _area = aperture_tables(blades, rotation_deg, ratio)
+    return spans_of_tabs(tabs, base)
+
+
+def spans_of_tabs(tabs, base: float):
+    """:func:`span_tables` of an aperture given by its integrated edges (``tabs``, as
+    :func:`aperture_tables` returns them)."""
     rmax = int(math.ceil(base)) + 1
     nq = int(math.ceil(base * RADIUS_STEPS_PER_PX)) + 2
     t = np.linspace(-1.0, 1.0, SHAPE_TABLE_SIZE)
@@ -157,13 +349,73 @@ def span_tables(blades: int, rotation_deg: float, base: float):
     return rmax, nq, lut_off, lut_len, lut_reach, lut_area
 
 
+#: Cat's eye: image-position bins along the frame's larger side (the other side in proportion);
+#: each bin has its own span tables, for the barrel disc displaced as at the bin's centre
+#: (odd counts, so the centre bin is centred; at 640 x 360, 9 x 5 bins of 71 x 72 px: the
+#: displacement within 0.14 AMOUNT radii of exact). Fewer where the tables' radius count would
+#: overflow the sources' int16 index.
+CATS_EYE_BINS = 9
+
+
+def cats_eye_grid(width: int, height: int, nq: int) -> tuple[int, int]:
+    """(bins across, bins down), both odd, of the cat's eye tables for a frame."""
+    long_side = max(width, height, 1)
+
+    def odd(v):
+        return max(1, 2 * int(round((v - 1) / 2)) + 1)
+    nbx = odd(CATS_EYE_BINS * width / long_side)
+    nby = odd(CATS_EYE_BINS * height / long_side)
+    while nbx * nby * nq > np.iinfo(np.int16).max and max(nbx, nby) > 1:
+        nbx, nby = max(1, nbx - 2), max(1, nby - 2)
+    return nbx, nby
+
+
+@functools.lru_cache(maxsize=4)
+def cats_eye_tables(blades: int, rotation_deg: float, base: float, ratio: float, amount: float,
+                    width: int, height: int):
+    """:func:`span_tables` of the cat's eye: per image-position bin, the aperture intersected
+    with the lens barrel, a disc of the aperture's radius (1, the aperture's height) displaced
+    towards the image centre by ``amount`` radii times the bin centre's distance from the
+    centre over the half diagonal (far field, on screen; the near field is its point
+    reflection, displaced away from the centre). Rows of the tables: bin * nq + q. Also
+    returns the per-pixel row offset (bin * nq, int16 (height, width)) for the kernels."""
+    t, left, right = aperture_edges(blades, rotation_deg, ratio)
+    rmax, nq = int(math.ceil(base)) + 1, int(math.ceil(base * RADIUS_STEPS_PER_PX)) + 2
+    nbx, nby = cats_eye_grid(width, height, nq)
+    r_corner = math.hypot(0.5 * width, 0.5 * height) or 1.0
+    parts = []
+    for by in range(nby):
+        for bx in range(nbx):
+            px = (bx + 0.5) / nbx * width - 0.5 * width
+            py = (by + 0.5) / nby * height - 0.5 * height
+            dx, dy = -amount * px / r_corner, -amount * py / r_corner
+            half = np.sqrt(np.clip(1.0 - (t - dy) ** 2, 0.0, None))
+            lo = np.maximum(left, dx - half)
+            hi = np.minimum(right, dx + half)
+            open_ = (hi > lo) & (np.abs(t - dy) < 1.0)
+            lo = np.where(open_, lo, 0.0)
+            hi = np.where(open_, hi, 0.0)
+            tabs, _area = _integrated_edges(t, lo, hi)
+            parts.append(spans_of_tabs(tabs, base))
+    lut_off = np.ascontiguousarray(np.concatenate([p[2] for p in parts], axis=1))
+    lut_len = np.ascontiguousarray(np.concatenate([p[3] for p in parts], axis=1))
+    lut_reach = np.ascontiguousarray(np.concatenate([p[4] for p in parts], axis=1))
+    lut_area = np.ascontiguousarray(np.concatenate([p[5] for p in parts], axis=1))
+    ix = np.minimum((np.arange(width) * nbx) // max(width, 1), nbx - 1)
+    iy = np.minimum((np.arange(height) * nby) // max(height, 1), nby - 1)
+    q_bin = ((iy[:, None] * nbx + ix[None, :]) * nq).astype(np.int16)
+    q_bin.setflags(write=False)
+    return rmax, nq, lut_off, lut_len, lut_reach, lut_area, q_bin
+
+
 #: Radii (px) up to which the level-0 discs are variance-matched on the tables; beyond it the
 #: match r' = sqrt(r^2 - 1 / (12 m2)) (the box's variance taken out) is as close.
 MATCH_RADIUS_PX = 4.0
 
 
 @functools.lru_cache(maxsize=16)
-def level0_radius_map(blades: int, rotation_deg: float, table_radius: float) -> np.ndarray:
+def level0_radius_map(blades: int, rotation_deg: float, table_radius: float,
+                      ratio: float = 1.0, image: tuple | None = None) -> np.ndarray:
     """Per quantised radius q of a level-0 disc, the quantised radius whose area-sampled
     disc has the variance the thin lens gives radius q (q / RADIUS_STEPS_PER_PX px).
 
@@ -176,26 +428,37 @@ def level0_radius_map(blades: int, rotation_deg: float, table_radius: float) -> 
     than the smallest spreading table disc stay in their pixel, as do those of radius up to
     1/2 (inside their pixel).
     """
-    rmax, nq, lut_off, lut_len, _reach, _area = span_tables(blades, rotation_deg, table_radius)
-    tabs, _a = aperture_tables(blades, rotation_deg)
-    t = np.linspace(-1.0, 1.0, SHAPE_TABLE_SIZE)
-    width = np.diff(tabs[0, 1] - tabs[0, 0])            # aperture width per t step, times dt
-    tm = 0.5 * (t[1:] + t[:-1])
-    m2 = float((tm * tm * width).sum() / width.sum())
+    rmax, nq, lut_off, lut_len, _reach, _area = lens_tables(blades, rotation_deg, table_radius,
+                                                            ratio, image)
+    if image is None:
+        tabs, _a = aperture_tables(blades, rotation_deg, ratio)
+        t = np.linspace(-1.0, 1.0, SHAPE_TABLE_SIZE)
+        width = np.diff(tabs[0, 1] - tabs[0, 0])            # aperture width per t step, times dt
+        tm = 0.5 * (t[1:] + t[:-1])
+        m2 = float((tm * tm * width).sum() / width.sum())
+        # x scaled by 1 / ratio scales the x moment by 1 / ratio^2 (the polygon's and disc's
+        # moments are isotropic); both axes' mean is the target (exactly m2 at ratio 1)
+        m2 = 0.5 * (m2 + m2 / (ratio * ratio))
+    else:
+        m2 = _image_second_moment(aperture_mask(image), ratio)
+    nseg = lut_len.shape[2] // (2 * rmax + 1)
     steps = float(RADIUS_STEPS_PER_PX)
     r = np.maximum(np.arange(nq, dtype=np.float64), 0.5) / steps
     qm = min(nq - 1, int(MATCH_RADIUS_PX * steps))
     # discrete variance of table radii 0..qm (both axes), from the spans of the far shape
-    ln = lut_len[0, :qm + 1]
-    a = lut_off[0, :qm + 1]
+    # (an aperture image's several spans per band: the last axis; below ratio 1 the x extent
+    # passes rmax)
+    ln = lut_len[0, :qm + 1].reshape(qm + 1, 2 * rmax + 1, nseg)
+    a = lut_off[0, :qm + 1].reshape(ln.shape)
     b = a + ln
     dy = np.arange(-rmax, rmax + 1, dtype=np.float64)
-    tot = ln.sum(axis=1)
-    var_y = (ln * dy * dy).sum(axis=1) / np.maximum(tot, 1e-300)
+    tot = ln.sum(axis=(1, 2))
+    var_y = (ln.sum(axis=2) * dy * dy).sum(axis=1) / np.maximum(tot, 1e-300)
     var_x = np.zeros(qm + 1)
-    for j in range(-rmax - 1, rmax + 2):                # pixel j spans [j, j + 1]
+    xr = rmax if ratio >= 1.0 and image is None else int(math.ceil(rmax / min(ratio, 1.0))) + 1
+    for j in range(-xr - 1, xr + 2):                # pixel j spans [j, j + 1]
         cover = np.clip(np.minimum(b, j + 1.0) - np.maximum(a, float(j)), 0.0, None)
-        var_x += (cover * ln.astype(bool)).sum(axis=1) * j * j
+        var_x += (cover * ln.astype(bool)).sum(axis=(1, 2)) * j * j
     var_d = 0.5 * (var_y + var_x / np.maximum(tot, 1e-300))
     var_d[0] = 0.0
     target = m2 * r * r
@@ -244,10 +507,41 @@ def own_pixel_radius(lut_off, lut_len, lut_reach, rmax: int, base: float) -> int
 
 
 @functools.lru_cache(maxsize=16)
-def _own_pixel_q(blades: int, rotation_deg: float, base: float) -> int:
+def _own_pixel_q(blades: int, rotation_deg: float, base: float, ratio: float = 1.0,
+                 image: tuple | None = None) -> int:
     """:func:`own_pixel_radius` of the (cached) span tables: computed once per lens."""
-    rmax, _nq, lut_off, lut_len, lut_reach, _area = span_tables(blades, rotation_deg, base)
+    rmax, _nq, lut_off, lut_len, lut_reach, _area = lens_tables(blades, rotation_deg, base, ratio,
+                                                                image)
+    nseg = lut_len.shape[2] // (2 * rmax + 1)
+    if nseg > 1:
+        # an aperture image: a disc inside its pixel has one span in band 0
+        second = lut_len.reshape(2, -1, 2 * rmax + 1, nseg)[:, :, rmax, 1:].sum(axis=2) > 0.0
+        lut_reach = np.where(second, 1, lut_reach)
+        lut_off = lut_off.reshape(2, -1, 2 * rmax + 1, nseg)[..., 0]
+        lut_len = lut_len.reshape(2, -1, 2 * rmax + 1, nseg)[..., 0]
     return own_pixel_radius(lut_off, lut_len, lut_reach, rmax, base)
+
+
+def lens_tables(blades: int, rotation_deg: float, base: float, ratio: float = 1.0,
+                image: tuple | None = None):
+    """The span tables of the lens's aperture: :func:`image_span_tables` with an aperture
+    image (``image``: its :func:`aperture_image_key`; blades are then ignored), else
+    :func:`span_tables`."""
+    if image is not None:
+        return image_span_tables(image, base, ratio)
+    return span_tables(blades, rotation_deg, base, ratio)
+
+
+def _image_second_moment(mask, ratio: float) -> float:
+    """Mean over both axes of the aperture image's second moment (unit half-side 1, x / ratio)."""
+    n = mask.shape[0]
+    c = (np.arange(n) + 0.5) / n * 2.0 - 1.0
+    tot = mask.sum()
+    my = (mask.sum(axis=1) * c).sum() / tot
+    mx = (mask.sum(axis=0) * c).sum() / tot
+    vy = (mask.sum(axis=1) * (c - my) ** 2).sum() / tot
+    vx = (mask.sum(axis=0) * (c - mx) ** 2).sum() / tot / (ratio * ratio)
+    return float(0.5 * (vy + vx))
 
 
 def _far_edges(c_far: float, n_far: int) -> np.ndarray:
@@ -463,12 +757,20 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
         row_mask = None
 
     # the span tables reach the largest level-0 radius (a highlight's may pass base)
-    rmax, nq, lut_off, lut_len, lut_reach, lut_area = span_tables(
-        int(settings.blades), float(settings.blade_rotation_deg), table_radius)
+    ratio = float(settings.aperture_ratio)
+    image = aperture_image_key(settings.aperture_image) if settings.aperture_image else None
+    rmax, nq, lut_off, lut_len, lut_reach, lut_area = lens_tables(
+        int(settings.blades), float(settings.blade_rotation_deg), table_radius, ratio, image)
+    q_bin = np.zeros((0, 0), dtype=np.int16)       # no position bins: one table per radius
+    if settings.cats_eye > 0.0 and image is None:
+        rmax, nq, lut_off, lut_len, lut_reach, lut_area, q_bin = cats_eye_tables(
+            int(settings.blades), float(settings.blade_rotation_deg), table_radius, ratio,
+            float(settings.cats_eye), w, h)
     rq = float(RADIUS_STEPS_PER_PX)
-    q_self = _own_pixel_q(int(settings.blades), float(settings.blade_rotation_deg), base)
+    q_self = _own_pixel_q(int(settings.blades), float(settings.blade_rotation_deg), base, ratio,
+                          image)
     q_map = level0_radius_map(int(settings.blades), float(settings.blade_rotation_deg),
-                              table_radius)
+                              table_radius, ratio, image)
 
     def scatter_level(lev):
         # block sums of the level's share, its sources, their spans (into level_view(lev))
@@ -479,11 +781,11 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
         _k.downsample_level(col, coc, lev0, levf, row_mask, far_edges, lev, acc, coc_acc, span)
         cnt = np.zeros((hl, rmax + 1), dtype=np.int64)
         scale = float(1 << lev)
-        _k.count_sources_level(acc, coc_acc, span, scale, rq, nq, lut_reach, cnt)
+        _k.count_sources_level(acc, coc_acc, span, scale, rq, nq, lut_reach, q_bin, cnt)
         row_start, reach_ge = _build_sources(cnt, rmax)
         sx, sk, sq, sv = _source_arrays(int(row_start[-1]), nc)
         _k.fill_sources_level(acc, coc_acc, span, scale, rmax, rq, nq, lut_reach, lut_area,
-                              row_start, reach_ge, sx, sk, sq, sv)
+                              q_bin, row_start, reach_ge, sx, sk, sq, sv)
         flag = up_flag[flag_off[lev]:flag_off[lev] + nlayers * hl].reshape(nlayers, hl)
         _k.spread_level(row_start, reach_ge, rmax, sx, sk, sq, sv, lut_off, lut_len,
                         level_view(lev, hl, wl), flag)
@@ -491,11 +793,11 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
     def full_sources():
         # the level-0 sources of the full-resolution pass (read only coc, lev0, levf)
         cnt = np.zeros((h, rmax + 1), dtype=np.int64)
-        _k.count_sources_full(coc, lev0, levf, rq, nq, q_map, q_self, lut_reach, cnt)
+        _k.count_sources_full(coc, lev0, levf, rq, nq, q_map, q_self, lut_reach, q_bin, cnt)
         row_start, reach_ge = _build_sources(cnt, rmax)
         sources = _source_arrays(int(row_start[-1]), nc)
         _k.fill_sources_full(col, coc, far_edges, lev0, levf, rmax, rq, nq, q_map, q_self, lut_reach,
-                             lut_area, row_start, reach_ge, *sources)
+                             lut_area, q_bin, row_start, reach_ge, *sources)
         return row_start, reach_ge, sources
 
     tasks = [functools.partial(scatter_level, lev) for lev in range(1, nlev)]

@@ -24,6 +24,7 @@ the pinhole one.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -126,6 +127,9 @@ class SceneSpec:
     sensor_width_mm: float = 36.0
     lighting: Lighting = field(default_factory=Lighting)
     up: tuple = (0.0, 0.0, 1.0)
+    aperture_ratio: float = 1.0             # Cycles' anamorphic ratio of the thin lens
+    aperture_image: str | None = None       # a name of APERTURE_SHAPES: the aperture's picture
+    cats_eye: float = 0.0                   # barrel stop (lens DOF --cats-eye's meaning)
 
 
 def _fence_bars():
@@ -342,6 +346,58 @@ SCENES: dict = {
 }
 
 
+def _lamp_grid(depth_y: float, eye_z: float):
+    # small square lamps facing the camera just before the wall, spread over the whole frame
+    # (85 mm at 640 px: the frame is 2 x 2.64 m by 2 x 1.48 m at 12.45 m)
+    out = []
+    for row, z in enumerate((eye_z + 1.05, eye_z + 0.35, eye_z - 0.35, eye_z - 1.05)):
+        for col in range(5):
+            x = -2.2 + 1.1 * col + (0.25 if row % 2 else 0.0)
+            out.append(Box((x, depth_y - 0.03, z), (0.025, 0.01, 0.025), "lamp"))
+    return tuple(out)
+
+
+#: Scenes for the lens-character figures (bench's "lens character" table and
+#: benchmarks/lens_character.py), not part of the default bench catalogue: the lamps of
+#: refscene bokeh_lights (emission 40 before a dark wall 12.45 m away, 85 mm f/1.4 focused at
+#: 2.45 m: 30 px bokeh) as bright boxes lit by a uniform ambient term, rendered through a thin
+#: lens of Cycles' aperture ratio 2 (refscene bokeh_anamorphic's lens).
+LENS_SCENES: dict = {
+    "bokeh_lamps_anamorphic": SceneSpec(
+        name="bokeh_lamps_anamorphic",
+        description="Small bright lamps spread over a dark wall 12.45 m away, a grey ball in "
+                    "focus at 2.45 m; thin lens of aperture ratio 2 (oval bokeh).",
+        exercises="isolated HDR highlights across the frame: bokeh shape (anamorphic ratio)",
+        materials={
+            "wall": Material((0.02, 0.018, 0.016)),
+            "lamp": Material((40.0, 36.0, 30.0)),
+            "ball": Material((0.5, 0.5, 0.5), (0.2, 0.2, 0.2), "checker", 0.05),
+        },
+        primitives=(Plane((0.0, 11.85, 0.0), (0.0, -1.0, 0.0), "wall"),
+                    Sphere((0.0, 1.85, 1.2), 0.12, "ball")) + _lamp_grid(11.85, 1.25),
+        eye=(0.0, -0.6, 1.25), target=(0.0, 11.85, 1.25),
+        focal_length_mm=85.0, fstop=1.4, focus_point=(0.0, 1.85, 1.25), ao_distance_m=0.3,
+        lighting=Lighting(sun_rgb=(0.0, 0.0, 0.0), ambient_above=(1.0, 1.0, 1.0),
+                          ambient_below=(1.0, 1.0, 1.0)),
+        aperture_ratio=2.0,
+    ),
+}
+
+
+LENS_SCENES["bokeh_lamps_star"] = dataclasses.replace(
+    LENS_SCENES["bokeh_lamps_anamorphic"], name="bokeh_lamps_star", aperture_ratio=1.0,
+    aperture_image="star",
+    description="The lamps of bokeh_lamps_anamorphic through a star-shaped aperture (the "
+                "built-in aperture picture 'star', importance-sampled).",
+    exercises="isolated HDR highlights: a custom aperture picture (--aperture-image)")
+LENS_SCENES["bokeh_lamps_cats_eye"] = dataclasses.replace(
+    LENS_SCENES["bokeh_lamps_anamorphic"], name="bokeh_lamps_cats_eye", aperture_ratio=1.0,
+    cats_eye=1.0,
+    description="The lamps of bokeh_lamps_anamorphic, round aperture, clipped by a barrel "
+                "stop (cat's eye 1: a disc displaced one radius at the corners).",
+    exercises="isolated HDR highlights across the frame: optical vignetting (--cats-eye)")
+
+
 # ----------------------------------------------------------------------------- flattening
 
 def _rotation_xyz(deg):
@@ -463,9 +519,9 @@ def render_scene(name, width: int = 640, height: int = 360, *, ao_rays: int = DE
     pinhole and DOF colour a second time with ``seed + 1`` and fills :attr:`RenderedScene.noise`
     (sigma of one render = RMS difference / sqrt 2), roughly doubling the time.
     """
-    if isinstance(name, str) and name not in SCENES:
+    if isinstance(name, str) and name not in SCENES and name not in LENS_SCENES:
         raise SettingsError("scene", name, "must be one of " + ", ".join(SCENES))
-    spec = SCENES[name] if isinstance(name, str) else name
+    spec = (SCENES.get(name) or LENS_SCENES[name]) if isinstance(name, str) else name
     for opt, v in (("width", width), ("height", height)):
         if not isinstance(v, int) or isinstance(v, bool) or not 1 <= v <= 16384:
             raise SettingsError(opt, v, "must be an integer from 1 to 16384")
@@ -494,10 +550,14 @@ def render_scene(name, width: int = 640, height: int = 360, *, ao_rays: int = DE
                              float(spec.ao_distance_m), k_ao, s, out)
         return out
 
+    cdf_rows, cdf_cols = aperture_cdf(spec.aperture_image)
+    barrel = barrel_stop(spec.cats_eye, lens_radius, cam)
+
     def colour_pass(radius, strata, s):
         out = np.empty((height, width, 3), np.float32)
         rk.render_colour(prims, mats, env, m, cam.f_px, cam.cx, cam.cy, float(radius),
-                         focus if radius > 0 else 1.0, strata, s, out)
+                         focus if radius > 0 else 1.0, strata, s, out, float(spec.aperture_ratio),
+                         cdf_rows, cdf_cols, *(barrel if radius > 0 else (0.0, 0.0)))
         return out
 
     t0 = time.perf_counter()
@@ -528,6 +588,50 @@ def render_scene(name, width: int = 640, height: int = 360, *, ao_rays: int = DE
         focus_distance=focus, aperture_radius=lens_radius,
         samples={"ao_rays": ao_rays, "dof_rays": dof_rays, "aa_rays": aa_rays, "seed": seed},
         timings=timings, noise=noise)
+
+
+def aperture_shape(name: str, n: int = 64) -> np.ndarray:
+    """A built-in aperture picture (n x n float32, 1 open, row 0 at the top), 4x4
+    supersampled: 'star' (five points, one up)."""
+    if name not in APERTURE_SHAPES:
+        raise SettingsError("aperture image", name, "must be one of " + ", ".join(APERTURE_SHAPES))
+    k = 4
+    c = (np.arange(n * k) + 0.5) / (n * k) * 2.0 - 1.0
+    u, v = np.meshgrid(c, -c)                      # x right, y up
+    mask = APERTURE_SHAPES[name](u, v).astype(np.float32)
+    return mask.reshape(n, k, n, k).mean(axis=(1, 3))
+
+
+APERTURE_SHAPES = {
+    "star": lambda u, v: np.hypot(u, v) < 0.4 + 0.58 * np.abs(np.cos(2.5 * (np.arctan2(v, u) - np.pi / 2))) ** 3,
+}
+
+
+def aperture_cdf(name):
+    """Cumulative distributions (rows, then columns per row) of a built-in aperture picture for
+    the ray caster's importance sampling; (1,) and (1, 1) zeros for the round aperture."""
+    if name is None:
+        return np.zeros(1), np.zeros((1, 1))
+    m = aperture_shape(name).astype(np.float64)
+    rows = m.sum(axis=1)
+    cdf_rows = np.concatenate([[0.0], np.cumsum(rows)]) / rows.sum()
+    cols = np.cumsum(m, axis=1)
+    cdf_cols = np.concatenate([np.zeros((m.shape[0], 1)), cols], axis=1)
+    cdf_cols /= np.maximum(cols[:, -1:], 1e-300)
+    return cdf_rows, np.ascontiguousarray(cdf_cols)
+
+
+def barrel_stop(amount: float, lens_radius: float, cam: Camera) -> tuple:
+    """(distance, radius) of the barrel stop that gives the lens DOF's ``--cats-eye AMOUNT``:
+    a stop of the aperture's radius at a distance d in front of it clips the rays of image
+    point p (camera units p / f_px) to the aperture points within its radius of -d p (for a
+    point at infinity; a point at depth Z: d / (1 - d / Z), 1 % more at Z = 12 m, d = 0.12 m),
+    i.e. a disc displaced by AMOUNT radii at the frame's corner: d = AMOUNT r f_px / r_corner.
+    (0, 0) when AMOUNT is 0."""
+    if amount <= 0.0:
+        return (0.0, 0.0)
+    r_corner = math.hypot(0.5 * cam.width, 0.5 * cam.height)
+    return (float(amount * lens_radius * cam.f_px / r_corner), float(lens_radius))
 
 
 def _diff_stats(a, b, mask=None) -> dict:
@@ -643,6 +747,9 @@ def scene_json(r: RenderedScene) -> dict:
             "sensor_width_mm": spec.sensor_width_mm,
             "aperture_radius_m": r.aperture_radius,
             "aperture_blades": 0,
+            "aperture_ratio": float(spec.aperture_ratio),
+            "aperture_image": spec.aperture_image,
+            "cats_eye": float(spec.cats_eye),
             "focus_plane": "planar (the lens focuses on the plane z_cam = -focus_distance)",
             "predicted_coc_diameter_px": {
                 "model": "thin lens: (f/N) * f_px * |1/S - 1/z|, z planar (exact for this renderer)",
@@ -720,3 +827,61 @@ def write_scene(rendered: RenderedScene, out_dir, *, overwrite: bool = True) -> 
             json.dump(doc, fh, indent=2, allow_nan=False)
             fh.write("\n")
     return paths
+
+
+# ----------------------------------------------------------------------------- axial colour
+
+#: A scene built to show axial chromatic aberration (``--axial-ca``): high-contrast black and
+#: white checker boards before the focus (1.5 m, CoC about -10 px), at it (2.5 m) and behind
+#: it (a wall at 7 m, about +9 px), neutral grey so that every fringe is the lens's.
+AXIAL_CA_SCENE = SceneSpec(
+    name="axial_edges",
+    description="Black-and-white checker boards at 1.5 m (left, before the focus), 2.5 m "
+                "(centre, in focus) and a checker wall at 7 m (behind the focus).",
+    exercises="axial colour: fringes of high-contrast edges before and behind the focus",
+    materials={
+        "near": Material((0.92, 0.92, 0.92), (0.02, 0.02, 0.02), "checker", 0.12),
+        "focus": Material((0.92, 0.92, 0.92), (0.02, 0.02, 0.02), "checker", 0.10),
+        "wall": Material((0.92, 0.92, 0.92), (0.02, 0.02, 0.02), "checker", 0.45),
+    },
+    primitives=(
+        Plane((0.0, 7.0, 0.0), (0.0, -1.0, 0.0), "wall"),
+        Box((0.15, 2.5, 1.0), (0.35, 0.01, 0.4), "focus"),
+        Box((-0.55, 1.5, 1.0), (0.3, 0.01, 0.25), "near"),
+    ),
+    eye=(0.0, 0.0, 1.0), target=(0.0, 7.0, 1.0),
+    focal_length_mm=50.0, fstop=1.2, focus_point=(0.0, 2.5, 1.0), ao_distance_m=0.3,
+    lighting=Lighting(sun_elevation_deg=60.0, sun_azimuth_deg=-100.0,
+                      sun_rgb=(2.0, 2.0, 2.0), ambient_above=(0.4, 0.4, 0.4),
+                      ambient_below=(0.2, 0.2, 0.2)),
+)
+
+
+def channel_focus_distances(focus_distance: float, shift: float) -> tuple[float, float, float]:
+    """(red, green, blue) planar focus distances of axial colour ``shift`` (the model of
+    :mod:`ssaopost.axial_ca`: 1/S_red = (1 - shift/2)/S, 1/S_blue = (1 + shift/2)/S)."""
+    s = float(focus_distance)
+    return s / (1.0 - 0.5 * shift), s, s / (1.0 + 0.5 * shift)
+
+
+def render_axial_truth(spec: SceneSpec = AXIAL_CA_SCENE, shift: float = 0.2, width: int = 640,
+                       height: int = 360, *, dof_rays: int = DEFAULT_DOF_RAYS, seed: int = 0):
+    """The thin lens with a focus distance per colour channel: ``(rendered, truth)``, where
+    ``rendered`` is :func:`render_scene`'s result (its ``colour_dof`` the lens without axial
+    colour) and ``truth`` (H, W, 3) each channel rendered through the lens focused at that
+    channel's distance (:func:`channel_focus_distances`), with the same samples per pixel."""
+    r = render_scene(spec, width, height, ao_rays=1, dof_rays=dof_rays, seed=seed,
+                     measure_noise=False)
+    k_dof = _strata("dof_rays", dof_rays)
+    prims, mats, env = scene_arrays(spec)
+    cam = r.camera
+    truth = r.colour_dof.copy()
+    for ch, focus in ((0, channel_focus_distances(r.focus_distance, shift)[0]),
+                      (2, channel_focus_distances(r.focus_distance, shift)[2])):
+        out = np.empty((height, width, 3), np.float32)
+        # a round thin lens (ratio 1, no aperture picture, no barrel stop)
+        rk.render_colour(prims, mats, env, r.cam_to_world, cam.f_px, cam.cx, cam.cy,
+                         float(r.aperture_radius), float(focus), k_dof, seed, out, 1.0,
+                         *aperture_cdf(None), 0.0, 0.0)
+        truth[..., ch] = out[..., ch]
+    return r, truth

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from dataclasses import dataclass, field
 
 from .errors import SettingsError
@@ -179,6 +180,17 @@ class DOFSettings(_FromMapping):
     blade_rotation_deg : rotation of the polygonal aperture in degrees, counter-clockwise, as
         Cycles' ``aperture_rotation``: at 0 an edge's midpoint faces +x (vertices at
         rotation + 180/blades + k 360/blades).
+    aperture_ratio : Cycles' aperture ratio (anamorphic bokeh): the aperture is 1/ratio as wide
+        as it is tall (its height the CoC), after the blades' rotation; 1 is round, above 1 a
+        vertical oval, below 1 a horizontal one. Method 'lens' only.
+    aperture_image : path of a greyscale picture of the aperture (white open, grey partly
+        transmitting), scaled to each pixel's CoC (its larger side the CoC; x / aperture_ratio);
+        seen upright behind the focus, rotated 180 degrees in front. Replaces the blades.
+        Method 'lens' only.
+    cats_eye : optical vignetting (cat's-eye bokeh): the aperture is intersected with the lens
+        barrel, a disc of its radius displaced towards the image centre by cats_eye radii times
+        the pixel's distance from the centre over the half diagonal; 0 is off, 1 a barrel
+        disc one radius off at the corners. Not with aperture_image. Method 'lens' only.
     units_per_metre : scene units per metre, to turn the focal length in mm into scene units.
     lens_base_coc_px : method 'lens': the largest CoC diameter scattered at full resolution
         (bigger ones blend into half, quarter... resolution, each level holding diameters of
@@ -186,6 +198,13 @@ class DOFSettings(_FromMapping):
         at full resolution). Smaller is faster on strong blur, larger keeps bokeh edges crisper.
     lens_far_layers : method 'lens': depth layers behind the focus (geometric in CoC), composited
         with occlusion; more layers separate a sharper far object from a blurrier one behind it.
+    axial_ca : method 'lens': axial chromatic aberration, the relative change of focus distance
+        from blue to red (green at the focus distance; 1/S_red = (1 - SHIFT/2)/S, 1/S_blue =
+        (1 + SHIFT/2)/S). Positive focuses red farther than blue; 0 is off. See
+        :mod:`ssaopost.axial_ca`.
+    axial_ca_exact : with ``axial_ca``: run the lens DOF once per channel at its own CoC (three
+        runs, exact within the lens model) instead of the half-resolution difference (about
+        1.5 runs, fringes softer and weaker).
     """
 
     method: str = "lens"
@@ -195,9 +214,14 @@ class DOFSettings(_FromMapping):
     max_coc_px: float | None = None
     blades: int = 0
     blade_rotation_deg: float = 0.0
+    aperture_ratio: float = 1.0
+    aperture_image: str | None = None
+    cats_eye: float = 0.0
     units_per_metre: float = 1.0
     lens_base_coc_px: float = 6.0
     lens_far_layers: int = 3
+    axial_ca: float = 0.0
+    axial_ca_exact: bool = False
 
     def __post_init__(self):
         _choice("--dof-method", self.method, DOF_METHODS)
@@ -216,9 +240,26 @@ class DOFSettings(_FromMapping):
         if self.blades != 0:
             _integer("--blades", self.blades, 3, 64)
         _finite("--blade-rotation", self.blade_rotation_deg)
+        _finite("--aperture-ratio", self.aperture_ratio, 0.1, 10.0)
+        if self.aperture_image is not None and (not isinstance(self.aperture_image, str)
+                                                or not self.aperture_image.strip()):
+            raise SettingsError("--aperture-image", self.aperture_image,
+                                "must be the path of a greyscale picture (white open)")
+        _finite("--cats-eye", self.cats_eye, 0.0, 1.5)
+        if self.cats_eye > 0.0 and self.aperture_image is not None:
+            raise SettingsError("--cats-eye", self.cats_eye,
+                                "does not combine with --aperture-image; leave one out")
+        if self.aperture_image is not None and not os.path.isfile(self.aperture_image):
+            raise SettingsError("--aperture-image", self.aperture_image,
+                                "is not a readable file; give a greyscale picture (white open)")
         _finite("--units-per-metre", self.units_per_metre, 0, lo_open=True)
         _finite("--lens-base-coc", self.lens_base_coc_px, 1, 64)
         _integer("--lens-far-layers", self.lens_far_layers, 1, 8)
+        _finite("--axial-ca", self.axial_ca, -1, 1)
+        if not isinstance(self.axial_ca_exact, bool):
+            raise SettingsError("--axial-ca-exact", self.axial_ca_exact, "must be true or false")
+        if self.axial_ca != 0 and self.method != "lens":
+            raise SettingsError("--axial-ca", self.axial_ca, "needs --dof-method lens")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -127,7 +127,8 @@ def level0_radius(a, rq_per_px, nq, q_map):
 # --------------------------------------------------------------------------------------------
 
 @row_parallel(rows_of(0, 0, weight=0.25))  # rows of coc (cheap per pixel, see WEIGHTS)
-def count_sources_full(y0, y1, coc, lev0, levf, rq_per_px, nq, q_map, q_self, lut_reach, cnt):
+def count_sources_full(y0, y1, coc, lev0, levf, rq_per_px, nq, q_map, q_self, lut_reach, q_bin,
+                       cnt):
     """Level-0 sources per row and reach: defocused pixels (|c| >= 0.5) with level-0 weight
     (from :func:`level_prep`'s lev0 and levf; empty arrays: no coarse level, all weights 1),
     except discs that stay in their own pixel (quantised radius <= q_self, see
@@ -145,12 +146,14 @@ def count_sources_full(y0, y1, coc, lev0, levf, rq_per_px, nq, q_map, q_self, lu
             q = level0_radius(a, rq_per_px, nq, q_map)
             if q <= q_self:
                 continue
+            if q_bin.shape[0] != 0:
+                q += q_bin[y, x]          # the cat's eye: the tables of the pixel's position bin
             cnt[y, lut_reach[1 if c <= -0.5 else 0, q]] += 1
 
 
 @row_parallel(rows_of(1, 0))  # rows of coc
 def fill_sources_full(y0, y1, color, coc, far_edges, lev0, levf, rmax, rq_per_px, nq, q_map, q_self, lut_reach,
-                      lut_area, row_start, reach_ge, src_x, src_k, src_q, src_v):
+                      lut_area, q_bin, row_start, reach_ge, src_x, src_k, src_q, src_v):
     """Write the level-0 sources counted by :func:`count_sources_full`: position, layer,
     radius and colour/area (last channel: 1/area)."""
     h, w = coc.shape
@@ -171,6 +174,8 @@ def fill_sources_full(y0, y1, color, coc, far_edges, lev0, levf, rmax, rq_per_px
             q = level0_radius(a, rq_per_px, nq, q_map)
             if q <= q_self:
                 continue
+            if q_bin.shape[0] != 0:
+                q += q_bin[y, x]
             k = layer_of(c, far_edges)
             shape = 1 if k == NEAR_LAYER else 0
             j = lut_reach[shape, q]
@@ -572,8 +577,18 @@ def level_source(coc_acc, k, y, x, wt, scale, rq_per_px, nq):
     return quantise_radius(r, rq_per_px, nq)
 
 
+@kernel
+def level_bin(q_bin, y, x, scale):
+    """The cat's-eye table offset of coarse pixel (y, x) at ``scale``: its centre's full-resolution
+    pixel's."""
+    yy = min(int((y + 0.5) * scale), q_bin.shape[0] - 1)
+    xx = min(int((x + 0.5) * scale), q_bin.shape[1] - 1)
+    return q_bin[yy, xx]
+
+
 @row_parallel(rows_of(0, 1, weight=1 / 16))  # rows of acc
-def count_sources_level(y0, y1, acc, coc_acc, row_span, scale, rq_per_px, nq, lut_reach, cnt):
+def count_sources_level(y0, y1, acc, coc_acc, row_span, scale, rq_per_px, nq, lut_reach, q_bin,
+                        cnt):
     nk, h, w, nc = acc.shape
     for y in range(y0, y1):
         for k in range(nk):
@@ -582,12 +597,14 @@ def count_sources_level(y0, y1, acc, coc_acc, row_span, scale, rq_per_px, nq, lu
                 if wt <= 0.0:
                     continue
                 q = level_source(coc_acc, k, y, x, wt, scale, rq_per_px, nq)
+                if q_bin.shape[0] != 0:
+                    q += level_bin(q_bin, y, x, scale)
                 cnt[y, lut_reach[1 if k == NEAR_LAYER else 0, q]] += 1
 
 
 @row_parallel(rows_of(0, 1, weight=1 / 8))  # rows of acc
 def fill_sources_level(y0, y1, acc, coc_acc, row_span, scale, rmax, rq_per_px, nq, lut_reach,
-                       lut_area, row_start, reach_ge, src_x, src_k, src_q, src_v):
+                       lut_area, q_bin, row_start, reach_ge, src_x, src_k, src_q, src_v):
     nk, h, w, nc = acc.shape
     for y in range(y0, y1):
         pos = np.empty(rmax + 1, dtype=np.int64)
@@ -600,6 +617,8 @@ def fill_sources_level(y0, y1, acc, coc_acc, row_span, scale, rmax, rq_per_px, n
                     continue
                 shape = 1 if k == NEAR_LAYER else 0
                 q = level_source(coc_acc, k, y, x, wt, scale, rq_per_px, nq)
+                if q_bin.shape[0] != 0:
+                    q += level_bin(q_bin, y, x, scale)
                 j = lut_reach[shape, q]
                 i = pos[j]
                 pos[j] += 1
@@ -662,24 +681,26 @@ def spread_source_row(yq, dy, row_start, reach_ge, rmax, src_x, src_k, src_q, sr
     width = diff.shape[1] - 2
     n = reach_ge[yq, abs(dy)]
     s0 = row_start[yq]
-    col = dy + rmax
+    nseg = lut_len.shape[2] // (2 * rmax + 1)
+    col0 = (dy + rmax) * nseg
     for i in range(s0, s0 + n):
         k = np.int64(src_k[i])
         shape = 1 if k == NEAR_LAYER else 0
         q = src_q[i]
-        length = lut_len[shape, q, col]
-        if length <= 0.0:
-            continue
-        a = src_x[i] + lut_off[shape, q, col]
-        b = a + length
-        if used[k] == 0:
-            clear_layer(diff, k)
-            used[k] = 1
-        add_span(diff, k, a, b, src_v, i)
-        if a < 0.0:
-            add_span(diff, k, -min(b, 0.0), -a, src_v, i)
-        if b > width:
-            add_span(diff, k, 2.0 * width - b, 2.0 * width - max(a, width), src_v, i)
+        for col in range(col0, col0 + nseg):
+            length = lut_len[shape, q, col]
+            if length <= 0.0:
+                break
+            a = src_x[i] + lut_off[shape, q, col]
+            b = a + length
+            if used[k] == 0:
+                clear_layer(diff, k)
+                used[k] = 1
+            add_span(diff, k, a, b, src_v, i)
+            if a < 0.0:
+                add_span(diff, k, -min(b, 0.0), -a, src_v, i)
+            if b > width:
+                add_span(diff, k, 2.0 * width - b, 2.0 * width - max(a, width), src_v, i)
 
 
 @kernel
@@ -706,6 +727,10 @@ def spread_row(y, nrows, row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, 
     len_flat = lut_len.reshape(lut_len.size)
     ncol = lut_len.shape[2]
     near_base = lut_len.shape[1] * ncol
+    # spans per band: 1 for a convex aperture, several for an aperture image (lut_len's last
+    # axis holds (dy + rmax) * nseg + segment)
+    nseg = ncol // (2 * rmax + 1)
+    nseg_u = np.uint64(nseg)
     u1 = np.uint64(1)
     u2 = np.uint64(2)
     u3 = np.uint64(3)
@@ -718,67 +743,68 @@ def spread_row(y, nrows, row_start, reach_ge, rmax, src_x, src_k, src_q, src_v, 
         dy = y - yq
         n = reach_ge[yq, abs(dy)]
         s0 = row_start[yq]
-        col = dy + rmax
+        col = (dy + rmax) * nseg
         for i in range(np.uint64(s0), np.uint64(s0 + n)):
             k = np.int64(src_k[i])
-            t = np.uint64((near_base if k == NEAR_LAYER else 0) + np.int64(src_q[i]) * ncol + col)
-            length = len_flat[t]
-            if length <= 0.0:
-                continue
-            a = src_x[i] + off_flat[t]
-            b = a + length
-            if used[k] == 0:
-                clear_layer(diff, k)
-                used[k] = 1
-            if a < 0.0 or b > width:
-                si = np.int64(i)     # the helpers' signed signature (one compiled version)
-                add_span(diff, k, a, b, src_v, si)
-                if a < 0.0:
-                    add_span(diff, k, -min(b, 0.0), -a, src_v, si)
-                if b > width:
-                    add_span(diff, k, 2.0 * width - b, 2.0 * width - max(a, width), src_v, si)
-                continue
-            fa_floor = math.floor(a)
-            fb_floor = math.floor(b)
-            fa = a - fa_floor
-            fb = b - fb_floor
-            ia0 = int(fa_floor)
-            ib0 = int(fb_floor)
-            ia1 = ia0 + 1
-            ib1 = min(ib0 + 1, width2 - 1)
-            wa0 = 1.0 - fa
-            wb0 = fb - 1.0
-            if nc != 4:
-                si = np.int64(i)
-                splat_span(diff, k, ia0, ia1, ib0, ib1, wa0, fa, wb0, fb, src_v, si)
-                continue
-            # splat_span's RGB + coverage case written out: LLVM does not inline the helper
-            # (its array arguments travel as structs), and this is the hottest loop of the
-            # lens DOF (composite_full on stairs: 65 -> 39 ms on one thread, same values)
-            v0 = src_v[i, 0]
-            v1 = src_v[i, 1]
-            v2 = src_v[i, 2]
-            v3 = src_v[i, 3]
-            row = k * width2 * 4
-            pa = np.uint64(row + ia0 * 4)       # pixel ia0, then ia1 = ia0 + 1 at pa + 4
-            pb = np.uint64(row + ib0 * 4)
-            pc = np.uint64(row + ib1 * 4)
-            diff_flat[pa] += v0 * wa0
-            diff_flat[pa + u1] += v1 * wa0
-            diff_flat[pa + u2] += v2 * wa0
-            diff_flat[pa + u3] += v3 * wa0
-            diff_flat[pa + u4] += v0 * fa
-            diff_flat[pa + u5] += v1 * fa
-            diff_flat[pa + u6] += v2 * fa
-            diff_flat[pa + u7] += v3 * fa
-            diff_flat[pb] += v0 * wb0
-            diff_flat[pb + u1] += v1 * wb0
-            diff_flat[pb + u2] += v2 * wb0
-            diff_flat[pb + u3] += v3 * wb0
-            diff_flat[pc] -= v0 * fb
-            diff_flat[pc + u1] -= v1 * fb
-            diff_flat[pc + u2] -= v2 * fb
-            diff_flat[pc + u3] -= v3 * fb
+            t0 = np.uint64((near_base if k == NEAR_LAYER else 0) + np.int64(src_q[i]) * ncol + col)
+            for t in range(t0, t0 + nseg_u):
+                length = len_flat[t]
+                if length <= 0.0:
+                    break           # a band's spans come first, the unused ones are 0
+                a = src_x[i] + off_flat[t]
+                b = a + length
+                if used[k] == 0:
+                    clear_layer(diff, k)
+                    used[k] = 1
+                if a < 0.0 or b > width:
+                    si = np.int64(i)     # the helpers' signed signature (one compiled version)
+                    add_span(diff, k, a, b, src_v, si)
+                    if a < 0.0:
+                        add_span(diff, k, -min(b, 0.0), -a, src_v, si)
+                    if b > width:
+                        add_span(diff, k, 2.0 * width - b, 2.0 * width - max(a, width), src_v, si)
+                    continue
+                fa_floor = math.floor(a)
+                fb_floor = math.floor(b)
+                fa = a - fa_floor
+                fb = b - fb_floor
+                ia0 = int(fa_floor)
+                ib0 = int(fb_floor)
+                ia1 = ia0 + 1
+                ib1 = min(ib0 + 1, width2 - 1)
+                wa0 = 1.0 - fa
+                wb0 = fb - 1.0
+                if nc != 4:
+                    si = np.int64(i)
+                    splat_span(diff, k, ia0, ia1, ib0, ib1, wa0, fa, wb0, fb, src_v, si)
+                    continue
+                # splat_span's RGB + coverage case written out: LLVM does not inline the helper
+                # (its array arguments travel as structs), and this is the hottest loop of the
+                # lens DOF (composite_full on stairs: 65 -> 39 ms on one thread, same values)
+                v0 = src_v[i, 0]
+                v1 = src_v[i, 1]
+                v2 = src_v[i, 2]
+                v3 = src_v[i, 3]
+                row = k * width2 * 4
+                pa = np.uint64(row + ia0 * 4)       # pixel ia0, then ia1 = ia0 + 1 at pa + 4
+                pb = np.uint64(row + ib0 * 4)
+                pc = np.uint64(row + ib1 * 4)
+                diff_flat[pa] += v0 * wa0
+                diff_flat[pa + u1] += v1 * wa0
+                diff_flat[pa + u2] += v2 * wa0
+                diff_flat[pa + u3] += v3 * wa0
+                diff_flat[pa + u4] += v0 * fa
+                diff_flat[pa + u5] += v1 * fa
+                diff_flat[pa + u6] += v2 * fa
+                diff_flat[pa + u7] += v3 * fa
+                diff_flat[pb] += v0 * wb0
+                diff_flat[pb + u1] += v1 * wb0
+                diff_flat[pb + u2] += v2 * wb0
+                diff_flat[pb + u3] += v3 * wb0
+                diff_flat[pc] -= v0 * fb
+                diff_flat[pc + u1] -= v1 * fb
+                diff_flat[pc + u2] -= v2 * fb
+                diff_flat[pc + u3] -= v3 * fb
     # mirrored rows: virtual row -1 - y above the top, 2 nrows - 1 - y below the bottom
     for yq in range(0, min(nrows, rmax - y)):
         spread_source_row(yq, -1 - y - yq, row_start, reach_ge, rmax, src_x, src_k, src_q,
