@@ -5,7 +5,7 @@
 
 Per scene: xPSNR over the scored pixels of the whole frame and of the interior (outer 5 % band
 left out), the mean absolute AO error on pixels of confidence < 0.5 and >= 0.9 and the share of
-scored pixels with confidence >= 0.9 (scoring as ``ssaopost bench``: ``ssaopost.bench``). With
+scored pixels with confidence >= 0.9 (scoring as ``ssaopost bench``: ``ssaopost.measure.bench``). With
 ``--png`` the worst scene's error map is written beside its Cycles AO pass and our AO. With
 ``--base`` the same default AO of another checkout (its ``ssaopost`` package, loaded under
 another name) is scored too, and CPU time (``time.process_time``) of the two is compared in
@@ -28,9 +28,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from ssaopost.bench import (ao_score_mask, confidence_stats, error_stats, find_scenes,  # noqa: E402
-                            interior_mask, load_scene)
-from ssaopost.gtao import compute_gtao  # noqa: E402
+from ssaopost.measure.bench import (ao_score_mask, confidence_stats, error_stats,  # noqa: E402
+                                    find_scenes, interior_mask, load_scene)
+from ssaopost.ao.gtao import compute_gtao  # noqa: E402
 from ssaopost.settings import AOSettings  # noqa: E402
 
 
@@ -66,7 +66,7 @@ def main(argv=None) -> int:
     ap.add_argument("--base", help="an older checkout to compare with (accuracy and CPU time)")
     ap.add_argument("--rounds", type=int, default=7, help="timing rounds (with --base)")
     args = ap.parse_args(argv)
-    import ssaopost.gtao as new_gtao
+    import ssaopost.ao.gtao as new_gtao
     import ssaopost.settings as new_settings
 
     base = _load_base(args.base) if args.base else None

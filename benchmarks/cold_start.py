@@ -30,7 +30,7 @@ t = time.perf_counter()
 mode, root, out = sys.argv[1:4]
 if mode == "api":
     sys.path.insert(0, root)         # python started in the checkout imports its copy
-from ssaopost import warmup
+from ssaopost.frames import warmup
 import ssaopost
 seen = {"package": ssaopost.__file__}
 start, before = warmup.start_background_compile, warmup.before_dof
@@ -46,7 +46,7 @@ def at_dof(h):
 warmup.start_background_compile, warmup.before_dof = started, at_dof
 sample = f"{root}/samples/fence.exr"
 if mode == "api":
-    from ssaopost.pipeline import process_file
+    from ssaopost.frames.pipeline import process_file
     from ssaopost.settings import OutputSettings, Settings
     process_file(sample, out, Settings(output=OutputSettings(overwrite=True)))
 else:

@@ -26,9 +26,9 @@ CROP = (slice(8, 136), slice(24, 264))      # rows, columns: four lamps, one beh
 RUN = r"""
 import dataclasses, sys
 import numpy as np
-from ssaopost import bench
-from ssaopost.camera import coc_px
-from ssaopost.dof_lens import apply_lens_dof
+from ssaopost.measure import bench
+from ssaopost.dof.optics import coc_px
+from ssaopost.dof.lens import apply_lens_dof
 from ssaopost.settings import DOFSettings
 folder, out = sys.argv[1], sys.argv[2]
 sc = bench.load_scene(folder, "bokeh_lights")
@@ -71,7 +71,7 @@ def main(argv=None) -> int:
     import matplotlib.pyplot as plt
 
     sys.path.insert(0, str(here))
-    from ssaopost import bench
+    from ssaopost.measure import bench
 
     sc = bench.load_scene(args.scene_dir, "bokeh_lights")
     panels = [("pinhole", sc.color[..., :3]), ("Cycles thin lens (truth)", sc.dof_truth)]

@@ -3,7 +3,7 @@
     python benchmarks/dof_cpu_ab.py --other ../ssaopost-base [--rounds 3] [SCENE_DIR]
 
 Each round runs one worker process per checkout, alternately (A, B, A, B ...); a worker reads
-every scene of SCENE_DIR (default ../shared/refscenes) with ``ssaopost.bench.load_scene``, runs
+every scene of SCENE_DIR (default ../shared/refscenes) with ``ssaopost.measure.bench.load_scene``, runs
 the lens DOF at its defaults with the scene's lens (f-stop, focus and the JSON's blades and
 rotation, as the bench runs it) once to warm up, then
 times ``repeats`` runs with ``time.process_time`` (CPU time of all threads, less sensitive to a
@@ -24,9 +24,9 @@ from pathlib import Path
 
 WORKER = r"""
 import json, sys, time
-from ssaopost import bench
-from ssaopost.camera import coc_px
-from ssaopost.dof_lens import apply_lens_dof
+from ssaopost.measure import bench
+from ssaopost.dof.optics import coc_px
+from ssaopost.dof.lens import apply_lens_dof
 from ssaopost.settings import DOFSettings
 folder, repeats = sys.argv[1], int(sys.argv[2])
 out = {}

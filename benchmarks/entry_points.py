@@ -31,7 +31,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 SAMPLE = ROOT / "samples" / "fence.exr"
 
-API = ("from ssaopost.pipeline import process_file; from ssaopost.settings import Settings, "
+API = ("from ssaopost.frames.pipeline import process_file; from ssaopost.settings import Settings, "
        "OutputSettings; process_file({src!r}, {out!r}, Settings(output=OutputSettings("
        "overwrite=True)))")
 

@@ -18,7 +18,7 @@ import time
 
 import numpy as np
 
-from ssaopost import exr
+from ssaopost.io import exr
 
 
 def main() -> None:

@@ -19,7 +19,7 @@ def apply_cmd(ctx, input_path, output_path, effect_kw):
     settings = settings_or_usage_error(effect_kw)
     from ssaopost._kernels._jit import threads
     from ssaopost.errors import SettingsError, SsaoPostError
-    from ssaopost.pipeline import check_focus_pixel, process_file
+    from ssaopost.frames.pipeline import check_focus_pixel, process_file
 
     try:
         check_focus_pixel(input_path, settings)   # a usage error, before the input is read
@@ -27,7 +27,7 @@ def apply_cmd(ctx, input_path, output_path, effect_kw):
         raise click.UsageError(str(exc)) from None
 
     obj = ctx.find_root().obj or {}
-    from ssaopost import warmup
+    from ssaopost.frames import warmup
     from ssaopost._kernels import needs_compiling
 
     # decided before process_file starts the DOF helper and said once the input is read and

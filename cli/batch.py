@@ -1,7 +1,7 @@
 """``ssaopost batch INPUT... -o OUTDIR``: many frames, in parallel, resumable, farm-friendly.
 
 Thin: parse, build the settings (the same options as ``apply``), hand the frames to
-:mod:`ssaopost.batch`, draw the progress bar and report. See :mod:`ssaopost_cli.report` for
+:mod:`ssaopost.frames.batch`, draw the progress bar and report. See :mod:`ssaopost_cli.report` for
 the exit codes.
 """
 
@@ -18,16 +18,18 @@ from .progress import PROGRESS_MODES, Progress, resolve_mode
 from .report import EXIT_CODES_HELP, Report
 
 
-def _library_parser(name):
-    """Option callback running an ``ssaopost.batch`` parser; its SettingsError -> exit 2."""
+def _library_parser(module, name):
+    """Option callback running the parser ``name`` of ``ssaopost.frames.<module>``; its
+    SettingsError -> exit 2."""
     def convert(ctx, param, value):
         if value is None:
             return None
-        from ssaopost import batch
+        import importlib
+
         from ssaopost.errors import SettingsError
 
         try:
-            return getattr(batch, name)(str(value))
+            return getattr(importlib.import_module(f"ssaopost.frames.{module}"), name)(str(value))
         except SettingsError as exc:
             raise click.BadParameter(str(exc), ctx=ctx, param=param) from None
     return convert
@@ -37,12 +39,12 @@ def _library_parser(name):
 @click.argument("inputs", nargs=-1, required=True, metavar="INPUT...")
 @click.option("-o", "--output-dir", required=True, type=click.Path(file_okay=False), metavar="OUTDIR",
               help="Output folder (created if missing); outputs keep the input file names.")
-@click.option("--frames", callback=_library_parser("parse_frames"), metavar="RANGE",
+@click.option("--frames", callback=_library_parser("sequence", "parse_frames"), metavar="RANGE",
               help="Frames to make, e.g. 1001-1100, 1001-1100x2, 1,5,9-12. Expands sequence "
                    "patterns (shot.####.exr, shot.@@@@.exr, shot.%04d.exr, shot.$F4.exr); "
                    "filters other inputs by the number in their names. Default: the files that "
                    "exist.")
-@click.option("--chunk", callback=_library_parser("parse_chunk"), metavar="K/N",
+@click.option("--chunk", callback=_library_parser("sequence", "parse_chunk"), metavar="K/N",
               help="Only the K-th of N equal, contiguous parts of the frames (one farm task).")
 @click.option("-j", "--jobs", type=click.IntRange(1, None), metavar="N",
               help="Frames in parallel (default: one per core), in threads of this process; "
@@ -53,7 +55,7 @@ def _library_parser(name):
                    "Each worker costs about a second of start-up.")
 @click.option("--fail-fast", is_flag=True, default=None,
               help="Stop at the first failed frame (frames already running finish).")
-@click.option("--focus-smoothing", callback=_library_parser("parse_focus_smoothing"),
+@click.option("--focus-smoothing", callback=_library_parser("focus", "parse_focus_smoothing"),
               metavar="median[:N]|ema[:W]|none",
               help="Autofocus over a sequence without flicker: a temporal median over N frames "
                    "(odd, default 5) or a zero-lag exponential filter of weight W (default 0.3) "
@@ -79,11 +81,13 @@ def batch_cmd(ctx, inputs, output_dir, frames, chunk, jobs, isolate, fail_fast, 
     shot.%V.####.exr with --view left for one file per view). Outputs keep the input names
     inside OUTDIR; existing outputs are skipped (resume) unless --overwrite."""
     settings = settings_or_usage_error(effect_kw)
-    from ssaopost import batch
+    from ssaopost.frames import batch
+    from ssaopost.frames import focus
+    from ssaopost.frames import sequence
     from ssaopost.errors import SettingsError, SsaoPostError
 
     try:
-        batch.check_focus_options(settings, focus_smoothing, focus_curve)
+        focus.check_focus_options(settings, focus_smoothing, focus_curve)
     except SettingsError as exc:
         raise click.UsageError(str(exc)) from None
     obj = ctx.find_root().obj or {}
@@ -92,14 +96,14 @@ def batch_cmd(ctx, inputs, output_dir, frames, chunk, jobs, isolate, fail_fast, 
     started = time.perf_counter()
     try:
         all_jobs = batch.plan_jobs(inputs, output_dir, frames=frames, view=settings.channels.view)
-        jobs_list = batch.select_chunk(all_jobs, *chunk) if chunk else all_jobs
+        jobs_list = sequence.select_chunk(all_jobs, *chunk) if chunk else all_jobs
         batch.prepare_output_dir(output_dir)
         if settings.output.debug_dir:
-            from ssaopost.pipeline import prepare_debug_dir
+            from ssaopost.frames.pipeline import prepare_debug_dir
 
             prepare_debug_dir(settings.output.debug_dir)
             batch.check_outputs_are_not_inputs(all_jobs, settings)
-        curve = batch.read_focus_curve(focus_curve) if focus_curve else None
+        curve = focus.read_focus_curve(focus_curve) if focus_curve else None
     except SsaoPostError as exc:  # fatal before any frame: exit 1 (EXIT_FATAL)
         raise click.ClickException(str(exc)) from None
     jobs_n, threads = batch.plan_workers(len(jobs_list), jobs, obj.get("threads"))
@@ -124,9 +128,10 @@ def _run(jobs_list, all_jobs, settings, curve, smoothing, jobs_n, threads, isola
          quiet, verbose, report, shown):
     from tqdm import tqdm
 
-    from ssaopost import batch, warmup
+    from ssaopost.frames import batch
+    from ssaopost.frames import warmup
     from ssaopost._kernels import needs_compiling
-    from ssaopost.memory import reuse_large_blocks
+    from ssaopost.frames.memory import reuse_large_blocks
 
     reuse_large_blocks()   # many frames: each reuses the last one's frame-sized buffers
 
@@ -156,7 +161,8 @@ def _frames(jobs_list, all_jobs, settings, curve, smoothing, jobs_n, threads, fa
     from tqdm import tqdm
     from tqdm.contrib.logging import logging_redirect_tqdm
 
-    from ssaopost import batch
+    from ssaopost.frames import batch
+    from ssaopost.frames import focus
     from ssaopost.errors import SsaoPostError
 
     with logging_redirect_tqdm(), (pool if pool is not None else _Null()):
@@ -166,7 +172,7 @@ def _frames(jobs_list, all_jobs, settings, curve, smoothing, jobs_n, threads, fa
             with tqdm(total=None, desc="focus pass", unit="frame", file=sys.stderr,
                       disable=shown.mode != "bar" or curve is not None, leave=False) as fbar:
                 try:
-                    jobs_list = batch.assign_focus(jobs_list, settings, smoothing=smoothing,
+                    jobs_list = focus.assign_focus(jobs_list, settings, smoothing=smoothing,
                                                    curve=curve, all_jobs=all_jobs, jobs_n=jobs_n,
                                                    pool=pool, progress=fbar.update)
                 except SsaoPostError as exc:  # e.g. a frame without a number for the curve

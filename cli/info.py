@@ -31,7 +31,7 @@ def info_cmd(input_path, as_json, view, **camera_kw):
     kw["view"] = view
     settings = settings_or_usage_error(kw)
     from ssaopost.errors import SsaoPostError
-    from ssaopost.info import describe_file, format_text
+    from ssaopost.frames.info import describe_file, format_text
 
     try:
         d = describe_file(input_path, settings)

@@ -166,7 +166,7 @@ def settings_or_usage_error(kw: dict):
     try:
         settings = build_settings(kw)
         if settings.output.compression:   # can this OpenImageIO write it? (before any frame)
-            from ssaopost.exr import output_compression
+            from ssaopost.io.exr import output_compression
 
             output_compression(settings.output.compression)
     except SettingsError as exc:
@@ -174,7 +174,7 @@ def settings_or_usage_error(kw: dict):
     _check_usd_camera(settings)
     if settings.camera.camera_file and parse_usd_camera_spec(settings) is None:
         # checked as strictly as the flags, before any frame (each frame reads it again)
-        from ssaopost.metadata import camera_from_sidecar
+        from ssaopost.io.metadata import camera_from_sidecar
 
         try:
             camera_from_sidecar(settings.camera.camera_file)
@@ -185,7 +185,7 @@ def settings_or_usage_error(kw: dict):
 
 def parse_usd_camera_spec(settings):
     """The ``--camera`` value as a USD camera reference, or None for a JSON sidecar."""
-    from ssaopost.usd_camera import parse_usd_camera
+    from ssaopost.io.usd_camera import parse_usd_camera
 
     return parse_usd_camera(settings.camera.camera_file)
 
@@ -193,7 +193,7 @@ def parse_usd_camera_spec(settings):
 def _check_usd_camera(settings) -> None:
     """A USD ``--camera``: the library installed, the stage and camera there (before any frame)."""
     from ssaopost.errors import InputError
-    from ssaopost.usd_camera import check_usd_camera
+    from ssaopost.io.usd_camera import check_usd_camera
 
     spec = parse_usd_camera_spec(settings)
     if spec is not None:

@@ -1,16 +1,57 @@
 """ssaopost: ambient occlusion and depth of field for EXR renders, after the fact.
 
-The public API: :func:`ssaopost.pipeline.process_file` (one file to one file), the settings
-dataclasses in :mod:`ssaopost.settings`, and the effect wrappers :func:`ssaopost.ssao.compute_ao`
-and :func:`ssaopost.dof.apply_dof`. Importing this package does not import numba.
+The public API, importable from the top level:
+
+- :func:`process_file` (one EXR to one EXR, :mod:`ssaopost.frames.pipeline`),
+  :func:`plan_jobs` and :func:`process_frames` (a sequence, :mod:`ssaopost.frames.batch`);
+- :func:`compute_ao` and :func:`apply_dof`, the effects on arrays (:mod:`ssaopost.ao`,
+  :mod:`ssaopost.dof`);
+- the settings dataclasses (:mod:`ssaopost.settings`) and the errors (:mod:`ssaopost.errors`).
+
+The subpackages: ``io`` (EXR, channels, metadata), ``geometry`` (camera, depth, normals),
+``ao``, ``dof``, ``frames`` (one frame, sequences, workers), ``measure`` (reference scenes,
+bench; never imported by the others) and ``_kernels`` (the numba kernels, private).
+
+Importing this package does not import numba or OpenImageIO: the functions load on first use.
 """
 
 __version__ = "0.1.0"
 
-from .errors import (ChannelNotFoundError, InputError, OutputError, OutputExistsError,  # noqa: E402
-                     SettingsError, SsaoPostError, SsaoPostWarning)
-from .settings import AOSettings, CameraSettings, ChannelMap, DOFSettings, OutputSettings, Settings  # noqa: E402
+from ssaopost.errors import (ChannelNotFoundError, InputError, OutputError,  # noqa: E402
+                             OutputExistsError, PathError, SettingsError, SsaoPostError,
+                             SsaoPostWarning, WorkerCrashError)
+from ssaopost.settings import (AOSettings, CameraSettings, ChannelMap, DOFSettings,  # noqa: E402
+                               OutputSettings, Settings)
+
+#: Public functions and where they live, imported on first access (PEP 562).
+_LAZY = {
+    "process_file": "ssaopost.frames.pipeline",
+    "FrameResult": "ssaopost.frames.pipeline",
+    "plan_jobs": "ssaopost.frames.batch",
+    "process_frames": "ssaopost.frames.batch",
+    "FrameJob": "ssaopost.frames.batch",
+    "compute_ao": "ssaopost.ao.dispatch",
+    "AOResult": "ssaopost.ao.dispatch",
+    "apply_dof": "ssaopost.dof.dispatch",
+    "DOFResult": "ssaopost.dof.dispatch",
+}
 
 __all__ = ["__version__", "AOSettings", "CameraSettings", "ChannelMap", "DOFSettings",
-           "OutputSettings", "Settings", "SsaoPostError", "InputError", "ChannelNotFoundError",
-           "OutputError", "OutputExistsError", "SettingsError", "SsaoPostWarning"]
+           "OutputSettings", "Settings", "SsaoPostError", "PathError", "InputError",
+           "ChannelNotFoundError", "OutputError", "OutputExistsError", "SettingsError",
+           "WorkerCrashError", "SsaoPostWarning", *_LAZY]
+
+
+def __getattr__(name):
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'ssaopost' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))

@@ -11,8 +11,8 @@ class SsaoPostError(Exception):
     """Root of every error the library raises on purpose."""
 
 
-class InputError(SsaoPostError, OSError):
-    """An input file cannot be opened, read or understood."""
+class PathError(SsaoPostError):
+    """An error about one file: ``path`` and a one-line ``message`` (what, and how to fix it)."""
 
     def __init__(self, path, message: str):
         self.path = str(path)
@@ -26,23 +26,16 @@ class InputError(SsaoPostError, OSError):
         return (type(self), (self.path, self.message))
 
 
+class InputError(PathError, OSError):
+    """An input file cannot be opened, read or understood."""
+
+
 class ChannelNotFoundError(InputError):
     """A role (colour, depth, normals) has no channel in the file."""
 
 
-class OutputError(SsaoPostError, OSError):
+class OutputError(PathError, OSError):
     """An output cannot be written (exists, not writable, disk full...)."""
-
-    def __init__(self, path, message: str):
-        self.path = str(path)
-        self.message = message
-        super().__init__(f"{self.path}: {message}")
-
-    def __str__(self) -> str:
-        return f"{self.path}: {self.message}"
-
-    def __reduce__(self):
-        return (type(self), (self.path, self.message))
 
 
 class OutputExistsError(OutputError, FileExistsError):
@@ -62,16 +55,8 @@ class SettingsError(SsaoPostError, ValueError):
         return (type(self), (self.option, self.value, self.allowed))
 
 
-class WorkerCrashError(SsaoPostError):
+class WorkerCrashError(PathError):
     """A batch worker process died (killed, out of memory, native crash) on this frame."""
-
-    def __init__(self, path, message: str):
-        self.path = str(path)
-        self.message = message
-        super().__init__(f"{self.path}: {message}")
-
-    def __reduce__(self):
-        return (type(self), (self.path, self.message))
 
 
 class SsaoPostWarning(UserWarning):

@@ -3,7 +3,7 @@
 Field names match the CLI options (``AOSettings.radius`` is ``--ao-radius``), so TOML presets,
 the CLI and the Python API share one vocabulary. A :class:`~ssaopost.errors.SettingsError`
 names the option, the value and the allowed range. Derived kernel constants are computed
-elsewhere (:mod:`ssaopost.camera`, the effect modules); settings never reach numba.
+elsewhere (:mod:`ssaopost.geometry.camera`, the effect modules); settings never reach numba.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 
-from .errors import SettingsError
+from ssaopost.errors import SettingsError
 
 DEPTH_KINDS = ("planar", "radial", "ndc", "inverse")
 NORMAL_SPACES = ("auto", "camera", "world")
@@ -75,11 +75,11 @@ class CameraSettings(_FromMapping):
         centre), 'ndc' (OpenGL depth buffer in [0, 1], needs near and far) or 'inverse'
         (1/Z, 0 for sky). None: from the header/sidecar, else detected from the frame.
     near, far : clip distances in scene units, for ``depth_kind='ndc'``.
-    camera_file : a JSON sidecar with camera values (see :func:`ssaopost.metadata.camera_from_sidecar`);
+    camera_file : a JSON sidecar with camera values (see :func:`ssaopost.io.metadata.camera_from_sidecar`);
         it overrides the header, flags override it.
     normal_space : space of the given normals: 'camera' (used as given), 'world' (rotated into
         camera space with the header/sidecar matrix, else a fitted rotation) or None / 'auto'
-        (detected against depth, see :func:`ssaopost.spaces.detect_normal_space`).
+        (detected against depth, see :func:`ssaopost.geometry.spaces.detect_normal_space`).
     """
 
     fov_deg: float | None = None
@@ -123,10 +123,10 @@ class AOSettings(_FromMapping):
     strength : how much of the AO is composited, 0 (none) to 1 (all). Debug AO is unaffected.
     power : exponent applied to AO before compositing (artistic contrast). Debug AO is unaffected.
     samples : hemisphere kernel size (method 'hemisphere').
-    quality : preset of the GTAO sampling (slices and steps); see :mod:`ssaopost.gtao`.
+    quality : preset of the GTAO sampling (slices and steps); see :mod:`ssaopost.ao.gtao`.
     grid : GTAO computes AO on every ``grid``-th pixel (1: every pixel) and upsamples it
         edge-aware; None: the preset's, one step coarser from 1200x1200 pixels and two from
-        2400x2400 (:func:`ssaopost.gtao.grid_divisor`). A fixed grid gives frames of any size
+        2400x2400 (:func:`ssaopost.ao.gtao.grid_divisor`). A fixed grid gives frames of any size
         the same AO work per pixel.
     thickness : assumed thickness of depth-buffer surfaces in scene units, as a fraction of the
         radius (GTAO; limited near curved silhouettes); thin occluders stop occluding behind it.
@@ -242,7 +242,7 @@ class ChannelMap(_FromMapping):
 #: ``--compression`` names (OpenEXR's codecs, as OpenImageIO spells them); dwaa and dwab take
 #: an optional ``:LEVEL`` (OpenEXR's default 45; higher is smaller and lossier). htj2k is
 #: OpenEXR's high-throughput JPEG 2000 (256-line chunks; htj2k32 for 32), where the installed
-#: OpenImageIO can write it (checked when used: :func:`ssaopost.exr.output_compression`).
+#: OpenImageIO can write it (checked when used: :func:`ssaopost.io.exr.output_compression`).
 COMPRESSIONS = ("zip", "zips", "piz", "rle", "none", "dwaa", "dwab", "htj2k", "htj2k32", "htj2k256")
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from ssaopost._kernels import _jit
-from ssaopost.camera import Camera
+from ssaopost.geometry.camera import Camera
 
 
 @pytest.fixture(autouse=True, scope="session")
@@ -65,7 +65,7 @@ def textured(h, w, seed=0, channels=4):
 
 def write_frame(path, color, depth, normals=None, *, names=("R", "G", "B", "A"),
                 depth_name="Z", normal_names=("N.X", "N.Y", "N.Z"), extra=None, attributes=None):
-    from ssaopost.exr import write_channels
+    from ssaopost.io.exr import write_channels
 
     ch = {n: color[..., k] for k, n in enumerate(names[:color.shape[-1]])}
     formats = {n: "half" for n in ch}

@@ -9,11 +9,11 @@ import math
 import numpy as np
 import pytest
 
-from ssaopost import gtao as gtao_mod
+from ssaopost.ao import gtao as gtao_mod
 from ssaopost._kernels._jit import threads
-from ssaopost.bench import confidence_stats, interior_mask
-from ssaopost.camera import Camera
-from ssaopost.gtao import compute_gtao
+from ssaopost.measure.bench import confidence_stats, interior_mask
+from ssaopost.geometry.camera import Camera
+from ssaopost.ao.gtao import compute_gtao
 from ssaopost.settings import AOSettings
 
 
@@ -111,7 +111,7 @@ def test_cli_debug_writes_the_confidence(tmp_path, frame_file):
     from click.testing import CliRunner
 
     from cli.main import cli
-    from ssaopost.exr import read_exr
+    from ssaopost.io.exr import read_exr
 
     out = tmp_path / "o.exr"
     r = CliRunner().invoke(cli, ["apply", str(frame_file), "-o", str(out), "--no-dof",

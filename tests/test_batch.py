@@ -1,4 +1,4 @@
-"""``ssaopost batch`` and :mod:`ssaopost.batch`: expansion, ranges, chunks, resume, failures,
+"""``ssaopost batch`` and :mod:`ssaopost.frames.batch`: expansion, ranges, chunks, resume, failures,
 kill safety, presets, focus over a sequence, workers."""
 
 from __future__ import annotations
@@ -16,9 +16,11 @@ import pytest
 from click.testing import CliRunner
 
 from conftest import make_camera, textured, trace_planes, write_frame
-from ssaopost import batch
+from ssaopost.frames import batch
+from ssaopost.frames import focus
+from ssaopost.frames import sequence
 from ssaopost.errors import InputError, SettingsError, WorkerCrashError
-from ssaopost.exr import read_exr
+from ssaopost.io.exr import read_exr
 from ssaopost.settings import AOSettings, CameraSettings, DOFSettings, Settings
 from ssaopost_cli.main import cli
 from ssaopost_cli.report import Report
@@ -156,22 +158,22 @@ def test_sequence_missing_frame_in_range_is_a_frame_failure(tmp_path):
 
 
 def test_parse_frames_and_sequences(tmp_path):
-    assert batch.parse_frames("1001-1005x2") == [1001, 1003, 1005]
-    assert batch.parse_frames("1-3, 7,5-5:1") == [1, 2, 3, 5, 7]
-    assert batch.parse_frames("1-9:4") == [1, 5, 9]
-    assert batch.parse_frames("-2--1") == [-2, -1]
+    assert sequence.parse_frames("1001-1005x2") == [1001, 1003, 1005]
+    assert sequence.parse_frames("1-3, 7,5-5:1") == [1, 2, 3, 5, 7]
+    assert sequence.parse_frames("1-9:4") == [1, 5, 9]
+    assert sequence.parse_frames("-2--1") == [-2, -1]
     for bad in ["", "3-1", "1-5x0", "a-b", "1-100000000"]:
         with pytest.raises(SettingsError):
-            batch.parse_frames(bad)
-    p = batch.parse_sequence(str(tmp_path / "a_####.exr"))
+            sequence.parse_frames(bad)
+    p = sequence.parse_sequence(str(tmp_path / "a_####.exr"))
     assert p.width == 4 and p.path(7) == str(tmp_path / "a_0007.exr")
-    assert batch.parse_sequence("x.%d.exr").path(12) == "x.12.exr"
-    assert batch.parse_sequence("x.%03d.exr").path(12) == "x.012.exr"
-    assert batch.parse_sequence("plain.exr") is None
+    assert sequence.parse_sequence("x.%d.exr").path(12) == "x.12.exr"
+    assert sequence.parse_sequence("x.%03d.exr").path(12) == "x.012.exr"
+    assert sequence.parse_sequence("plain.exr") is None
     with pytest.raises(InputError):
-        batch.parse_sequence("a.##.#.exr")
-    assert batch.frame_number("shot_v002.1001.exr") == 1001
-    assert batch.frame_number("beauty.exr") is None
+        sequence.parse_sequence("a.##.#.exr")
+    assert sequence.frame_number("shot_v002.1001.exr") == 1001
+    assert sequence.frame_number("beauty.exr") is None
 
 
 def test_expansion_sorts_skips_hidden_and_filters_frames(tmp_path):
@@ -179,24 +181,24 @@ def test_expansion_sorts_skips_hidden_and_filters_frames(tmp_path):
         _frame(tmp_path / f"f.{n}.exr")
     (tmp_path / ".f.11.abcd1234.tmp.exr").write_bytes(b"partial")
     (tmp_path / "notes.txt").write_text("x")
-    names = [os.path.basename(p) for p, _f in batch.expand_inputs([tmp_path])]
+    names = [os.path.basename(p) for p, _f in sequence.expand_inputs([tmp_path])]
     assert names == ["f.9.exr", "f.10.exr", "f.100.exr"]
     # unpadded pattern finds the same frames; a glob too
-    seq = batch.expand_inputs([tmp_path / "f.#.exr"])
+    seq = sequence.expand_inputs([tmp_path / "f.#.exr"])
     assert [f for _p, f in seq] == [9, 10, 100]
-    assert len(batch.expand_inputs([tmp_path / "f.*.exr"])) == 3
+    assert len(sequence.expand_inputs([tmp_path / "f.*.exr"])) == 3
     # --frames filters files by their number
-    assert [f for _p, f in batch.expand_inputs([tmp_path], frames=[9, 100, 5])] == [9, 100]
+    assert [f for _p, f in sequence.expand_inputs([tmp_path], frames=[9, 100, 5])] == [9, 100]
 
 
 def test_chunks_partition_exactly():
     items = list(range(1001, 1011))
     for n in (1, 3, 4, 7, 10, 13):
-        parts = [batch.select_chunk(items, k, n) for k in range(1, n + 1)]
+        parts = [sequence.select_chunk(items, k, n) for k in range(1, n + 1)]
         assert sum(parts, []) == items                    # union, in order, disjoint
         sizes = [len(p) for p in parts]
         assert max(sizes) - min(sizes) <= 1
-    assert batch.parse_chunk("2/3") == (2, 3)
+    assert sequence.parse_chunk("2/3") == (2, 3)
 
 
 def test_chunk_cli_writes_only_its_part(tmp_path):
@@ -256,30 +258,30 @@ def test_focus_smoothing_reduces_jumps(tmp_path):
     jobs = [batch.FrameJob(str(_frame(tmp_path / f"s.{k + 1:04d}.exr", focus_z=z)),
                            str(tmp_path / "out" / f"s.{k + 1:04d}.exr"), k + 1)
             for k, z in enumerate(JUMPY)]
-    raw = [s.distance for s in batch.focus_first_pass(jobs, _settings())]
+    raw = [s.distance for s in focus.focus_first_pass(jobs, _settings())]
     np.testing.assert_allclose(raw, JUMPY, rtol=1e-5)
     raw_jump = np.max(np.abs(np.diff(1.0 / np.array(raw))))
     for spec in ("median:3", "ema:0.3"):
-        smoothed = batch.assign_focus(jobs, _settings(), smoothing=batch.parse_focus_smoothing(spec))
+        smoothed = focus.assign_focus(jobs, _settings(), smoothing=focus.parse_focus_smoothing(spec))
         d = np.array([j.focus_distance for j in smoothed])
         jump = np.max(np.abs(np.diff(1.0 / d)))
         assert jump < 0.35 * raw_jump, (spec, d)
         assert all(j.focus_source.endswith("smoothed") for j in smoothed)
-    med = [j.focus_distance for j in batch.assign_focus(jobs, _settings(),
-                                                        smoothing=batch.FocusSmoothing("median", 3))]
+    med = [j.focus_distance for j in focus.assign_focus(jobs, _settings(),
+                                                        smoothing=focus.FocusSmoothing("median", 3))]
     assert max(med) < 3.7                                   # single-frame spikes gone
     # a farm chunk sees the same smoothed focus as the whole sequence
-    full = batch.assign_focus(jobs, _settings(), smoothing=batch.FocusSmoothing("ema", alpha=0.5))
-    part = batch.assign_focus(jobs[4:7], _settings(), smoothing=batch.FocusSmoothing("ema", alpha=0.5),
+    full = focus.assign_focus(jobs, _settings(), smoothing=focus.FocusSmoothing("ema", alpha=0.5))
+    part = focus.assign_focus(jobs[4:7], _settings(), smoothing=focus.FocusSmoothing("ema", alpha=0.5),
                               all_jobs=jobs)
     np.testing.assert_allclose([j.focus_distance for j in part],
                                [j.focus_distance for j in full[4:7]], rtol=1e-3)
 
 
 def test_smooth_focus_keeps_failed_frames_and_infinity():
-    out = batch.smooth_focus([2.0, None, float("inf"), 2.0, 2.0], batch.FocusSmoothing("median", 3))
+    out = focus.smooth_focus([2.0, None, float("inf"), 2.0, 2.0], focus.FocusSmoothing("median", 3))
     assert out[1] is None and out[2] == 2.0
-    assert batch.smooth_focus([5.0] * 4, batch.FocusSmoothing("ema", alpha=0.2)) == pytest.approx([5.0] * 4)
+    assert focus.smooth_focus([5.0] * 4, focus.FocusSmoothing("ema", alpha=0.2)) == pytest.approx([5.0] * 4)
 
 
 def test_focus_smoothing_cli_records_smoothed_focus(tmp_path):
@@ -296,16 +298,16 @@ def test_focus_smoothing_cli_records_smoothed_focus(tmp_path):
 def test_focus_curve_interpolation(tmp_path):
     curve_file = tmp_path / "pull.csv"
     curve_file.write_text("frame,distance\n# a focus pull\n1, 2.0\n5,4.0\n\n9,inf\n")
-    curve = batch.read_focus_curve(curve_file)
+    curve = focus.read_focus_curve(curve_file)
     assert curve == [(1.0, 2.0), (5.0, 4.0), (9.0, float("inf"))]
-    assert batch.focus_from_curve(curve, 0) == 2.0
-    assert batch.focus_from_curve(curve, 3) == pytest.approx(3.0)
-    assert batch.focus_from_curve(curve, 7) == pytest.approx(8.0)   # halfway to inf in 1/d
-    assert batch.focus_from_curve(curve, 20) == float("inf")
+    assert focus.focus_from_curve(curve, 0) == 2.0
+    assert focus.focus_from_curve(curve, 3) == pytest.approx(3.0)
+    assert focus.focus_from_curve(curve, 7) == pytest.approx(8.0)   # halfway to inf in 1/d
+    assert focus.focus_from_curve(curve, 20) == float("inf")
     for bad in ("1,2\n1,3\n", "1,-2\n", "1;2\n3;4\n", ""):
         curve_file.write_text(bad)
         with pytest.raises(InputError):
-            batch.read_focus_curve(curve_file)
+            focus.read_focus_curve(curve_file)
     # through the CLI: each frame's recorded focus follows the curve
     _sequence(tmp_path / "in", 3)
     curve_file.write_text("1,2.0\n3,3.0\n")
@@ -444,7 +446,7 @@ def test_plan_workers_never_oversubscribes():
 
 
 def test_report_codes_and_summary():
-    from ssaopost.pipeline import FrameResult
+    from ssaopost.frames.pipeline import FrameResult
 
     rep = Report(total=4)
     assert rep.done(FrameResult("a.exr", "o/a.exr")) is None

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from ssaopost import bench
-from ssaopost.exr import write_channels
+from ssaopost.measure import bench
+from ssaopost.io.exr import write_channels
 from ssaopost.settings import AOSettings
 from ssaopost_cli.main import cli
 

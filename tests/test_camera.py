@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings as hsettings, strategies as st
 
-from ssaopost.camera import (Camera, LensConstants, autofocus_distance, check_focus, coc_px,
-                             linearize_depth, resolve_camera, sky_mask)
+from ssaopost.geometry.camera import Camera, linearize_depth, resolve_camera, sky_mask
+from ssaopost.dof.optics import LensConstants, autofocus_distance, check_focus, coc_px
 from ssaopost.errors import SettingsError
 from ssaopost.settings import CameraSettings, DOFSettings
 

@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
-from ssaopost.channels import find_roles
+from ssaopost.io.channels import find_roles
 from ssaopost.errors import ChannelNotFoundError
-from ssaopost.exr import ExrImage, ExrPart
+from ssaopost.io.exr import ExrImage, ExrPart
 from ssaopost.settings import ChannelMap
 
 

@@ -91,7 +91,7 @@ def cold_cache(monkeypatch):
     """A numba cache seen as empty until the helper process (a fake) starts: then as warm, as
     once the real helper has written its first entries."""
     import ssaopost._kernels as kernels
-    from ssaopost import warmup
+    from ssaopost.frames import warmup
 
     monkeypatch.delenv("NUMBA_DISABLE_JIT", raising=False)
     helpers = []

@@ -13,9 +13,9 @@ import pytest
 from click.testing import CliRunner
 
 from conftest import make_camera, textured, trace_planes, write_frame
-from ssaopost import batch
+from ssaopost.frames import sequence
 from ssaopost.errors import InputError
-from ssaopost.exr import read_exr
+from ssaopost.io.exr import read_exr
 from ssaopost_cli.main import cli
 
 PLAIN = ["--no-ao", "--no-dof", "-j", "1"]
@@ -45,19 +45,19 @@ def _batch(*args):
     ("a.$F4.exr", 4, "a.0012.exr"), ("a.$F.exr", 0, "a.12.exr"), ("a_$F3.b.exr", 3, "a_012.b.exr"),
 ])
 def test_frame_tokens(name, width, frame12):
-    p = batch.parse_sequence(name)
+    p = sequence.parse_sequence(name)
     assert p.width == width and p.path(12) == frame12
 
 
 @pytest.mark.parametrize("name", ["a.$FF.exr", "a.$FPS.exr", "a.$F4x.exr", "a.$F3_b.exr", "a.b.exr"])
 def test_not_frame_tokens(name):
-    assert batch.parse_sequence(name) is None
+    assert sequence.parse_sequence(name) is None
 
 
 def test_two_frame_tokens_are_refused():
     for name in ("a.@@.####.exr", "a.$F4.%04d.exr"):
         with pytest.raises(InputError, match="more than one frame placeholder"):
-            batch.parse_sequence(name)
+            sequence.parse_sequence(name)
 
 
 @pytest.mark.parametrize("pattern, names", [
@@ -86,11 +86,11 @@ def _stereo(folder: Path, token_of=lambda v: v):
 
 
 def test_substitute_view():
-    assert batch.substitute_view("/s/shot.%V.####.exr", "left") == "/s/shot.left.####.exr"
-    assert batch.substitute_view("/s/shot_%v.%04d.exr", "right") == "/s/shot_r.%04d.exr"
-    assert batch.substitute_view("/s/shot.####.exr", None) == "/s/shot.####.exr"
+    assert sequence.substitute_view("/s/shot.%V.####.exr", "left") == "/s/shot.left.####.exr"
+    assert sequence.substitute_view("/s/shot_%v.%04d.exr", "right") == "/s/shot_r.%04d.exr"
+    assert sequence.substitute_view("/s/shot.####.exr", None) == "/s/shot.####.exr"
     with pytest.raises(InputError, match="--view"):
-        batch.substitute_view("/s/shot.%V.####.exr", None)
+        sequence.substitute_view("/s/shot.%V.####.exr", None)
 
 
 def test_view_pattern_picks_that_views_files(tmp_path):
@@ -194,7 +194,7 @@ def test_bad_compression_is_a_usage_error(tmp_path, bad):
 
 
 def test_unsupported_compression_is_one_line_before_any_frame(tmp_path, monkeypatch):
-    from ssaopost import exr
+    from ssaopost.io import exr
 
     monkeypatch.setattr(exr, "compression_supported", lambda name: name != "htj2k256")
     (tmp_path / "in").mkdir()
@@ -207,7 +207,7 @@ def test_unsupported_compression_is_one_line_before_any_frame(tmp_path, monkeypa
 
 
 def test_htj2k_where_supported(tmp_path):
-    from ssaopost import exr
+    from ssaopost.io import exr
 
     if not exr.compression_supported("htj2k256"):
         pytest.skip("this OpenImageIO build cannot write HTJ2K")

@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ssaopost.channels import find_roles
-from ssaopost.exr import ExrImage, ExrPart
+from ssaopost.io.channels import find_roles
+from ssaopost.io.exr import ExrImage, ExrPart
 from ssaopost.settings import ChannelMap
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -10,8 +10,7 @@ import pytest
 
 from ssaopost._kernels._jit import threads
 from ssaopost.errors import SsaoPostWarning
-from ssaopost.dof_lens import (FILL_FULL_COVERAGE, RADIUS_STEPS_PER_PX, _far_edges,
-                               apply_lens_dof, level0_radius_map, own_pixel_radius, span_tables)
+from ssaopost.dof.lens import (FILL_FULL_COVERAGE, RADIUS_STEPS_PER_PX, _far_edges, apply_lens_dof, level0_radius_map, own_pixel_radius, span_tables)
 from ssaopost.settings import DOFSettings
 
 
@@ -326,7 +325,7 @@ def test_highlights_identical_at_one_and_two_threads_and_keep_energy(monkeypatch
     """Sparse bright pixels on a dim texture, CoCs up to 40 px: the highlights (all of them,
     or with a small span budget only the highest ratios) go to full resolution; the frame is
     the same at any thread count and keeps its light."""
-    import ssaopost.dof_lens as dl
+    import ssaopost.dof.lens as dl
 
     monkeypatch.setattr(dl, "HIGHLIGHT_SPAN_BUDGET", budget)
     rng = np.random.default_rng(11)
@@ -345,7 +344,7 @@ def test_highlights_identical_at_one_and_two_threads_and_keep_energy(monkeypatch
 def test_levels_side_by_side_or_in_turn_give_the_same_frame(monkeypatch):
     """Small frames compute the pyramid levels and the full-resolution sources as parallel
     tasks, large ones one after the other in row bands: the same result either way."""
-    import ssaopost.dof_lens as dl
+    import ssaopost.dof.lens as dl
 
     img = texture(48, 70, seed=8, c=3)
     coc = np.random.default_rng(9).uniform(-30, 30, (48, 70)).astype(np.float32)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from ssaopost.errors import InputError, OutputExistsError
-from ssaopost.exr import ExrPart, read_exr, write_channels, write_exr
+from ssaopost.io.exr import ExrPart, read_exr, write_channels, write_exr
 
 
 def test_single_channel_round_trip_is_exact(tmp_path):
@@ -55,8 +55,8 @@ def test_refuses_existing_and_leaves_no_temporary(tmp_path):
 def test_the_temporary_is_reserved_and_locked_and_outputs_get_umask_permissions(tmp_path):
     # The writer gets mkstemp's file, locked while it is written (batch tells a live writer's
     # temporary from an abandoned one by the lock, not by its age).
-    from ssaopost.batch import _TEMP_NAME
-    from ssaopost.exr import atomic_path, temp_in_use
+    from ssaopost.frames.batch import _TEMP_NAME
+    from ssaopost.io.exr import atomic_path, temp_in_use
 
     umask = os.umask(0)
     os.umask(umask)
@@ -77,7 +77,7 @@ def test_the_temporary_is_reserved_and_locked_and_outputs_get_umask_permissions(
 def test_in_a_shared_sticky_folder_the_temporary_stays_reserved(tmp_path):
     # In /tmp-like folders others may create names but not replace our file: the writer gets
     # mkstemp's file itself, so nobody can put a link under the temporary's name meanwhile.
-    from ssaopost.exr import atomic_path
+    from ssaopost.io.exr import atomic_path
 
     shared = tmp_path / "shared"
     shared.mkdir()
@@ -130,7 +130,7 @@ def test_parts_mixing_tiles_and_scanlines_are_written_as_scanlines(tmp_path, til
 def test_a_png_cut_short_is_an_error_and_not_published(tmp_path, monkeypatch):
     # OpenImageIO's PNG writer reports success when the disk fills mid-file: the file's end is
     # checked instead (a real full disk needs a tiny mount, so the cut is simulated here).
-    from ssaopost import exr
+    from ssaopost.io import exr
     from ssaopost.errors import OutputError
 
     rgb = np.random.default_rng(3).random((9, 13, 3)).astype(np.float32)

@@ -7,8 +7,8 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 
-from ssaopost import exr
-from ssaopost.exr import ExrPart, read_exr, write_exr
+from ssaopost.io import exr
+from ssaopost.io.exr import ExrPart, read_exr, write_exr
 
 
 def _whole_read(path):

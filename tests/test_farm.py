@@ -135,7 +135,7 @@ def _openjd_run(openjd, params: dict, *extra):
 
 def _chunks(log: str):
     """Each task's frames, as the runtime logged its chunk (1001-1002 or 1001,1002)."""
-    from ssaopost.batch import parse_frames
+    from ssaopost.frames.sequence import parse_frames
 
     return [parse_frames(c) for c in re.findall(r"Frame\(CHUNK\[INT\]\) = (\S+)", log)]
 

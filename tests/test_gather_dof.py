@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 
 from ssaopost._kernels._jit import threads
-from ssaopost.camera import LensConstants, coc_px
-from ssaopost.dof import apply_dof, apply_gather_dof
+from ssaopost.dof.optics import LensConstants, coc_px
+from ssaopost.dof.dispatch import apply_dof
+from ssaopost.dof.gather import apply_gather_dof
 from ssaopost.settings import DOFSettings
 
 from conftest import make_camera, textured

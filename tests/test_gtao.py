@@ -11,9 +11,9 @@ from ssaopost._kernels import gtao as K
 from ssaopost._kernels._jit import threads
 from ssaopost._kernels.noise import interleaved_gradient, pixel_random
 from ssaopost._kernels.normals import repair_normals
-from ssaopost.camera import Camera
-from ssaopost import gtao as gtao_mod
-from ssaopost.gtao import QUALITY_PRESETS, compute_gtao, grid_divisor
+from ssaopost.geometry.camera import Camera
+from ssaopost.ao import gtao as gtao_mod
+from ssaopost.ao.gtao import QUALITY_PRESETS, compute_gtao, grid_divisor
 from ssaopost.settings import AOSettings
 
 
@@ -621,7 +621,7 @@ def test_bent_normals_on_the_coarse_grid(size, monkeypatch):
 def test_prepared_normals_skip_the_repair_and_give_the_same_ao():
     """The pipeline passes normals prepare_normals already repaired: GTAO uses them as they
     are, and the AO equals the one from the raw normals (which GTAO repairs itself)."""
-    from ssaopost.normals import prepare_normals
+    from ssaopost.geometry.normals import prepare_normals
 
     h, w, f = 40, 48, 50.0
     z, n, _dist, _floor = _crease(w, h, f, wall_x=0.6)

@@ -11,8 +11,8 @@ import pytest
 from click.testing import CliRunner
 
 from ssaopost.errors import InputError, OutputError
-from ssaopost.exr import ExrPart, read_exr, write_exr
-from ssaopost.pipeline import process_file
+from ssaopost.io.exr import ExrPart, read_exr, write_exr
+from ssaopost.frames.pipeline import process_file
 from ssaopost.settings import AOSettings, CameraSettings, DOFSettings, Settings
 from ssaopost_cli.main import cli
 
@@ -140,7 +140,7 @@ def test_output_folder_missing_or_not_writable(tmp_path, good_bytes, monkeypatch
     with pytest.raises(OutputError, match="does not exist"):
         process_file(src, tmp_path / "nodir" / "o.exr", FAST)
     # refused before the input is read (no work done for an output that cannot be written)
-    import ssaopost.pipeline as pipeline
+    import ssaopost.frames.pipeline as pipeline
 
     def no_read(*a, **k):
         raise AssertionError("the input was read")
@@ -183,7 +183,7 @@ def test_cli_bad_inputs_one_line(tmp_path, content, words):
 
 
 def test_no_colour_or_no_depth(tmp_path):
-    from ssaopost.exr import write_channels
+    from ssaopost.io.exr import write_channels
 
     write_channels(tmp_path / "nodepth.exr", {"R": np.ones((4, 4)), "G": np.ones((4, 4)), "B": np.ones((4, 4))})
     write_channels(tmp_path / "nocolor.exr", {"Z": np.ones((4, 4))})

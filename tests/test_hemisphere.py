@@ -5,10 +5,10 @@ import pytest
 
 from ssaopost._kernels._jit import threads
 from ssaopost._kernels.hemisphere import hemisphere_ao
-from ssaopost.normals import prepare_normals, reconstruct_normals
+from ssaopost.geometry.normals import prepare_normals, reconstruct_normals
 from ssaopost.settings import AOSettings
-from ssaopost.ssao import (HEMISPHERE_BIAS_FRACTION, compute_ao, compute_hemisphere_ao,
-                           hemisphere_kernel, shape_ao)
+from ssaopost.ao.hemisphere import (HEMISPHERE_BIAS_FRACTION, compute_hemisphere_ao, hemisphere_kernel)
+from ssaopost.ao.dispatch import compute_ao, shape_ao
 
 from conftest import make_camera, trace_planes
 from reference import hemisphere_ao_reference
@@ -74,7 +74,7 @@ def test_identical_at_one_and_two_threads(corner_scene):
 @pytest.mark.parametrize("bad", [0.0, np.nan, -1.0, np.inf, 1e10])
 def test_nan_inf_sweep_stays_in_range(corner_scene, bad):
     cam, depth, normals = corner_scene
-    from ssaopost.camera import linearize_depth
+    from ssaopost.geometry.camera import linearize_depth
 
     raw = depth.copy()
     raw[::3, ::5] = bad

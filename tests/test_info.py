@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from ssaopost.exr import write_exr
-from ssaopost.info import describe_file, format_text
+from ssaopost.io.exr import write_exr
+from ssaopost.frames.info import describe_file, format_text
 from ssaopost.settings import CameraSettings, ChannelMap, Settings
 from ssaopost_cli.main import cli
 

@@ -62,7 +62,7 @@ _API = _DUMP + r"""
 import sys
 sys.path.insert(0, sys.argv[3])
 import ssaopost
-from ssaopost.pipeline import process_file
+from ssaopost.frames.pipeline import process_file
 from ssaopost.settings import CameraSettings, DOFSettings, OutputSettings, Settings
 process_file(sys.argv[1], sys.argv[2],
              Settings(camera=CameraSettings(fov_deg=60), dof=DOFSettings(fstop=2, focus_distance=3),
@@ -132,7 +132,8 @@ def test_the_cache_folder_depends_on_the_kernel_sources_not_their_place(tmp_path
 def test_a_partly_filled_cache_is_not_warm_for_the_stages_it_lacks(tmp_path, monkeypatch):
     """Another run's entries (other effects, a killed cold run) leave the stages it did not
     finish cold: the compile notice and the DOF helper still come."""
-    from ssaopost import _kernels, warmup
+    from ssaopost import _kernels
+    from ssaopost.frames import warmup
     from ssaopost.settings import Settings
 
     monkeypatch.delenv("NUMBA_DISABLE_JIT", raising=False)
@@ -184,7 +185,7 @@ def test_numpy_normals_equal_the_kernel(corner_scene):
     import numpy as np
 
     from ssaopost._kernels import numpy_only
-    from ssaopost.normals import reconstruct_normals
+    from ssaopost.geometry.normals import reconstruct_normals
 
     cam, depth, _normals = corner_scene
     depth = depth.copy()
@@ -206,7 +207,7 @@ def test_worker_processes_on_a_cold_cache_start_with_one_frame_alone():
     import time
     from types import SimpleNamespace
 
-    from ssaopost.batch import ThreadWorkers, _pool_map
+    from ssaopost.frames.batch import ThreadWorkers, _pool_map
 
     lock = threading.Lock()
     running, peaks = [0], []

@@ -1,4 +1,4 @@
-"""The allocator setting the command line applies (ssaopost.memory)."""
+"""The allocator setting the command line applies (ssaopost.frames.memory)."""
 
 from __future__ import annotations
 
@@ -7,12 +7,12 @@ import sys
 
 import pytest
 
-from ssaopost import memory
+from ssaopost.frames import memory
 
 _PROBE = r"""
 import resource, sys
 import numpy as np
-from ssaopost.memory import reuse_large_blocks
+from ssaopost.frames.memory import reuse_large_blocks
 applied = reuse_large_blocks() if sys.argv[1] == "reuse" else False
 a = np.ones(2**24); del a                 # a 128 MB block, touched and freed
 before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt

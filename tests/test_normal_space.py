@@ -1,4 +1,4 @@
-"""The normal-space decision (``--normal-space``, :func:`ssaopost.spaces.detect_normal_space`):
+"""The normal-space decision (``--normal-space``, :func:`ssaopost.geometry.spaces.detect_normal_space`):
 camera-space normals are kept where depth is a poor judge (grazing and far surfaces, bump-mapped
 shading normals), world-space normals are still found and rotated, and the override is obeyed.
 Issue 20: a camera-space Cycles render with a grazing ground was rebuilt from depth."""
@@ -11,7 +11,7 @@ from click.testing import CliRunner
 
 from ssaopost.errors import SettingsError
 from ssaopost.settings import CameraSettings
-from ssaopost.spaces import apply_normal_space, detect_normal_space
+from ssaopost.geometry.spaces import apply_normal_space, detect_normal_space
 
 from conftest import make_camera, trace_planes
 
@@ -132,7 +132,7 @@ def test_normal_space_setting_validated():
 
 def test_cli_normal_space_option(tmp_path):
     from cli.main import cli
-    from ssaopost.exr import ExrImage, ExrPart, write_exr
+    from ssaopost.io.exr import ExrImage, ExrPart, write_exr
 
     cam, depth, normals = street(64, 48)
     rng = np.random.default_rng(1)

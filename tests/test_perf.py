@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ssaopost import perf
+from ssaopost.measure import perf
 
 
 def test_render_noise_is_seeded_unbiased_and_of_the_stated_size():
@@ -105,7 +105,7 @@ def _record_replaces(monkeypatch):
     """Patch the EXR writer's final rename to record (destination name, whether it existed)."""
     import os
 
-    from ssaopost import exr
+    from ssaopost.io import exr
 
     seen = []
     real = os.replace

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from ssaopost.errors import OutputError, OutputExistsError
-from ssaopost.exr import read_exr
-from ssaopost.pipeline import process_file
+from ssaopost.io.exr import read_exr
+from ssaopost.frames.pipeline import process_file
 from ssaopost.settings import AOSettings, DOFSettings, OutputSettings, Settings
 
 from conftest import write_frame

@@ -11,11 +11,12 @@ import sys
 import numpy as np
 import pytest
 
-from ssaopost import exr, scenes
+from ssaopost.io import exr
+from ssaopost.measure import scenes
 from ssaopost._kernels import raycast as rk
 from ssaopost._kernels._jit import threads
 from ssaopost.errors import SettingsError
-from ssaopost.scenes import Box, Lighting, Material, Plane, SceneSpec, Sphere
+from ssaopost.measure.scenes import Box, Lighting, Material, Plane, SceneSpec, Sphere
 
 GREY = {"grey": Material((0.5, 0.5, 0.5))}
 NO_SUN = Lighting(sun_rgb=(0.0, 0.0, 0.0))
@@ -368,7 +369,7 @@ def test_write_scene_matches_the_reference_layout(tmp_path):
 
 def test_kernels_agree_without_jit(tmp_path):
     """The kernels run as plain Python (NUMBA_DISABLE_JIT=1) give the same tiny render."""
-    code = ("import numpy as np, sys; from ssaopost import scenes; "
+    code = ("import numpy as np, sys; from ssaopost.measure import scenes; "
             "r = scenes.render_scene('corner_contact', 8, 6, ao_rays=4, dof_rays=4, aa_rays=1, "
             "measure_noise=False); "
             "np.savez(sys.argv[1], ao=r.ao, dof=r.colour_dof, depth=r.depth_view)")

@@ -6,15 +6,14 @@ import math
 import numpy as np
 import pytest
 
-from ssaopost.camera import Camera
-from ssaopost.channels import find_roles, image_views
-from ssaopost.exr import ExrImage, ExrPart, read_exr, write_exr
-from ssaopost.metadata import camera_from_header, camera_from_sidecar
-from ssaopost.pipeline import process_file
+from ssaopost.geometry.camera import Camera
+from ssaopost.io.channels import find_roles, image_views
+from ssaopost.io.exr import ExrImage, ExrPart, read_exr, write_exr
+from ssaopost.io.metadata import camera_from_header, camera_from_sidecar
+from ssaopost.frames.pipeline import process_file
 from ssaopost.settings import (AOSettings, CameraSettings, ChannelMap, DOFSettings, OutputSettings,
                                Settings)
-from ssaopost.spaces import (apply_normal_space, detect_depth_kind, detect_normal_space,
-                             fit_rotation, focal_from_positions)
+from ssaopost.geometry.spaces import (apply_normal_space, detect_depth_kind, detect_normal_space, fit_rotation, focal_from_positions)
 
 from conftest import make_camera, textured, trace_planes
 

@@ -22,10 +22,10 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from ssaopost import exr
+from ssaopost.io import exr
 from ssaopost.errors import InputError, OutputError, OutputExistsError, SettingsError
-from ssaopost.exr import ExrPart, read_exr, write_channels, write_exr, write_png
-from ssaopost.pipeline import process_file
+from ssaopost.io.exr import ExrPart, read_exr, write_channels, write_exr, write_png
+from ssaopost.frames.pipeline import process_file
 from ssaopost.settings import AOSettings, CameraSettings, DOFSettings, OutputSettings, Settings
 from ssaopost_cli.main import cli
 
@@ -331,7 +331,7 @@ def test_batch_refuses_debug_files_that_are_inputs_and_resumes_without_replacing
 
 
 def test_every_output_is_checked_before_any_work(tmp_path, monkeypatch):
-    import ssaopost.pipeline as pipeline
+    import ssaopost.frames.pipeline as pipeline
 
     src = frame(tmp_path / "in.exr")
     dbg = tmp_path / "dbg"
@@ -530,7 +530,7 @@ def test_the_batch_goes_on_past_a_bad_frame(tmp_path, mode):
 
 @pytest.mark.parametrize("jobs", ["1", "2"])
 def test_an_unexpected_exception_fails_its_frame_only(tmp_path, monkeypatch, jobs):
-    import ssaopost.batch as batch
+    import ssaopost.frames.batch as batch
 
     src = tmp_path / "in"
     src.mkdir()
@@ -663,7 +663,7 @@ def test_a_batch_frame_finished_by_another_batch_meanwhile_is_kept(tmp_path, mon
 # --------------------------------------------------------------------------- 8, 9. no tracebacks
 
 def test_a_non_utf8_output_name_is_refused_before_any_work(tmp_path, monkeypatch):
-    import ssaopost.pipeline as pipeline
+    import ssaopost.frames.pipeline as pipeline
 
     src = frame(tmp_path / "in.exr")
     bad = os.fsdecode(os.fsencode(str(tmp_path)) + b"/caf\xe9.exr")
@@ -864,7 +864,7 @@ def test_a_huge_focal_length_is_an_invalid_focal_length(tmp_path):
 
 
 def test_exit_codes_follow_the_readme(tmp_path, monkeypatch):
-    import ssaopost.pipeline as pipeline
+    import ssaopost.frames.pipeline as pipeline
 
     src = frame(tmp_path / "in.exr")
     # a directory as input: an input error, exit 1

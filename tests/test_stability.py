@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from ssaopost._kernels._jit import threads
-from ssaopost.exr import read_exr
-from ssaopost.pipeline import process_file
+from ssaopost.io.exr import read_exr
+from ssaopost.frames.pipeline import process_file
 from ssaopost.settings import AOSettings, CameraSettings, DOFSettings, OutputSettings, Settings
 
 from conftest import make_camera, textured, trace_planes, write_frame

@@ -10,8 +10,8 @@ import pytest
 from click.testing import CliRunner
 
 from conftest import make_camera, textured, trace_planes, write_frame
-from ssaopost.exr import read_exr
-from ssaopost.usd_camera import UsdCameraSpec, parse_usd_camera
+from ssaopost.io.exr import read_exr
+from ssaopost.io.usd_camera import UsdCameraSpec, parse_usd_camera
 from ssaopost_cli.main import cli
 
 W, H = 64, 40
@@ -94,7 +94,7 @@ def test_animated_focus_distance_drives_the_dof_frame_by_frame(tmp_path, meters_
 
 def test_usd_camera_values_and_sources(tmp_path):
     pytest.importorskip("pxr", reason="usd-core is not installed")
-    from ssaopost.usd_camera import camera_from_usd
+    from ssaopost.io.usd_camera import camera_from_usd
 
     stage = _stage(tmp_path / "s.usda", 0.01, {1001: 250.0})
     v = camera_from_usd(UsdCameraSpec(str(stage), "/World/cam"), 1001)

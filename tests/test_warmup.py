@@ -5,8 +5,8 @@ import numba
 import numpy as np
 import pytest
 
-from ssaopost import warmup
-from ssaopost.dof import compute_coc
+from ssaopost.frames import warmup
+from ssaopost.dof.optics import compute_coc
 
 
 def test_synthetic_frame_reaches_near_far_and_three_pyramid_levels():
@@ -35,7 +35,7 @@ def test_warm_up_compiles_the_write_back_with_the_pipeline_types(tmp_path, frame
     one process the kernel has one signature (a second one would be compiled by the main
     process on a cold start)."""
     from ssaopost._kernels.image import put_channels
-    from ssaopost.pipeline import process_file
+    from ssaopost.frames.pipeline import process_file
     from ssaopost.settings import Settings
 
     warmup.warm_up_dof()
@@ -45,9 +45,9 @@ def test_warm_up_compiles_the_write_back_with_the_pipeline_types(tmp_path, frame
 
 _SIGNATURES = r"""
 import json, numpy as np
-from ssaopost import warmup
+from ssaopost.frames import warmup
 from ssaopost._kernels import dof_lens as K
-from ssaopost.dof import apply_dof
+from ssaopost.dof.dispatch import apply_dof
 warmup.warm_up_dof_tail()
 tail = {k: len(getattr(K, k).rows.signatures) for k in ("pull_level", "push_level", "final_composite")}
 warmup.warm_up_dof()
@@ -82,7 +82,7 @@ def test_the_helper_imports_this_very_package_whatever_the_working_folder(tmp_pa
     import subprocess
 
     import ssaopost
-    from ssaopost.warmup import helper_argv
+    from ssaopost.frames.warmup import helper_argv
 
     decoy = tmp_path / "ssaopost"
     decoy.mkdir()

@@ -5,7 +5,7 @@ A development tool (Blender is not a dependency of ssaopost). Run with a separat
     SCENES_DIR=<generated scenes> OUT_DIR=<output> /tmp/bpyenv/bin/python tools/blender_defocus.py \
         [--repeats 3] [--blur-max PX --tag SUFFIX] [scene ...]
 
-Scene names: generated scenes (``ssaopost.scenes``, written by ``ssaopost bench`` or
+Scene names: generated scenes (``ssaopost.measure.scenes``, written by ``ssaopost bench`` or
 ``scenes.write_scene``) in SCENES_DIR, plus the special names
 `cornell` (the refscene, input = cornell_pinhole_blender.exr, blur_max 15 as in cornell.json) and
 `cornell_flat` (the refscene's flat cornell_pinhole.exr, same settings) for the sanity check.

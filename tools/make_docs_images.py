@@ -20,7 +20,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from ssaopost import bench, exr  # noqa: E402
+from ssaopost.io import exr  # noqa: E402
+from ssaopost.measure import bench
 from ssaopost.settings import AOSettings, DOFSettings  # noqa: E402
 
 
@@ -45,7 +46,7 @@ def row(images, gap=4):
 def main(refscenes="../shared/refscenes", generated="bench-scenes"):
     docs = ROOT / "docs"
     docs.mkdir(exist_ok=True)
-    from ssaopost.pipeline import process_file
+    from ssaopost.frames.pipeline import process_file
     from ssaopost.settings import OutputSettings, Settings
 
     tmp = docs / "_tmp_out.exr"

@@ -18,8 +18,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from ssaopost import scenes  # noqa: E402
-from ssaopost.exr import write_channels  # noqa: E402
+from ssaopost.measure import scenes  # noqa: E402
+from ssaopost.io.exr import write_channels  # noqa: E402
 
 
 def main(name: str = "fence", width: int = 640, height: int = 360) -> Path:
@@ -37,7 +37,7 @@ def main(name: str = "fence", width: int = 640, height: int = 360) -> Path:
                                          float(cam.sensor_width_mm * height / width)),
              "aperture": float(r.spec.fstop),
              "focus": float(r.focus_distance),
-             "ssaopost:sample": f"{name} scene from ssaopost.scenes, regenerate: python tools/make_sample.py"}
+             "ssaopost:sample": f"{name} scene from ssaopost.measure.scenes, regenerate: python tools/make_sample.py"}
     out = ROOT / "samples" / f"{name}.exr"
     write_channels(out, ch, formats=fmt, attributes=attrs, overwrite=True)
     return out

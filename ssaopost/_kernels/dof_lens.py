@@ -1,4 +1,4 @@
-"""Kernels of the layered thin-lens depth of field (``ssaopost.dof_lens``).
+"""Kernels of the layered thin-lens depth of field (``ssaopost.dof.lens``).
 
 The estimator (see the wrapper's docstring for the model):
 
@@ -50,7 +50,7 @@ MIN_COARSE_RADIUS = 0.3
 # levels, the full-resolution source count, the push-pull levels and the downsample took
 # 0.02-0.6 ms and ran no faster, most slower, on two threads (1.1-1.4 ms lost per frame at
 # 64 px, 0.2-0.6 ms at 4 px). At 1080p each is 9x the work and runs in row bands (frames up
-# to ssaopost.dof_lens.TASK_PARALLEL_MAX_PIXELS run the levels' passes as one-thread tasks).
+# to ssaopost.dof.lens.TASK_PARALLEL_MAX_PIXELS run the levels' passes as one-thread tasks).
 
 #: Width (octaves of CoC) of the blend between two pyramid levels, at the start of each
 #: octave: a CoC of base * 2^(L + u), 0 <= u < 1, puts min(u / blend, 1) of its weight on level
@@ -116,7 +116,7 @@ def quantise_radius(r, rq_per_px, nq):
 @kernel
 def level0_radius(a, rq_per_px, nq, q_map):
     """The table index of the level-0 disc of a CoC diameter a (>= 0): the quantised radius
-    a / 2 through ``q_map``, the wrapper's variance match (``ssaopost.dof_lens.
+    a / 2 through ``q_map``, the wrapper's variance match (``ssaopost.dof.lens.
     level0_radius_map``: the spans' area sampling adds a 1 px box to the disc)."""
     return q_map[quantise_radius(0.5 * a, rq_per_px, nq)]
 

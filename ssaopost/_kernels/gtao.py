@@ -41,7 +41,7 @@ Passes (each a row kernel: a band of rows writes only its own rows, bands run in
    directions are left out of numerator and denominator, or with ``slice_prior`` given the
    visibility of the known part of their own slice. (A "down" prior - free directions of an
    extended side pointing to camera -Y count as partly blocked - was measured and dropped: see
-   ``ssaopost.gtao``.)
+   ``ssaopost.ao.gtao``.)
    With ``conf_out`` the same pass also measures the confidence (see CONF_GUESS_SCALE; a
    separately compiled variant, :func:`_make_pixel`).
 5. :func:`denoise` on the grid, then :func:`upsample` (joint bilateral, 2x2 taps) when div > 1.

@@ -1,6 +1,6 @@
 """A small ray caster over analytic primitives, for reference scenes and their ground truth.
 
-The scene is two flat float64 tables (built by :mod:`ssaopost.scenes`):
+The scene is two flat float64 tables (built by :mod:`ssaopost.measure.scenes`):
 
 ``prims`` (n, PRIM_STRIDE), one row per primitive:
     0: kind (PLANE, SPHERE, BOX)      1: material row

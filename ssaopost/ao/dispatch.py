@@ -1,7 +1,8 @@
-"""Ambient occlusion: public wrappers over the AO kernels, and the method dispatch.
+"""Ambient occlusion of one frame: the method dispatch and the artistic shaping.
 
 :func:`compute_ao` is the entry point. Methods: ``gtao`` (horizon based, converges to a
-ray-traced AO pass; :mod:`ssaopost.gtao`) and ``hemisphere`` (the paper's baseline, here).
+ray-traced AO pass; :mod:`ssaopost.ao.gtao`) and ``hemisphere`` (the paper's baseline;
+:mod:`ssaopost.ao.hemisphere`).
 AO is the value before artistic shaping: 1 unoccluded, 0 fully occluded, 1 on sky.
 """
 
@@ -12,19 +13,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._kernels.hemisphere import depth_aware_box_blur, hemisphere_ao
-from .camera import Camera
-from .settings import AOSettings
+from ssaopost.ao.hemisphere import compute_hemisphere_ao
+from ssaopost.geometry.camera import Camera
+from ssaopost.settings import AOSettings
 
-#: learnopengl/the paper scale kernel points toward the centre: length lerp(0.1, 1, (i/N)^2).
-HEMISPHERE_MIN_SCALE = 0.1
-#: Depth bias against self-occlusion, as a fraction of the radius (learnopengl uses 0.025
-#: scene units for a radius of 0.5, i.e. 5 %).
-HEMISPHERE_BIAS_FRACTION = 0.05
-#: The paper's blur: a 4x4 box (half size 2).
-HEMISPHERE_BLUR_HALF = 2
-#: Blur neighbours count only within this relative depth difference (silhouette guard).
-BLUR_REL_DEPTH_TOLERANCE = 0.05
 #: Automatic radius: this fraction of the median geometry depth.
 AUTO_RADIUS_FRACTION = 0.1
 
@@ -48,35 +40,8 @@ def auto_radius(depth_view: np.ndarray) -> float:
     return float(AUTO_RADIUS_FRACTION * np.median(finite))
 
 
-def hemisphere_kernel(n_samples: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """The paper's sample kernel (N, 3) and 4x4 rotation noise (16, 3), tangent space."""
-    rng = np.random.default_rng(seed)
-    pts = rng.uniform(-1.0, 1.0, (n_samples, 3))
-    pts[:, 2] = rng.uniform(0.0, 1.0, n_samples)
-    pts /= np.maximum(np.linalg.norm(pts, axis=1, keepdims=True), 1e-9)
-    pts *= rng.uniform(0.0, 1.0, (n_samples, 1))
-    t = (np.arange(n_samples) / n_samples) ** 2
-    pts *= (HEMISPHERE_MIN_SCALE + t * (1.0 - HEMISPHERE_MIN_SCALE))[:, None]
-    noise = np.zeros((16, 3))
-    noise[:, :2] = rng.uniform(-1.0, 1.0, (16, 2))
-    return pts.astype(np.float64), noise.astype(np.float64)
 
 
-def compute_hemisphere_ao(depth_view: np.ndarray, normal_view: np.ndarray, camera: Camera,
-                          settings: AOSettings, radius_world: float) -> np.ndarray:
-    """The paper's hemisphere SSAO followed by its (silhouette-aware) 4x4 blur."""
-    depth_view = np.ascontiguousarray(depth_view, dtype=np.float32)
-    normal_view = np.ascontiguousarray(normal_view, dtype=np.float32)
-    kernel_pts, noise = hemisphere_kernel(settings.samples, settings.seed)
-    raw = np.empty(depth_view.shape, np.float32)
-    hemisphere_ao(depth_view, normal_view, kernel_pts, noise, float(camera.f_px),
-                  float(camera.cx), float(camera.cy), float(radius_world),
-                  float(HEMISPHERE_BIAS_FRACTION * radius_world), raw)
-    if not settings.denoise:
-        return raw
-    out = np.empty_like(raw)
-    depth_aware_box_blur(raw, depth_view, HEMISPHERE_BLUR_HALF, BLUR_REL_DEPTH_TOLERANCE, out)
-    return out
 
 
 def compute_ao(depth_view: np.ndarray, normal_view: np.ndarray, camera: Camera,
@@ -87,15 +52,15 @@ def compute_ao(depth_view: np.ndarray, normal_view: np.ndarray, camera: Camera,
     Parameters
     ----------
     depth_view : (H, W) float32 planar depth, +inf for sky.
-    normal_view : (H, W, 3) float32 camera-space unit normals (see :mod:`ssaopost.normals`).
+    normal_view : (H, W, 3) float32 camera-space unit normals (see :mod:`ssaopost.geometry.normals`).
     camera : the resolved camera.
     settings : AO settings; ``settings.radius`` None picks :func:`auto_radius`.
     valid_rect : (x0, y0, x1, y1) of the display window inside the array (overscan outside).
-    prepared_normals : ``normal_view`` comes from :func:`ssaopost.normals.prepare_normals` for
+    prepared_normals : ``normal_view`` comes from :func:`ssaopost.geometry.normals.prepare_normals` for
         this depth, and the depth is +inf wherever it is not geometry (as ``linearize_depth``
         makes it); GTAO then skips its own copy and repair of the normals.
     confidence : also return the per-pixel confidence of the AO (``AOResult.confidence``,
-        (H, W) 0..1; see :func:`ssaopost.gtao.compute_gtao`); the hemisphere method has no
+        (H, W) 0..1; see :func:`ssaopost.ao.gtao.compute_gtao`); the hemisphere method has no
         such estimate and returns None.
 
     Returns
@@ -115,13 +80,13 @@ def compute_ao(depth_view: np.ndarray, normal_view: np.ndarray, camera: Camera,
         ao = compute_hemisphere_ao(depth_view, normal_view, camera, settings, radius)
         bent = None
     else:
-        from .gtao import compute_gtao
+        from ssaopost.ao.gtao import compute_gtao
 
         res = compute_gtao(depth_view, normal_view, camera, settings, radius,
                            valid_rect=valid_rect, prepared_normals=prepared_normals,
                            confidence=confidence)
         ao, bent, conf = res.ao, res.bent_normals, res.confidence
-    from ._kernels.image import finish_ao
+    from ssaopost._kernels.image import finish_ao
 
     ao = np.array(ao, dtype=np.float32, order="C", copy=not (
         isinstance(ao, np.ndarray) and ao.dtype == np.float32 and ao.flags.c_contiguous

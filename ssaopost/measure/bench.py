@@ -4,7 +4,7 @@ with ground truth, timed and scored. The library half of ``ssaopost bench`` (no 
 A scene directory holds ``<scene>_pinhole.exr`` (R,G,B,A, Z, N.X/Y/Z and the ground-truth AO
 channel ``AO``), ``<scene>_dof.exr`` (thin-lens colour), ``<scene>.json`` (camera, lens, AO
 distance, noise of the references) and optionally ``<scene>_blender_defocus.exr``: the layout
-of the Cycles scenes in ``shared/refscenes`` and of :mod:`ssaopost.scenes`.
+of the Cycles scenes in ``shared/refscenes`` and of :mod:`ssaopost.measure.scenes`.
 
 Metrics
 -------
@@ -31,9 +31,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .camera import Camera, LensConstants, coc_px, linearize_depth
-from .exr import read_exr
-from .settings import AOSettings, DOFSettings
+from ssaopost.geometry.camera import Camera, linearize_depth
+from ssaopost.dof.optics import LensConstants, coc_px
+from ssaopost.io.exr import read_exr
+from ssaopost.settings import AOSettings, DOFSettings
 
 #: Cap for PSNRs when the error is at or below the reference's own noise.
 PSNR_CAP_DB = 80.0
@@ -261,7 +262,7 @@ def upscale(scene: BenchScene, factor: int) -> BenchScene:
 
 def run_ao_confidence(point: Point, scene: BenchScene):
     """(AO, confidence or None) of an AO method point on a scene."""
-    from .ssao import compute_ao
+    from ssaopost.ao.dispatch import compute_ao
 
     s = dataclasses.replace(point.settings, radius=scene.ao_radius)
     res = compute_ao(scene.depth_view, scene.normal_view, scene.camera, s, confidence=True)
@@ -271,7 +272,7 @@ def run_ao_confidence(point: Point, scene: BenchScene):
 def run_point(point: Point, scene: BenchScene) -> np.ndarray:
     """Run one method point on a scene; returns the AO map or the DOF colour (RGB)."""
     if point.effect == "ao":
-        from .ssao import compute_ao
+        from ssaopost.ao.dispatch import compute_ao
 
         s = dataclasses.replace(point.settings, radius=scene.ao_radius)
         return compute_ao(scene.depth_view, scene.normal_view, scene.camera, s).ao
@@ -284,10 +285,10 @@ def dof_output(point: Point, scene: BenchScene) -> np.ndarray:
     lens = _lens(scene)
     coc = coc_px(scene.depth_view, lens)
     if isinstance(point.settings, tuple):
-        from .dof import apply_gather_dof
+        from ssaopost.dof.gather import apply_gather_dof
 
         return apply_gather_dof(scene.color, scene.depth_view, coc, stride=point.settings[1])
-    from .dof_lens import apply_lens_dof
+    from ssaopost.dof.lens import apply_lens_dof
 
     s = dataclasses.replace(point.settings, fstop=scene.fstop, focus_distance=scene.focus_distance,
                             max_coc_px=_bench_max_coc(scene), blades=scene.blades,
@@ -305,7 +306,7 @@ def blur_cost(scene: BenchScene, repeats: int, sweep=BLUR_SWEEP_PX) -> list[dict
     largest |CoC| is the last value of ``sweep``, then ``--max-coc`` set to each value (CoCs
     clamped to it, as the option does). The sweep's points are timed in interleaved rounds
     (median of ``repeats``), so the ratios between them share the machine's state."""
-    from .dof_lens import apply_lens_dof
+    from ssaopost.dof.lens import apply_lens_dof
 
     coc0 = coc_px(scene.depth_view, _lens(scene))
     peak = float(np.abs(coc0[np.isfinite(coc0)]).max()) if np.isfinite(coc0).any() else 0.0

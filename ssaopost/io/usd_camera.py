@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InputError
+from ssaopost.errors import InputError
 
 _USD_SPEC = re.compile(r"^(?P<file>.+\.(?:usd|usda|usdc|usdz))(?::(?P<prim>/.*))?$", re.I)
 INSTALL_HINT = "pip install 'ssaopost[usd]' (the usd-core package)"
@@ -112,17 +112,10 @@ def meters_per_unit(spec: UsdCameraSpec) -> float:
         return float(UsdGeom.GetStageMetersPerUnit(stage))
 
 
-def time_code_of(input_path) -> float | None:
-    """The USD time code of a frame: the frame number in its file name (None: none there)."""
-    from .batch import frame_number
-
-    return None if input_path is None else frame_number(input_path)
-
-
 def camera_from_usd(spec: UsdCameraSpec, time: float | None) -> dict:
-    """Camera values (as :func:`ssaopost.metadata.camera_from_sidecar` gives them) of the USD
+    """Camera values (as :func:`ssaopost.io.metadata.camera_from_sidecar` gives them) of the USD
     camera at time code ``time`` (None: the earliest time sample). Raises InputError."""
-    from .metadata import _Collector
+    from ssaopost.io.metadata import _Collector
 
     Usd, _UsdGeom = _pxr()
     stage, cam = _camera(spec)

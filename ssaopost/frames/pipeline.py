@@ -7,7 +7,6 @@ it. It never prints: warnings raised while processing are collected into the res
 from __future__ import annotations
 
 import json
-import math
 import os
 import time
 import warnings
@@ -16,14 +15,13 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
-from .camera import linearize_depth, resolve_camera
-from .channels import Roles, find_roles
-from .errors import InputError, OutputError, SsaoPostWarning
-from .exr import (ExrImage, ExrPart, PendingOutputs, check_output_folder, read_exr,
-                  write_channels, write_exr, write_png)
-from .exr import output_compression, part_compression, with_compression
-from .settings import Settings
+from ssaopost import __version__
+from ssaopost.geometry.camera import linearize_depth, resolve_camera
+from ssaopost.io.channels import Roles, find_roles
+from ssaopost.errors import InputError, OutputError, SsaoPostWarning
+from ssaopost.io.exr import (ExrImage, ExrPart, PendingOutputs, check_output_folder, read_exr, write_channels, write_exr, write_png)
+from ssaopost.io.exr import output_compression, part_compression, with_compression
+from ssaopost.settings import Settings
 
 
 @dataclass
@@ -80,14 +78,14 @@ def _stacked(image: ExrImage, refs, target: ExrPart, fill: float) -> np.ndarray:
     When they all live in one part with target's window this is one gather of the channel
     axis (a single parallel pass over the pixels), else a stack of :func:`_aligned` planes.
     """
-    from ._kernels import use_kernels
+    from ssaopost._kernels import use_kernels
 
     parts = {r.part for r in refs}
     if len(parts) == 1 and use_kernels():
         src = image.parts[next(iter(parts))]
         if _window(src) == _window(target) and src.pixels.dtype == np.float32 \
                 and src.pixels.flags.c_contiguous:
-            from ._kernels.image import take_channels
+            from ssaopost._kernels.image import take_channels
 
             idx = np.asarray([src.channel_names.index(r.name) for r in refs], np.int64)
             out = np.empty(src.pixels.shape[:2] + (idx.size,), np.float32)
@@ -105,7 +103,7 @@ def check_paths(input_path, output_path, overwrite: bool, settings: Settings | N
     UTF-8, an existing output without overwrite, an output folder that is missing or not
     writable. With ``keep_existing`` (batch resuming a frame) outputs that exist are left as
     they are instead of refused. Returns the outputs to write (the write checks again)."""
-    from .exr import check_output_target
+    from ssaopost.io.exr import check_output_target
 
     check_output_target(output_path, overwrite or keep_existing)   # a FIFO, device... first
     if not str(output_path).lower().endswith(".exr"):
@@ -190,7 +188,7 @@ def check_image(image: ExrImage, roles: Roles, settings: Settings) -> None:
     if dof is not None and dof.focus_distance is None and dof.focus_pixel is not None:
         x, y = dof.focus_pixel
         if not (0 <= x < target.width and 0 <= y < target.height):
-            from .errors import SettingsError
+            from ssaopost.errors import SettingsError
 
             raise SettingsError("--focus-pixel", f"{x},{y}", f"must lie inside the "
                                 f"{target.width}x{target.height} image of {image.path}")
@@ -207,11 +205,14 @@ def _complete_header(camera_header: dict, settings: Settings, input_path=None) -
         return camera_header
     merged = dict(camera_header)
     if settings.camera.camera_file:
-        from .metadata import camera_from_sidecar, merge_camera
-        from .usd_camera import camera_from_usd, parse_usd_camera, time_code_of
+        from ssaopost.io.metadata import camera_from_sidecar, merge_camera
+        from ssaopost.frames.sequence import frame_number
+        from ssaopost.io.usd_camera import camera_from_usd, parse_usd_camera
 
         usd = parse_usd_camera(settings.camera.camera_file)
-        side = (camera_from_usd(usd, time_code_of(input_path)) if usd is not None
+        # the USD time code of a frame is the frame number in its file name (None: none there)
+        time_code = None if input_path is None else frame_number(input_path)
+        side = (camera_from_usd(usd, time_code) if usd is not None
                 else camera_from_sidecar(settings.camera.camera_file))
         merged = merge_camera(side, camera_header)
     units = merged.get("_units", {})
@@ -240,7 +241,7 @@ def _display_rect(target: ExrPart) -> tuple[int, int, int, int]:
 
 def resolve_depth_kind(depth_raw, camera, settings: Settings, camera_header: dict, position=None):
     """(kind, where it came from, DepthKind report or None): flag, header/sidecar, detection."""
-    from .spaces import detect_depth_kind
+    from ssaopost.geometry.spaces import detect_depth_kind
 
     if settings.camera.depth_kind is not None:
         return settings.camera.depth_kind, "flag", None
@@ -258,7 +259,7 @@ def load_frame(image: ExrImage, roles: Roles, settings: Settings, camera_header:
     detected; normals not in camera space are rotated into it (header matrix, else a fit) and
     the inferences are recorded in ``camera.sources`` (and as warnings where they are guesses).
     """
-    from .spaces import FIT_GOOD_MEDIAN_DEG, apply_normal_space, detect_normal_space
+    from ssaopost.geometry.spaces import (FIT_GOOD_MEDIAN_DEG, apply_normal_space, detect_normal_space)
 
     _complete_header(camera_header, settings, image.path)
     target = image.parts[roles.color_part]
@@ -335,7 +336,7 @@ def sanitize_color(frame: Frame) -> None:
     Such values (a renderer's firefly, a damaged file) would spread through every blur.
     Negative and HDR values are kept as they are.
     """
-    from ._kernels.image import zero_nonfinite
+    from ssaopost._kernels.image import zero_nonfinite
 
     for arr in (frame.color, frame.ao_pass):   # (H, W, C) float32, as load_frame stacks them
         if arr is None:
@@ -352,7 +353,7 @@ def _focal_from_position_pass(camera, position, depth_raw, depth_view, lin_kind,
     """No focal length anywhere: measure it from the position pass (see spaces)."""
     from dataclasses import replace as dc_replace
 
-    from .spaces import focal_from_positions
+    from ssaopost.geometry.spaces import focal_from_positions
 
     for _round in range(3):   # radial depth depends on f: re-linearise and measure again
         est = focal_from_positions(position, depth_view, camera)
@@ -376,7 +377,7 @@ def _focal_from_position_pass(camera, position, depth_raw, depth_view, lin_kind,
 
 def _camera_header(image: ExrImage, roles: Roles | None = None) -> dict:
     """Camera values from the header, searching the colour part first when ``roles`` is given."""
-    from .metadata import camera_from_header
+    from ssaopost.io.metadata import camera_from_header
 
     order = None
     if roles is not None:
@@ -392,8 +393,8 @@ def check_focus_pixel(input_path, settings: Settings) -> None:
     dof = settings.dof
     if dof is None or dof.focus_distance is not None or dof.focus_pixel is None:
         return
-    from .errors import SettingsError, SsaoPostError
-    from .exr import read_header
+    from ssaopost.errors import SettingsError, SsaoPostError
+    from ssaopost.io.exr import read_header
 
     try:
         image = read_header(input_path)
@@ -446,11 +447,11 @@ def process_file(input_path, output_path, settings: Settings, *,
     ``before_dof``: called (no arguments) just before the depth of field runs.
 
     On a cold kernel cache a helper process compiles the DOF kernels meanwhile (see
-    :mod:`ssaopost.warmup`); every caller (the CLI's apply and batch, batch's worker
+    :mod:`ssaopost.frames.warmup`); every caller (the CLI's apply and batch, batch's worker
     processes, the Python API) gets it here. Once the frame is done its kernel stages are
-    marked warm (:func:`ssaopost.warmup.stages`)."""
-    from . import warmup
-    from ._kernels import jit_disabled, mark_warm
+    marked warm (:func:`ssaopost.frames.warmup.stages`)."""
+    from ssaopost.frames import warmup
+    from ssaopost._kernels import jit_disabled, mark_warm
 
     lens = settings.dof is not None and settings.dof.method == "lens"
     helper = warmup.start_background_compile() if lens else None
@@ -475,11 +476,11 @@ def process_file(input_path, output_path, settings: Settings, *,
 
 def _process_file(input_path, output_path, settings: Settings, *,
                   before_kernels=None, before_dof=None, keep_existing: bool = False) -> FrameResult:
-    from .dof import apply_dof
-    from .normals import prepare_normals
-    from .ssao import compute_ao, shape_ao
+    from ssaopost.dof.dispatch import apply_dof
+    from ssaopost.geometry.normals import prepare_normals
+    from ssaopost.ao.dispatch import compute_ao, shape_ao
 
-    from .usd_camera import with_stage_units
+    from ssaopost.io.usd_camera import with_stage_units
 
     input_path = os.fspath(input_path)
     output_path = os.fspath(output_path)
@@ -517,7 +518,7 @@ def _process_file(input_path, output_path, settings: Settings, *,
             bent = ao_res.bent_normals if settings.output.debug_dir else None
             shaded = ao
             if frame.albedo is not None:
-                from .gtao import multibounce
+                from ssaopost.ao.gtao import multibounce
 
                 # Jimenez et al.'s multi-bounce: bright surfaces receive interreflected light
                 shaded = multibounce(ao, frame.albedo)
@@ -527,7 +528,7 @@ def _process_file(input_path, output_path, settings: Settings, *,
                 composite[:, :, :3] -= frame.ao_pass * (1.0 - factor)[:, :, None]
                 del factor
             else:
-                from ._kernels.image import multiply_ao
+                from ssaopost._kernels.image import multiply_ao
 
                 # composite[..., :3] *= shape_ao(shaded), in one parallel pass
                 multiply_ao(composite, np.ascontiguousarray(shaded, np.float32),
@@ -604,7 +605,7 @@ def build_output_parts(image: ExrImage, roles: Roles, composite, ao, coc, settin
                for r in roles.color]
         if (min(idx) >= 0 and part.pixels.dtype == np.float32 and part.pixels.flags.c_contiguous
                 and composite.shape == part.pixels.shape[:2] + (len(idx),)):
-            from ._kernels.image import put_channels
+            from ssaopost._kernels.image import put_channels
 
             # one parallel pass (numpy's strided assignment runs on one thread)
             put_channels(part.pixels, np.asarray(idx, np.int64),
@@ -635,7 +636,7 @@ def build_output_parts(image: ExrImage, roles: Roles, composite, ao, coc, settin
 
 
 def _flat_part(image: ExrImage, roles: Roles, composite) -> ExrPart:
-    from .channels import catalog
+    from ssaopost.io.channels import catalog
 
     src = image.parts[roles.color_part]
     color_names = ("R", "G", "B", "A")[:composite.shape[2]]
@@ -655,7 +656,7 @@ def _flat_part(image: ExrImage, roles: Roles, composite) -> ExrPart:
         name = logical if logical not in names else f"{part.name or k}.{logical}"
         if name in names:
             continue
-        from .channels import ChannelRef
+        from ssaopost.io.channels import ChannelRef
 
         planes.append(_aligned(image, ChannelRef(k, stored), src, 0.0))
         names.append(name)
@@ -678,7 +679,7 @@ def write_debug(debug_dir, stem: str, ao, coc, max_coc: float, overwrite: bool,
     geometry, lower where on off-screen extrapolation or an assumed thickness). Like the
     output: an existing file is replaced only with ``overwrite``. With ``pending`` they are
     published with the frame's other outputs; ``only``: write just these paths."""
-    from .debug import ao_preview, coc_preview
+    from ssaopost.frames.debug_views import ao_preview, coc_preview
 
     folder = Path(debug_dir)
     prepare_debug_dir(folder)

@@ -32,10 +32,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import exr
-from ._kernels import raycast as rk
-from .camera import Camera
-from .errors import OutputError, SettingsError
+from ssaopost.io import exr
+from ssaopost._kernels import raycast as rk
+from ssaopost.geometry.camera import Camera
+from ssaopost.errors import OutputError, SettingsError
 
 #: Depth written for "no geometry", as in the Cycles reference files.
 SKY_DEPTH_VALUE = 1.0e10
@@ -545,7 +545,7 @@ def _header(r: RenderedScene) -> dict:
         "ao:semantics": "ground truth at the pixel-centre point: cosine-weighted hemisphere, "
                         "1 = no hit within ao:distance_m, sky 0",
         "lab:scene": r.spec.name,
-        "lab:renderer": "ssaopost.scenes (numba ray caster)",
+        "lab:renderer": "ssaopost.measure.scenes (numba ray caster)",
         "lab:seed": int(r.samples["seed"]),
         "lab:units": "metres",
     }
@@ -586,7 +586,7 @@ def scene_json(r: RenderedScene) -> dict:
         "scene": spec.name,
         "description": spec.description,
         "exercises": spec.exercises,
-        "renderer": "ssaopost.scenes numba ray caster (analytic planes, spheres, rotated boxes)",
+        "renderer": "ssaopost.measure.scenes numba ray caster (analytic planes, spheres, rotated boxes)",
         "camera": {
             "resolution": [cam.width, cam.height],
             "pixel_aspect": 1.0,

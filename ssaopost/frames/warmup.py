@@ -12,7 +12,7 @@ harmless: numba writes cache entries atomically); see :func:`before_dof` for the
 share. On a machine with two or more cores a cold run then costs about the longer of the two
 compiles instead of their sum.
 
-Every entry point gets this help, because :func:`ssaopost.pipeline.process_file` (which
+Every entry point gets this help, because :func:`ssaopost.frames.pipeline.process_file` (which
 ``apply``, ``batch``, its worker processes and the Python API all run) starts the helper
 itself. One helper at a time per cache: it holds a lock file in the cache folder while it
 compiles, and a frame that finds the lock held (a concurrent frame of a batch, another worker
@@ -38,8 +38,8 @@ WARM_SIZE = 48
 def synthetic_dof_inputs():
     """(colour (H, W, 4) float32, depth_view (H, W) float32, camera, DOFSettings): a tilted
     floor from 0.3 to 40 units with a near bar, focused at 2 units, f/1.4."""
-    from .camera import Camera
-    from .settings import DOFSettings
+    from ssaopost.geometry.camera import Camera
+    from ssaopost.settings import DOFSettings
 
     n = WARM_SIZE
     yy, xx = np.mgrid[0:n, 0:n].astype(np.float32)
@@ -65,7 +65,7 @@ LOCK_NAME = "ssaopost-dof-warmup.lock"
 
 def stages(settings) -> tuple[str, ...]:
     """The kernel stages one frame under ``settings`` runs: marked warm by
-    :func:`ssaopost.pipeline.process_file` once it has run them (the reading and writing
+    :func:`ssaopost.frames.pipeline.process_file` once it has run them (the reading and writing
     passes are the stage "frame")."""
     out = ["frame"]
     if settings.ao is not None:
@@ -79,9 +79,9 @@ def warm_up_dof() -> None:
     """Compile (or load) every DOF kernel the pipeline uses, and the pass that follows the DOF
     (the composite written back into the part's pixels, about 0.2 s to compile); then mark
     the DOF stage warm."""
-    from ._kernels import jit_disabled, mark_warm
-    from ._kernels.image import put_channels
-    from .dof import apply_dof
+    from ssaopost._kernels import jit_disabled, mark_warm
+    from ssaopost._kernels.image import put_channels
+    from ssaopost.dof.dispatch import apply_dof
 
     colour, depth, camera, settings = synthetic_dof_inputs()
     apply_dof(colour, depth, camera, settings, overwrite_input=True)
@@ -92,10 +92,10 @@ def warm_up_dof() -> None:
 
 
 def warm_up_dof_tail() -> None:
-    """Compile (or load) the DOF's last passes, :func:`ssaopost.dof_lens.finish_layers` (the
+    """Compile (or load) the DOF's last passes, :func:`ssaopost.dof.lens.finish_layers` (the
     push-pull fill of the hidden background and the final composite), with the pipeline's
     array types; see :func:`before_dof`."""
-    from .dof_lens import finish_layers
+    from ssaopost.dof.lens import finish_layers
 
     n, nchan = 8, 4
     near = np.zeros((n, n, nchan), np.float32)
@@ -131,7 +131,7 @@ def _cores() -> int:
 
 
 def _lock_path() -> str:
-    from ._kernels import kernel_cache_dir
+    from ssaopost._kernels import kernel_cache_dir
 
     return os.path.join(kernel_cache_dir(), LOCK_NAME)
 
@@ -177,7 +177,7 @@ def start_background_compile():
     there is a spare core, the JIT is on and no other helper is compiling for this cache now;
     returns the process (``finish()`` it before exiting) or None. The helper inherits the lock
     and holds it until it exits."""
-    from ._kernels import cache_is_warm, jit_disabled
+    from ssaopost._kernels import cache_is_warm, jit_disabled
 
     if _cores() < 2 or jit_disabled() or cache_is_warm((DOF_STAGE,)):
         return None
@@ -186,7 +186,7 @@ def start_background_compile():
         return None     # another helper is compiling: before_dof waits for it
     try:
         with lock:
-            return subprocess.Popen(helper_argv("from ssaopost.warmup import warm_up_dof; "
+            return subprocess.Popen(helper_argv("from ssaopost.frames.warmup import warm_up_dof; "
                                                 "warm_up_dof()"),
                                     stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                                     stderr=subprocess.DEVNULL,
@@ -199,11 +199,11 @@ def helper_argv(code: str) -> list[str]:
     """A command running ``code`` in a fresh interpreter that imports this very ``ssaopost``.
 
     numba files a kernel's cache under its source file's folder, so a helper that imported
-    another copy compiles for nobody. ``python -m ssaopost.warmup`` did: it puts the working
+    another copy compiles for nobody. ``python -m ssaopost.frames.warmup`` did: it puts the working
     folder first on ``sys.path``, and the README's ``pip install . && ssaopost apply ...`` runs
     in the checkout, beside the installed copy (a cold run took 19-21 s instead of 10.5-12 s).
     """
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     return [sys.executable, "-c", f"import sys; sys.path.insert(0, {root!r}); {code}"]
 
 

@@ -2,7 +2,7 @@
 I/O floor, start-up, scaling with resolution and cores, peak memory. Returns plain dicts; the
 CLI prints them.
 
-Frames: the ``fence`` reference scene (:mod:`ssaopost.scenes`) rendered at 1920x1080 with few
+Frames: the ``fence`` reference scene (:mod:`ssaopost.measure.scenes`) rendered at 1920x1080 with few
 rays (colour quality is irrelevant here, geometry is exact), written as a ZIP EXR with 10 float
 channels (R,G,B,A, Z, N.X/Y/Z and two pass-through channels); 4K is the same scene rendered at
 3840x2160 (a 1080p frame pixel-repeated 2x compresses better than a real 4K render: its depth
@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .exr import read_exr, write_channels, write_exr
+from ssaopost.io.exr import read_exr, write_channels, write_exr
 
 PERF_SCENE = "fence"
 
@@ -64,7 +64,7 @@ def render_noise(values: np.ndarray, seed: int) -> np.ndarray:
 def make_frames(folder, *, with_8k: bool = False) -> dict:
     """Write the perf frames into ``folder`` (reused when present and of this version);
     {name: path}. "1080p_flat" is the 1080p frame without the sample noise."""
-    from . import scenes
+    from ssaopost.measure import scenes
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
@@ -166,10 +166,10 @@ def frame_runner(path, out_dir, settings, threads=None):
 
     ``threads``: run the kernels and OpenImageIO's EXR coding on that many threads (the
     "one core" figure limits both)."""
-    from ._kernels._jit import threads as use_threads
-    from .batch import machine_cores
-    from .exr import get_io_threads, set_io_threads
-    from .pipeline import process_file
+    from ssaopost._kernels._jit import threads as use_threads
+    from ssaopost.frames.batch import machine_cores
+    from ssaopost.io.exr import get_io_threads, set_io_threads
+    from ssaopost.frames.pipeline import process_file
 
     out = Path(out_dir) / ("frame_" + Path(path).name)
     settings = _overwriting(settings)
@@ -202,8 +202,8 @@ SPIN_ROWS, SPIN_ITER = 64, 500_000
 def cpu_runner(threads=None):
     """A callable timing :func:`ssaopost._kernels.calibrate.spin_rows` (compute only, no
     memory traffic) on ``threads`` kernel threads; warmed up once (compiles on first use)."""
-    from ._kernels._jit import threads as use_threads
-    from ._kernels.calibrate import spin_rows
+    from ssaopost._kernels._jit import threads as use_threads
+    from ssaopost._kernels.calibrate import spin_rows
 
     out = np.empty(SPIN_ROWS)
 
@@ -277,7 +277,7 @@ def startup(paths, out_dir, repeats=3) -> dict:
 # child of the bench (which holds the 4K frames) reported ~1.7 GiB for a 0.56 GiB run.
 _PEAK_SCRIPT = r"""
 import json, resource, sys
-from ssaopost.pipeline import process_file
+from ssaopost.frames.pipeline import process_file
 from ssaopost.settings import Settings, OutputSettings
 r = process_file(sys.argv[1], sys.argv[2], Settings(output=OutputSettings(overwrite=True)))
 peak_kb = None
@@ -311,13 +311,13 @@ def peak_memory(path, out_dir) -> dict:
 def batch_runner(path, out_dir, settings, n_frames: int, jobs_n: int,
                  threads: int | None = None, *, fresh: bool = True):
     """A callable timing ``n_frames`` copies of ``path`` through
-    :func:`ssaopost.batch.process_frames` with ``jobs_n`` parallel frames (kernel threads shared
+    :func:`ssaopost.frames.batch.process_frames` with ``jobs_n`` parallel frames (kernel threads shared
     as ``ssaopost batch`` shares them, or ``threads`` per frame as ``--threads``); warmed up
     once (kernels loaded, pages touched). Each call returns per-frame and per-second figures
     and ``cores_used``: CPU time over wall time (the frame workers are threads of this
     process, so the process CPU time counts them all). ``fresh``: each call's frames create
     their outputs (else they replace the previous call's, as a re-run with --overwrite)."""
-    from .batch import FrameJob, plan_workers, process_frames
+    from ssaopost.frames.batch import FrameJob, plan_workers, process_frames
 
     folder = Path(out_dir) / f"batch_{Path(path).stem}{'' if fresh else '_over'}"
     folder.mkdir(parents=True, exist_ok=True)
@@ -347,8 +347,8 @@ def run_perf(folder, *, repeats: int = 3, with_8k: bool = False, progress=None) 
     """Every figure of the perf section, measured side by side in one run."""
     import dataclasses
 
-    from .gtao import grid_divisor
-    from .settings import Settings
+    from ssaopost.ao.gtao import grid_divisor
+    from ssaopost.settings import Settings
 
     def step(text):
         if progress:
@@ -359,7 +359,7 @@ def run_perf(folder, *, repeats: int = 3, with_8k: bool = False, progress=None) 
     step("frames")
     settings = Settings()
     res = {"frames": {k: str(v) for k, v in paths.items()}}
-    from .batch import machine_cores
+    from ssaopost.frames.batch import machine_cores
 
     def total(t):
         return t["total"]

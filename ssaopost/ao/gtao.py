@@ -38,9 +38,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._kernels import gtao as _k
-from .camera import Camera
-from .settings import AOSettings
+from ssaopost._kernels import gtao as _k
+from ssaopost.geometry.camera import Camera
+from ssaopost.settings import AOSettings
 
 #: (slices, steps per side, grid divisor) for each ``--ao-quality``; divisor 2 computes AO at
 #: every second pixel and upsamples it edge-aware. See the module docstring for the numbers.
@@ -187,10 +187,10 @@ def compute_gtao(depth_view: np.ndarray, normal_view: np.ndarray | None, camera:
         not fade toward the border).
     albedo : (H, W) or (H, W, 3) diffuse albedo for the multi-bounce term (used only when
         ``settings.multibounce``).
-    prepared_normals : ``normal_view`` is already what :func:`ssaopost.normals.prepare_normals`
+    prepared_normals : ``normal_view`` is already what :func:`ssaopost.geometry.normals.prepare_normals`
         returns for this depth (unit, facing the camera, rebuilt where unusable): used as it
         is, without the copy and repair pass (the pipeline's case). Only for a depth whose
-        non-geometry pixels are already +inf (:func:`ssaopost.camera.linearize_depth`'s
+        non-geometry pixels are already +inf (:func:`ssaopost.geometry.camera.linearize_depth`'s
         output): with 0, negative or NaN depths the two repairs see different sky.
 
     confidence : also return the per-pixel confidence (computed in the same sample pass: the
@@ -206,7 +206,7 @@ def compute_gtao(depth_view: np.ndarray, normal_view: np.ndarray | None, camera:
         raise ValueError(f"depth_view must be (H, W), got shape {depth.shape}")
     h, w = depth.shape
     _check_rect(valid_rect, w, h)
-    from ._kernels.image import finish_ao, planar_depth
+    from ssaopost._kernels.image import finish_ao, planar_depth
 
     clean = np.empty((h, w), np.float32)
     row_min = np.empty(h, np.float64)
@@ -291,7 +291,7 @@ def _normals(depth, normal_view, camera):
     """Unit camera-space normals facing the camera, zero on sky: a copy of ``normal_view``
     repaired as the pipeline repairs it (rebuilt from depth where unusable; everywhere when
     None)."""
-    from ._kernels.normals import repair_normals
+    from ssaopost._kernels.normals import repair_normals
 
     h, w = depth.shape
     if normal_view is None:

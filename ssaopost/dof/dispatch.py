@@ -1,0 +1,55 @@
+"""Depth of field of one frame: focus, circle of confusion and the method dispatch.
+
+Methods: ``lens`` (layered scatter-as-gather matching a thin-lens render;
+:mod:`ssaopost.dof.lens`) and ``gather`` (the paper's square CoC gather;
+:mod:`ssaopost.dof.gather`). The optics (CoC, focus) are in :mod:`ssaopost.dof.optics`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from ssaopost.dof.gather import apply_gather_dof
+from ssaopost.geometry.camera import DEFAULT_FSTOP, Camera
+from ssaopost.dof.optics import LensConstants, compute_coc, resolve_focus
+from ssaopost.settings import DOFSettings
+
+
+@dataclass
+class DOFResult:
+    color: np.ndarray            # (H, W, C) float32
+    coc_px: np.ndarray           # (H, W) float32 signed diameter
+    focus_distance: float
+    fstop: float
+    lens: LensConstants
+
+
+
+
+
+
+
+
+def apply_dof(color: np.ndarray, depth_view: np.ndarray, camera: Camera, settings: DOFSettings,
+              *, header_focus: float | None = None, header_fstop: float | None = None,
+              centre=None, overwrite_input: bool = False) -> DOFResult:
+    """Depth of field of one frame. ``color`` (H, W, C) float32 scene-linear; input unchanged
+    unless ``overwrite_input`` (then the lens method may reuse it for the result, saving a
+    frame-sized buffer; the values are the same).
+
+    ``centre``: array pixel of the display window's centre, for the centre autofocus."""
+    focus, _source = resolve_focus(depth_view, camera, settings, header_focus, centre)
+    fstop = settings.fstop or header_fstop or DEFAULT_FSTOP
+    coc, lens = compute_coc(depth_view, camera, settings, focus, fstop)
+    if settings.method == "gather":
+        out = apply_gather_dof(color, depth_view, coc)
+    else:
+        from ssaopost.dof.lens import apply_lens_dof
+
+        out = apply_lens_dof(color, depth_view, coc,
+                             dataclasses.replace(settings, max_coc_px=lens.max_coc_px),
+                             overwrite_input=overwrite_input)
+    return DOFResult(out, coc, focus, fstop, lens)
