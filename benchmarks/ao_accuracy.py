@@ -28,9 +28,15 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from ssaopost.measure.bench import (ao_score_mask, confidence_stats, error_stats,  # noqa: E402
-                                    find_scenes, interior_mask, load_scene)
 from ssaopost.ao.gtao import compute_gtao  # noqa: E402
+from ssaopost.measure.bench import (  # noqa: E402
+    ao_score_mask,
+    confidence_stats,
+    error_stats,
+    find_scenes,
+    interior_mask,
+    load_scene,
+)
 from ssaopost.settings import AOSettings  # noqa: E402
 
 

@@ -24,9 +24,9 @@ def main(argv=None) -> int:
     ap.add_argument("--rounds", type=int, default=5)
     args = ap.parse_args(argv)
     sys.path.insert(0, str(here))
-    from ssaopost.measure import bench
-    from ssaopost.dof.optics import coc_px
     from ssaopost.dof.lens import apply_lens_dof
+    from ssaopost.dof.optics import coc_px
+    from ssaopost.measure import bench
     from ssaopost.settings import DOFSettings
 
     print("| scene | 4 px ms | 64 px ms | 64 / 4 |\n|---|---|---|---|")

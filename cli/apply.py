@@ -27,8 +27,8 @@ def apply_cmd(ctx, input_path, output_path, effect_kw):
         raise click.UsageError(str(exc)) from None
 
     obj = ctx.find_root().obj or {}
-    from ssaopost.frames import warmup
     from ssaopost._kernels import needs_compiling
+    from ssaopost.frames import warmup
 
     # decided before process_file starts the DOF helper and said once the input is read and
     # its channels found: an input refused before that gets its one-line error alone

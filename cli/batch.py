@@ -7,6 +7,7 @@ the exit codes.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 import time
@@ -81,10 +82,8 @@ def batch_cmd(ctx, inputs, output_dir, frames, chunk, jobs, isolate, fail_fast, 
     shot.%V.####.exr with --view left for one file per view). Outputs keep the input names
     inside OUTDIR; existing outputs are skipped (resume) unless --overwrite."""
     settings = settings_or_usage_error(effect_kw)
-    from ssaopost.frames import batch
-    from ssaopost.frames import focus
-    from ssaopost.frames import sequence
     from ssaopost.errors import SettingsError, SsaoPostError
+    from ssaopost.frames import batch, focus, sequence
 
     try:
         focus.check_focus_options(settings, focus_smoothing, focus_curve)
@@ -128,9 +127,8 @@ def _run(jobs_list, all_jobs, settings, curve, smoothing, jobs_n, threads, isola
          quiet, verbose, report, shown):
     from tqdm import tqdm
 
-    from ssaopost.frames import batch
-    from ssaopost.frames import warmup
     from ssaopost._kernels import needs_compiling
+    from ssaopost.frames import batch, warmup
     from ssaopost.frames.memory import reuse_large_blocks
 
     reuse_large_blocks()   # many frames: each reuses the last one's frame-sized buffers
@@ -161,11 +159,10 @@ def _frames(jobs_list, all_jobs, settings, curve, smoothing, jobs_n, threads, fa
     from tqdm import tqdm
     from tqdm.contrib.logging import logging_redirect_tqdm
 
-    from ssaopost.frames import batch
-    from ssaopost.frames import focus
     from ssaopost.errors import SsaoPostError
+    from ssaopost.frames import batch, focus
 
-    with logging_redirect_tqdm(), (pool if pool is not None else _Null()):
+    with logging_redirect_tqdm(), (pool if pool is not None else contextlib.nullcontext()):
         if (smoothing is not None or curve is not None) and jobs_list:
             if smoothing is not None:
                 shown.status("focus pass (reading each frame's autofocus distance)")
@@ -195,10 +192,3 @@ def _frames(jobs_list, all_jobs, settings, curve, smoothing, jobs_n, threads, fa
                     say(describe(result))
             shown.frame(failed_line=line[len("failed: "):] if line else None)
 
-
-class _Null:
-    def __enter__(self):
-        return None
-
-    def __exit__(self, *exc):
-        return False

@@ -1,4 +1,5 @@
-"""``ssaopost``: the command group. Importing this module imports neither numba nor the library."""
+"""``ssaopost``: the command group. Importing this module imports neither numba nor OpenImageIO
+(``ssaopost`` itself loads its functions on first use)."""
 
 from __future__ import annotations
 
@@ -7,11 +8,11 @@ import sys
 
 import click
 
+import ssaopost
+
 from .apply import apply_cmd
 from .batch import batch_cmd
 from .bench import bench_cmd
-
-VERSION = "0.1.0"
 
 
 def _show_versions(ctx, param, value):
@@ -24,7 +25,7 @@ def _show_versions(ctx, param, value):
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
-@click.version_option(VERSION, prog_name="ssaopost")
+@click.version_option(ssaopost.__version__, prog_name="ssaopost")
 @click.option("--show-versions", is_flag=True, expose_value=False, is_eager=True,
               callback=_show_versions, help="Print library versions (for bug reports) and exit.")
 @click.option("--threads", type=click.IntRange(1, None), default=None,
@@ -42,10 +43,12 @@ def cli(ctx, threads, verbose, quiet):
 
 cli.add_command(apply_cmd)
 from .info import info_cmd  # noqa: E402
+
 cli.add_command(info_cmd)
 cli.add_command(batch_cmd)
 cli.add_command(bench_cmd)
 from .farm import farm_template_cmd  # noqa: E402
+
 cli.add_command(farm_template_cmd)
 
 

@@ -134,8 +134,14 @@ EFFECT_OPTION_NAMES = tuple(n for g in _GROUPS.values() for n in g) + ("no_ao", 
 
 def build_settings(kw: dict):
     """Library :class:`~ssaopost.settings.Settings` from the parsed options (None = default)."""
-    from ssaopost.settings import (AOSettings, CameraSettings, ChannelMap, DOFSettings,
-                                   OutputSettings, Settings)
+    from ssaopost.settings import (
+        AOSettings,
+        CameraSettings,
+        ChannelMap,
+        DOFSettings,
+        OutputSettings,
+        Settings,
+    )
 
     def given(names, strip=""):
         out = {}

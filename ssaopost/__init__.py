@@ -17,11 +17,25 @@ Importing this package does not import numba or OpenImageIO: the functions load 
 
 __version__ = "0.1.0"
 
-from ssaopost.errors import (ChannelNotFoundError, InputError, OutputError,  # noqa: E402
-                             OutputExistsError, PathError, SettingsError, SsaoPostError,
-                             SsaoPostWarning, WorkerCrashError)
-from ssaopost.settings import (AOSettings, CameraSettings, ChannelMap, DOFSettings,  # noqa: E402
-                               OutputSettings, Settings)
+from ssaopost.errors import (  # noqa: E402
+    ChannelNotFoundError,
+    InputError,
+    OutputError,
+    OutputExistsError,
+    PathError,
+    SettingsError,
+    SsaoPostError,
+    SsaoPostWarning,
+    WorkerCrashError,
+)
+from ssaopost.settings import (  # noqa: E402
+    AOSettings,
+    CameraSettings,
+    ChannelMap,
+    DOFSettings,
+    OutputSettings,
+    Settings,
+)
 
 #: Public functions and where they live, imported on first access (PEP 562).
 _LAZY = {

@@ -133,7 +133,6 @@ class AOSettings(_FromMapping):
     denoise : run the edge-aware blur of the AO buffer.
     seed : noise seed; output is deterministic for a given seed.
     bent_normals : also return GTAO bent normals (debug output).
-    multibounce : apply the GTAO multi-bounce fit from an albedo (when the frame has one).
     """
 
     method: str = "gtao"
@@ -147,7 +146,6 @@ class AOSettings(_FromMapping):
     denoise: bool = True
     seed: int = 0
     bent_normals: bool = False
-    multibounce: bool = False
 
     def __post_init__(self):
         _choice("--ao-method", self.method, AO_METHODS)

@@ -9,11 +9,11 @@ import math
 import numpy as np
 import pytest
 
-from ssaopost.ao import gtao as gtao_mod
 from ssaopost._kernels._jit import threads
-from ssaopost.measure.bench import confidence_stats, interior_mask
-from ssaopost.geometry.camera import Camera
+from ssaopost.ao import gtao as gtao_mod
 from ssaopost.ao.gtao import compute_gtao
+from ssaopost.geometry.camera import Camera
+from ssaopost.measure.bench import confidence_stats, interior_mask
 from ssaopost.settings import AOSettings
 
 

@@ -14,16 +14,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
-
 from conftest import make_camera, textured, trace_planes, write_frame
-from ssaopost.frames import batch
-from ssaopost.frames import focus
-from ssaopost.frames import sequence
-from ssaopost.errors import InputError, SettingsError, WorkerCrashError
-from ssaopost.io.exr import read_exr
-from ssaopost.settings import AOSettings, CameraSettings, DOFSettings, Settings
 from ssaopost_cli.main import cli
 from ssaopost_cli.report import Report
+
+from ssaopost.errors import InputError, SettingsError, WorkerCrashError
+from ssaopost.frames import batch, focus, sequence
+from ssaopost.io.exr import read_exr
+from ssaopost.settings import AOSettings, CameraSettings, DOFSettings, Settings
 
 # Explicit effect options for every run, so that defaults changing elsewhere do not matter.
 FAST = ["--ao-method", "hemisphere", "--ao-samples", "8", "--dof-method", "gather",

@@ -6,13 +6,12 @@ import json
 import numpy as np
 import pytest
 from click.testing import CliRunner
-
-from ssaopost.measure import bench
-from ssaopost.io.exr import write_channels
-from ssaopost.settings import AOSettings
+from conftest import make_camera, textured, trace_planes
 from ssaopost_cli.main import cli
 
-from conftest import make_camera, textured, trace_planes
+from ssaopost.io.exr import write_channels
+from ssaopost.measure import bench
+from ssaopost.settings import AOSettings
 
 
 @pytest.fixture

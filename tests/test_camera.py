@@ -2,14 +2,15 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings as hsettings, strategies as st
+from conftest import make_camera
+from hypothesis import given
+from hypothesis import settings as hsettings
+from hypothesis import strategies as st
 
-from ssaopost.geometry.camera import Camera, linearize_depth, resolve_camera, sky_mask
 from ssaopost.dof.optics import LensConstants, autofocus_distance, check_focus, coc_px
 from ssaopost.errors import SettingsError
+from ssaopost.geometry.camera import Camera, linearize_depth, resolve_camera, sky_mask
 from ssaopost.settings import CameraSettings, DOFSettings
-
-from conftest import make_camera
 
 
 def test_resolve_camera_defaults_and_fov():

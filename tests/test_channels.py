@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from ssaopost.io.channels import find_roles
 from ssaopost.errors import ChannelNotFoundError
+from ssaopost.io.channels import find_roles
 from ssaopost.io.exr import ExrImage, ExrPart
 from ssaopost.settings import ChannelMap
 

@@ -11,12 +11,12 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
-
 from conftest import make_camera, textured, trace_planes, write_frame
-from ssaopost.frames import sequence
-from ssaopost.errors import InputError
-from ssaopost.io.exr import read_exr
 from ssaopost_cli.main import cli
+
+from ssaopost.errors import InputError
+from ssaopost.frames import sequence
+from ssaopost.io.exr import read_exr
 
 PLAIN = ["--no-ao", "--no-dof", "-j", "1"]
 

@@ -3,10 +3,9 @@ as 1/Z: triples across depth jumps voted at random)."""
 
 import numpy as np
 import pytest
+from conftest import make_camera, pixel_rays, trace_planes
 
 from ssaopost.geometry.spaces import detect_depth_kind
-
-from conftest import make_camera, pixel_rays, trace_planes
 
 
 @pytest.fixture(scope="module")

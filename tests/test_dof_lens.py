@@ -9,8 +9,16 @@ import numpy as np
 import pytest
 
 from ssaopost._kernels._jit import threads
+from ssaopost.dof.lens import (
+    FILL_FULL_COVERAGE,
+    RADIUS_STEPS_PER_PX,
+    _far_edges,
+    apply_lens_dof,
+    level0_radius_map,
+    own_pixel_radius,
+    span_tables,
+)
 from ssaopost.errors import SsaoPostWarning
-from ssaopost.dof.lens import (FILL_FULL_COVERAGE, RADIUS_STEPS_PER_PX, _far_edges, apply_lens_dof, level0_radius_map, own_pixel_radius, span_tables)
 from ssaopost.settings import DOFSettings
 
 
@@ -384,8 +392,7 @@ def _bilinear_half(img, y, x):
 def reference_dilate(color, coc, sky=None):
     """Slow python version of the foreground's growth over anti-aliased silhouette pixels
     (ssaopost._kernels.dof_lens.dilate_foreground); sky: bool (H, W) or None."""
-    from ssaopost._kernels.dof_lens import (EDGE_JUMP_FRACTION, EDGE_JUMP_MIN_PX,
-                                            EDGE_NEAR_SHARE)
+    from ssaopost._kernels.dof_lens import EDGE_JUMP_FRACTION, EDGE_JUMP_MIN_PX, EDGE_NEAR_SHARE
 
     def jump(back, front):
         return back - front > max(EDGE_JUMP_MIN_PX, EDGE_JUMP_FRACTION * max(abs(back), abs(front)))

@@ -130,8 +130,8 @@ def test_parts_mixing_tiles_and_scanlines_are_written_as_scanlines(tmp_path, til
 def test_a_png_cut_short_is_an_error_and_not_published(tmp_path, monkeypatch):
     # OpenImageIO's PNG writer reports success when the disk fills mid-file: the file's end is
     # checked instead (a real full disk needs a tiny mount, so the cut is simulated here).
-    from ssaopost.io import exr
     from ssaopost.errors import OutputError
+    from ssaopost.io import exr
 
     rgb = np.random.default_rng(3).random((9, 13, 3)).astype(np.float32)
     exr.write_png(tmp_path / "ok.png", rgb)

@@ -12,7 +12,6 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
-
 from conftest import make_camera, textured, trace_planes, write_frame
 from ssaopost_cli import farm
 from ssaopost_cli.main import cli

@@ -2,16 +2,15 @@
 
 import numpy as np
 import pytest
-
-from ssaopost._kernels._jit import threads
-from ssaopost.dof.optics import LensConstants, coc_px
-from ssaopost.dof.dispatch import apply_dof
-from ssaopost.dof.gather import apply_gather_dof
-from ssaopost.settings import DOFSettings
-
 from conftest import make_camera, textured
 from reference import gather_dof_reference
 from tolerances import KERNEL_ATOL, KERNEL_RTOL
+
+from ssaopost._kernels._jit import threads
+from ssaopost.dof.dispatch import apply_dof
+from ssaopost.dof.gather import apply_gather_dof
+from ssaopost.dof.optics import LensConstants, coc_px
+from ssaopost.settings import DOFSettings
 
 GATHER = DOFSettings(method="gather", fstop=1.4, focus_distance=1.0)
 

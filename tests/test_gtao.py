@@ -11,9 +11,9 @@ from ssaopost._kernels import gtao as K
 from ssaopost._kernels._jit import threads
 from ssaopost._kernels.noise import interleaved_gradient, pixel_random
 from ssaopost._kernels.normals import repair_normals
-from ssaopost.geometry.camera import Camera
 from ssaopost.ao import gtao as gtao_mod
-from ssaopost.ao.gtao import QUALITY_PRESETS, compute_gtao, grid_divisor
+from ssaopost.ao.gtao import QUALITY_PRESETS, compute_gtao, grid_divisor, multibounce
+from ssaopost.geometry.camera import Camera
 from ssaopost.settings import AOSettings
 
 
@@ -210,9 +210,10 @@ def test_valid_rect_and_albedo_options():
     assert np.array_equal(a, b)          # overscan is sampled like any pixel
     with pytest.raises(ValueError):
         compute_gtao(z, n, cam, _settings(), 0.5, valid_rect=(5, 5, 4, 40))
-    mb = compute_gtao(z, n, cam, _settings(multibounce=True), 0.5,
-                      albedo=np.full((32, 32, 3), 0.8, np.float32)).ao
+    mb = multibounce(a, np.full((32, 32, 3), 0.8, np.float32))
     assert np.all(mb >= a - 1e-6) and mb.max() <= 1.0
+    # a black albedo adds no interreflected light
+    assert np.allclose(multibounce(a, np.zeros((32, 32), np.float32)), a, atol=1e-6)
 
 
 def test_identical_at_one_and_two_threads():

@@ -9,14 +9,13 @@ import sys
 import numpy as np
 import pytest
 from click.testing import CliRunner
-
-from ssaopost.errors import InputError, OutputError
-from ssaopost.io.exr import ExrPart, read_exr, write_exr
-from ssaopost.frames.pipeline import process_file
-from ssaopost.settings import AOSettings, CameraSettings, DOFSettings, Settings
+from conftest import make_camera, textured, trace_planes, write_frame
 from ssaopost_cli.main import cli
 
-from conftest import make_camera, textured, trace_planes, write_frame
+from ssaopost.errors import InputError, OutputError
+from ssaopost.frames.pipeline import process_file
+from ssaopost.io.exr import ExrPart, read_exr, write_exr
+from ssaopost.settings import AOSettings, CameraSettings, DOFSettings, Settings
 
 FAST = Settings(camera=CameraSettings(fov_deg=60.0), ao=AOSettings(method="hemisphere", radius=0.5, samples=8),
                 dof=DOFSettings(method="gather", fstop=2.0, focus_distance=2.5))

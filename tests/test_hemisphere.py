@@ -2,17 +2,20 @@
 
 import numpy as np
 import pytest
-
-from ssaopost._kernels._jit import threads
-from ssaopost._kernels.hemisphere import hemisphere_ao
-from ssaopost.geometry.normals import prepare_normals, reconstruct_normals
-from ssaopost.settings import AOSettings
-from ssaopost.ao.hemisphere import (HEMISPHERE_BIAS_FRACTION, compute_hemisphere_ao, hemisphere_kernel)
-from ssaopost.ao.dispatch import compute_ao, shape_ao
-
 from conftest import make_camera, trace_planes
 from reference import hemisphere_ao_reference
 from tolerances import HEMISPHERE_FLIP_FRACTION, KERNEL_ATOL
+
+from ssaopost._kernels._jit import threads
+from ssaopost._kernels.hemisphere import hemisphere_ao
+from ssaopost.ao.dispatch import compute_ao, shape_ao
+from ssaopost.ao.hemisphere import (
+    HEMISPHERE_BIAS_FRACTION,
+    compute_hemisphere_ao,
+    hemisphere_kernel,
+)
+from ssaopost.geometry.normals import prepare_normals, reconstruct_normals
+from ssaopost.settings import AOSettings
 
 HEMI = AOSettings(method="hemisphere", radius=0.5)
 

@@ -6,14 +6,23 @@ import math
 import numpy as np
 import pytest
 from click.testing import CliRunner
-
-from ssaopost.io.exr import write_exr
-from ssaopost.frames.info import describe_file, format_text
-from ssaopost.settings import CameraSettings, ChannelMap, Settings
 from ssaopost_cli.main import cli
+from test_renderers import (
+    C2W,
+    H,
+    W,
+    _exr_matrices,
+    blender_file,
+    box_scene,
+    part,
+    rot,
+    sky_to_1e10,
+    stereo_multipart,
+)
 
-from test_renderers import (C2W, H, W, _exr_matrices, blender_file, box_scene, part, rot,
-                            sky_to_1e10, stereo_multipart)
+from ssaopost.frames.info import describe_file, format_text
+from ssaopost.io.exr import write_exr
+from ssaopost.settings import CameraSettings, ChannelMap, Settings
 
 
 def _flat_with(path, attrs):

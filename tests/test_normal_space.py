@@ -8,12 +8,11 @@ import math
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from conftest import make_camera, trace_planes
 
 from ssaopost.errors import SettingsError
-from ssaopost.settings import CameraSettings
 from ssaopost.geometry.spaces import apply_normal_space, detect_normal_space
-
-from conftest import make_camera, trace_planes
+from ssaopost.settings import CameraSettings
 
 
 def rot(axis, deg):

@@ -4,13 +4,12 @@ import json
 
 import numpy as np
 import pytest
+from conftest import write_frame
 
 from ssaopost.errors import OutputError, OutputExistsError
-from ssaopost.io.exr import read_exr
 from ssaopost.frames.pipeline import process_file
+from ssaopost.io.exr import read_exr
 from ssaopost.settings import AOSettings, DOFSettings, OutputSettings, Settings
-
-from conftest import write_frame
 
 
 def _settings(**out):

@@ -11,11 +11,11 @@ import sys
 import numpy as np
 import pytest
 
-from ssaopost.io import exr
-from ssaopost.measure import scenes
 from ssaopost._kernels import raycast as rk
 from ssaopost._kernels._jit import threads
 from ssaopost.errors import SettingsError
+from ssaopost.io import exr
+from ssaopost.measure import scenes
 from ssaopost.measure.scenes import Box, Lighting, Material, Plane, SceneSpec, Sphere
 
 GREY = {"grey": Material((0.5, 0.5, 0.5))}

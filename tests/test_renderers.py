@@ -5,17 +5,28 @@ import math
 
 import numpy as np
 import pytest
+from conftest import make_camera, textured, trace_planes
 
+from ssaopost.frames.pipeline import process_file
 from ssaopost.geometry.camera import Camera
+from ssaopost.geometry.spaces import (
+    apply_normal_space,
+    detect_depth_kind,
+    detect_normal_space,
+    fit_rotation,
+    focal_from_positions,
+)
 from ssaopost.io.channels import find_roles, image_views
 from ssaopost.io.exr import ExrImage, ExrPart, read_exr, write_exr
 from ssaopost.io.metadata import camera_from_header, camera_from_sidecar
-from ssaopost.frames.pipeline import process_file
-from ssaopost.settings import (AOSettings, CameraSettings, ChannelMap, DOFSettings, OutputSettings,
-                               Settings)
-from ssaopost.geometry.spaces import (apply_normal_space, detect_depth_kind, detect_normal_space, fit_rotation, focal_from_positions)
-
-from conftest import make_camera, textured, trace_planes
+from ssaopost.settings import (
+    AOSettings,
+    CameraSettings,
+    ChannelMap,
+    DOFSettings,
+    OutputSettings,
+    Settings,
+)
 
 W, H = 64, 48
 

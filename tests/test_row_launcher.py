@@ -7,8 +7,14 @@ import numba
 import numpy as np
 import pytest
 
-from ssaopost._kernels._jit import (get_num_threads, launch_rows, row_parallel, rows_of,
-                                   run_tasks, threads)
+from ssaopost._kernels._jit import (
+    get_num_threads,
+    launch_rows,
+    row_parallel,
+    rows_of,
+    run_tasks,
+    threads,
+)
 
 
 @row_parallel(rows_of(0, 0))

@@ -8,6 +8,7 @@ rest of the one-line refusals with their exit codes.
 
 from __future__ import annotations
 
+import dataclasses
 import errno
 import fcntl
 import json
@@ -21,15 +22,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
-
-from ssaopost.io import exr
-from ssaopost.errors import InputError, OutputError, OutputExistsError, SettingsError
-from ssaopost.io.exr import ExrPart, read_exr, write_channels, write_exr, write_png
-from ssaopost.frames.pipeline import process_file
-from ssaopost.settings import AOSettings, CameraSettings, DOFSettings, OutputSettings, Settings
+from conftest import make_camera, textured, trace_planes, write_frame
 from ssaopost_cli.main import cli
 
-from conftest import make_camera, textured, trace_planes, write_frame
+from ssaopost.errors import InputError, OutputError, OutputExistsError, SettingsError
+from ssaopost.frames.pipeline import process_file
+from ssaopost.io import exr
+from ssaopost.io.exr import ExrPart, read_exr, write_channels, write_exr, write_png
+from ssaopost.settings import AOSettings, CameraSettings, DOFSettings, OutputSettings, Settings
 
 FAST_ARGS = ["--fov", "60", "--ao-method", "hemisphere", "--ao-radius", "0.5", "--ao-samples", "8",
              "--dof-method", "gather", "--fstop", "2", "--focus-distance", "2.5"]
@@ -412,7 +412,7 @@ def test_verification_accepts_whole_files_and_refuses_every_cut(tmp_path, layout
     else:
         p = ExrPart(None, a, ("R", "G"), ("half", "float"), x=-5, y=7)
         if layout == "tiled":
-            p = exr.replace_part(p, tile_width=16, tile_height=16)
+            p = dataclasses.replace(p, tile_width=16, tile_height=16)
         if layout == "decreasing":
             p.attributes.append(("openexr:lineOrder", "string", "decreasingY"))
         if layout == "none":

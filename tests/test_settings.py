@@ -1,7 +1,7 @@
 import pytest
 
 from ssaopost.errors import SettingsError
-from ssaopost.settings import AOSettings, CameraSettings, DOFSettings, ChannelMap
+from ssaopost.settings import AOSettings, CameraSettings, ChannelMap, DOFSettings
 
 
 @pytest.mark.parametrize("cls, kw, option", [

@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import make_camera, textured, trace_planes, write_frame
 
 from ssaopost._kernels._jit import threads
-from ssaopost.io.exr import read_exr
 from ssaopost.frames.pipeline import process_file
+from ssaopost.io.exr import read_exr
 from ssaopost.settings import AOSettings, CameraSettings, DOFSettings, OutputSettings, Settings
-
-from conftest import make_camera, textured, trace_planes, write_frame
 
 AO_METHODS = ["hemisphere", "gtao"]
 DOF_METHODS = ["gather", "lens"]

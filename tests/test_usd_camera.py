@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
-
 from conftest import make_camera, textured, trace_planes, write_frame
+from ssaopost_cli.main import cli
+
 from ssaopost.io.exr import read_exr
 from ssaopost.io.usd_camera import UsdCameraSpec, parse_usd_camera
-from ssaopost_cli.main import cli
 
 W, H = 64, 40
 FOCAL_MM, APERTURE_MM, FSTOP = 50.0, 36.0, 1.4

@@ -5,8 +5,8 @@ import numba
 import numpy as np
 import pytest
 
-from ssaopost.frames import warmup
 from ssaopost.dof.optics import compute_coc
+from ssaopost.frames import warmup
 
 
 def test_synthetic_frame_reaches_near_far_and_three_pyramid_levels():

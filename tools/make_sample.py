@@ -18,8 +18,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from ssaopost.measure import scenes  # noqa: E402
 from ssaopost.io.exr import write_channels  # noqa: E402
+from ssaopost.measure import scenes  # noqa: E402
 
 
 def main(name: str = "fence", width: int = 640, height: int = 360) -> Path:

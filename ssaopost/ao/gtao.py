@@ -165,7 +165,7 @@ def multibounce(ao: np.ndarray, albedo: np.ndarray) -> np.ndarray:
 
 def compute_gtao(depth_view: np.ndarray, normal_view: np.ndarray | None, camera: Camera,
                  settings: AOSettings, radius_world: float, *, valid_rect=None,
-                 albedo: np.ndarray | None = None, prepared_normals: bool = False,
+                 prepared_normals: bool = False,
                  confidence: bool = False) -> GTAOResult:
     """Ground-truth-style ambient occlusion of one frame.
 
@@ -179,14 +179,13 @@ def compute_gtao(depth_view: np.ndarray, normal_view: np.ndarray | None, camera:
     settings : ``quality`` (preset, see :data:`QUALITY_PRESETS`), ``grid`` (None: by frame
         size, :func:`grid_divisor`), ``thickness`` (slab depth of
         each depth sample as a fraction of the radius), ``denoise``, ``seed``,
-        ``bent_normals``, ``multibounce``.
+        ``bent_normals``. (The multi-bounce term of an albedo pass is :func:`multibounce`,
+        applied by the caller to the AO this returns.)
     radius_world : AO distance in scene units (hard cut-off).
     valid_rect : (x0, y0, x1, y1), the part of the array that is the real screen; the rest is
         overscan. Overscan pixels are sampled like any other and AO is computed everywhere;
         only samples outside the array are unknown (their half-slices are dropped, so AO does
         not fade toward the border).
-    albedo : (H, W) or (H, W, 3) diffuse albedo for the multi-bounce term (used only when
-        ``settings.multibounce``).
     prepared_normals : ``normal_view`` is already what :func:`ssaopost.geometry.normals.prepare_normals`
         returns for this depth (unit, facing the camera, rebuilt where unusable): used as it
         is, without the copy and repair pass (the pipeline's case). Only for a depth whose
@@ -281,8 +280,6 @@ def compute_gtao(depth_view: np.ndarray, normal_view: np.ndarray | None, camera:
             conf = full_c
         conf = np.clip(np.nan_to_num(conf, nan=0.0), 0.0, 1.0).astype(np.float32)
         conf[~np.isfinite(depth)] = 1.0
-    if albedo is not None and getattr(settings, "multibounce", False):
-        ao = multibounce(ao, albedo)
     finish_ao(ao, depth)    # ours (H, W) float32: NaN -> 1, clamped to [0, 1], sky 1
     return GTAOResult(ao, bent if want_bent else None, conf)
 

@@ -13,8 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ssaopost.dof.gather import apply_gather_dof
-from ssaopost.geometry.camera import DEFAULT_FSTOP, Camera
 from ssaopost.dof.optics import LensConstants, compute_coc, resolve_focus
+from ssaopost.geometry.camera import DEFAULT_FSTOP, Camera
 from ssaopost.settings import DOFSettings
 
 

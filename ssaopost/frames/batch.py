@@ -42,13 +42,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterable, Iterator, Sequence
 
-
-from ssaopost.errors import (InputError, OutputExistsError, SsaoPostError,
-                     WorkerCrashError)
+from ssaopost.errors import InputError, OutputExistsError, SsaoPostError, WorkerCrashError
 from ssaopost.frames.pipeline import FrameResult, prepare_folder, process_file
 from ssaopost.frames.sequence import _expand
 from ssaopost.settings import Settings
-
 
 _TEMP_NAME = re.compile(r"^\.(?P<stem>.+)\.[A-Za-z0-9_]+\.tmp\.(?:exr|png)$")
 
@@ -172,8 +169,8 @@ def _init_worker(threads_per_job: int) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     # Before numba is imported, so its thread pool is created at this size.
     os.environ["NUMBA_NUM_THREADS"] = str(max(1, int(threads_per_job)))
-    from ssaopost.io.exr import set_io_threads
     from ssaopost.frames.memory import reuse_large_blocks
+    from ssaopost.io.exr import set_io_threads
 
     set_io_threads(threads_per_job)
     reuse_large_blocks()   # a worker processes many frames (see ssaopost.frames.memory)
@@ -466,8 +463,8 @@ def process_frames(jobs: Sequence[FrameJob], settings: Settings, *, jobs_n: int 
         def __getitem__(self, k):
             return task_args(k)
 
-    from ssaopost.frames import warmup
     from ssaopost._kernels import needs_compiling
+    from ssaopost.frames import warmup
 
     # worker processes on a cold cache: the first frame compiles alone (see _pool_map)
     first_alone = isinstance(pool, WorkerPool) and needs_compiling(warmup.stages(settings))

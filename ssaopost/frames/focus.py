@@ -16,11 +16,9 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from ssaopost.errors import (InputError, SettingsError, SsaoPostError,
-                     SsaoPostWarning)
+from ssaopost.errors import InputError, SettingsError, SsaoPostError, SsaoPostWarning
 from ssaopost.frames.batch import FrameJob, ThreadWorkers, WorkerPool, _pool_map, job_settings
 from ssaopost.settings import Settings
-
 
 # Default median window (frames) and exponential weight of --focus-smoothing: a 5-frame median
 # removes single-frame autofocus jumps at 24 fps (~0.2 s) without visibly delaying a real cut.

@@ -13,8 +13,8 @@ import warnings
 
 import numpy as np
 
-from ssaopost.io.channels import find_roles, image_views
 from ssaopost.errors import SsaoPostError, SsaoPostWarning
+from ssaopost.io.channels import find_roles, image_views
 from ssaopost.io.exr import read_exr
 from ssaopost.settings import Settings
 
@@ -54,7 +54,6 @@ def describe_file(path, settings: Settings | None = None) -> dict:
     """A JSON-ready description of ``path`` under ``settings`` (flags; default: none)."""
     from ssaopost._kernels import numpy_only
     from ssaopost.frames.pipeline import _camera_header, load_frame
-
     from ssaopost.io.channels import catalog
 
     settings = settings or Settings()

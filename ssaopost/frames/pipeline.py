@@ -6,6 +6,7 @@ it. It never prints: warnings raised while processing are collected into the res
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import time
@@ -16,11 +17,22 @@ from pathlib import Path
 import numpy as np
 
 from ssaopost import __version__
+from ssaopost.errors import InputError, OutputError, SsaoPostWarning
 from ssaopost.geometry.camera import linearize_depth, resolve_camera
 from ssaopost.io.channels import Roles, find_roles
-from ssaopost.errors import InputError, OutputError, SsaoPostWarning
-from ssaopost.io.exr import (ExrImage, ExrPart, PendingOutputs, check_output_folder, read_exr, write_channels, write_exr, write_png)
-from ssaopost.io.exr import output_compression, part_compression, with_compression
+from ssaopost.io.exr import (
+    ExrImage,
+    ExrPart,
+    PendingOutputs,
+    check_output_folder,
+    output_compression,
+    part_compression,
+    read_exr,
+    with_compression,
+    write_channels,
+    write_exr,
+    write_png,
+)
 from ssaopost.settings import Settings
 
 
@@ -205,8 +217,8 @@ def _complete_header(camera_header: dict, settings: Settings, input_path=None) -
         return camera_header
     merged = dict(camera_header)
     if settings.camera.camera_file:
-        from ssaopost.io.metadata import camera_from_sidecar, merge_camera
         from ssaopost.frames.sequence import frame_number
+        from ssaopost.io.metadata import camera_from_sidecar, merge_camera
         from ssaopost.io.usd_camera import camera_from_usd, parse_usd_camera
 
         usd = parse_usd_camera(settings.camera.camera_file)
@@ -259,7 +271,11 @@ def load_frame(image: ExrImage, roles: Roles, settings: Settings, camera_header:
     detected; normals not in camera space are rotated into it (header matrix, else a fit) and
     the inferences are recorded in ``camera.sources`` (and as warnings where they are guesses).
     """
-    from ssaopost.geometry.spaces import (FIT_GOOD_MEDIAN_DEG, apply_normal_space, detect_normal_space)
+    from ssaopost.geometry.spaces import (
+        FIT_GOOD_MEDIAN_DEG,
+        apply_normal_space,
+        detect_normal_space,
+    )
 
     _complete_header(camera_header, settings, image.path)
     target = image.parts[roles.color_part]
@@ -450,8 +466,8 @@ def process_file(input_path, output_path, settings: Settings, *,
     :mod:`ssaopost.frames.warmup`); every caller (the CLI's apply and batch, batch's worker
     processes, the Python API) gets it here. Once the frame is done its kernel stages are
     marked warm (:func:`ssaopost.frames.warmup.stages`)."""
-    from ssaopost.frames import warmup
     from ssaopost._kernels import jit_disabled, mark_warm
+    from ssaopost.frames import warmup
 
     lens = settings.dof is not None and settings.dof.method == "lens"
     helper = warmup.start_background_compile() if lens else None
@@ -474,111 +490,133 @@ def process_file(input_path, output_path, settings: Settings, *,
     return result
 
 
+@contextlib.contextmanager
+def timed(timings: dict, name: str):
+    """Record the wall time of the ``with`` block as ``timings[name]`` (seconds)."""
+    t = time.perf_counter()
+    yield
+    timings[name] = time.perf_counter() - t
+
+
 def _process_file(input_path, output_path, settings: Settings, *,
                   before_kernels=None, before_dof=None, keep_existing: bool = False) -> FrameResult:
-    from ssaopost.dof.dispatch import apply_dof
-    from ssaopost.geometry.normals import prepare_normals
-    from ssaopost.ao.dispatch import compute_ao, shape_ao
-
+    """:func:`process_file` without the cold-start helper: check, read, AO, DOF, write."""
     from ssaopost.io.usd_camera import with_stage_units
 
     input_path = os.fspath(input_path)
     output_path = os.fspath(output_path)
     settings = with_stage_units(settings)   # a USD --camera's metersPerUnit (else unchanged)
     result = FrameResult(input_path, output_path)
-    t_all = time.perf_counter()
-    todo = check_paths(input_path, output_path, settings.output.overwrite, settings,
-                       keep_existing=keep_existing)
-    with warnings.catch_warnings(record=True) as caught:
+    with timed(result.timings, "total"), warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", SsaoPostWarning)
-        t = time.perf_counter()
-        image, roles, header, frame, camera = read_frame(input_path, settings, before_kernels)
-        result.timings["read"] = time.perf_counter() - t
+        todo = check_paths(input_path, output_path, settings.output.overwrite, settings,
+                           keep_existing=keep_existing)
+        with timed(result.timings, "read"):
+            image, roles, header, frame, camera = read_frame(input_path, settings, before_kernels)
         result.info["camera"] = {"f_px": camera.f_px, "focal_length_mm": camera.focal_length_mm,
                                  "sensor_width_mm": camera.sensor_width_mm,
                                  "fov_deg": camera.fov_deg, "sources": camera.sources}
         sanitize_color(frame)
         composite = frame.color  # a fresh array (stacked from the parts): modified in place
-        ao = coc = bent = ao_conf = None
+        ao = bent = ao_conf = coc = None
         max_coc = 1.0
         if settings.ao is not None:
-            t = time.perf_counter()
-            # frame.normal_view is this call's own array (stacked from the parts): repaired in
-            # place, and dropped once AO is done (at 8K each (H, W, 3) buffer is 0.37 GiB)
-            normal_view = prepare_normals(frame.normal_view, frame.depth_view, camera,
-                                          overwrite_input=True)
-            frame.normal_view = None
-            want_conf = bool(settings.output.debug_channels or settings.output.debug_dir)
-            ao_res = compute_ao(frame.depth_view, normal_view, camera, settings.ao,
-                                valid_rect=frame.valid_rect, prepared_normals=True,
-                                confidence=want_conf)
-            ao_conf = ao_res.confidence   # debug outputs only (None unless asked for)
-            del normal_view
-            ao = ao_res.ao  # the AO pass quantity, reported as is in the debug outputs
-            bent = ao_res.bent_normals if settings.output.debug_dir else None
-            shaded = ao
-            if frame.albedo is not None:
-                from ssaopost.ao.gtao import multibounce
-
-                # Jimenez et al.'s multi-bounce: bright surfaces receive interreflected light
-                shaded = multibounce(ao, frame.albedo)
-            if frame.ao_pass is not None:
-                # Rebuild the colour as the paper does: only the ambient/diffuse pass is shaded.
-                factor = shape_ao(shaded, settings.ao.strength, settings.ao.power)
-                composite[:, :, :3] -= frame.ao_pass * (1.0 - factor)[:, :, None]
-                del factor
-            else:
-                from ssaopost._kernels.image import multiply_ao
-
-                # composite[..., :3] *= shape_ao(shaded), in one parallel pass
-                multiply_ao(composite, np.ascontiguousarray(shaded, np.float32),
-                            float(settings.ao.strength), float(settings.ao.power))
-            del shaded
-            frame.ao_pass = frame.albedo = None
-            result.info["ao_radius"] = ao_res.radius_world
-            del ao_res
-            if not (settings.output.debug_channels or settings.output.debug_dir):
-                ao = None   # only the debug outputs report it
-            result.timings["ao"] = time.perf_counter() - t
+            with timed(result.timings, "ao"):
+                ao, ao_conf, bent, result.info["ao_radius"] = shade_ao(frame, camera, settings,
+                                                                       composite)
         if settings.dof is not None:
             if before_dof is not None:
                 before_dof()
-            t = time.perf_counter()
-            dof_res = apply_dof(composite, frame.depth_view, camera, settings.dof,
-                                header_focus=header.get("focus_distance"),
-                                header_fstop=header.get("fstop"), centre=display_centre(frame),
-                                overwrite_input=True)   # composite is ours: reused for the result
-            composite = dof_res.color
-            coc = dof_res.coc_px
-            max_coc = dof_res.lens.max_coc_px
-            result.timings["dof"] = time.perf_counter() - t
+            with timed(result.timings, "dof"):
+                dof_res = depth_of_field(frame, camera, header, settings, composite)
+            composite, coc, max_coc = dof_res.color, dof_res.coc_px, dof_res.lens.max_coc_px
             result.info["focus_distance"] = dof_res.focus_distance
             result.info["fstop"] = dof_res.fstop
-        t = time.perf_counter()
-        pending = PendingOutputs()
-        try:
-            if output_path in todo:
-                out_parts = build_output_parts(image, roles, composite, ao, coc, settings,
-                                               ao_conf=ao_conf)
-                out_parts = with_compression(out_parts, settings.output.compression)
-                write_exr(output_path, out_parts, overwrite=settings.output.overwrite,
-                          pending=pending)
-            if settings.output.debug_dir:
-                # the debug images follow --compression, else the colour part's own compression
-                debug_compression = (output_compression(settings.output.compression)
-                                     if settings.output.compression
-                                     else part_compression(image.parts[roles.color_part]))
-                write_debug(settings.output.debug_dir, Path(output_path).stem, ao, coc, max_coc,
-                            settings.output.overwrite, bent, pending=pending, only=todo,
-                            compression=debug_compression, conf=ao_conf)
-        except BaseException:
-            pending.discard()
-            raise
-        result.outputs += pending.publish()
-        result.timings["write"] = time.perf_counter() - t
+        with timed(result.timings, "write"):
+            result.outputs += write_outputs(image, roles, output_path, todo, settings, composite,
+                                            ao=ao, coc=coc, max_coc=max_coc, bent=bent,
+                                            ao_conf=ao_conf)
     result.warnings = [str(w.message) for w in caught if issubclass(w.category, SsaoPostWarning)]
-    result.timings["total"] = time.perf_counter() - t_all
     return result
+
+
+def shade_ao(frame: Frame, camera, settings: Settings, composite: np.ndarray):
+    """The frame's AO, composited into ``composite`` (H, W, C) in place.
+
+    Returns (ao, confidence, bent normals, AO radius): the AO pass quantity and its confidence
+    when a debug output reports them (else None), the bent normals for ``--debug-dir``.
+    Releases the frame's normal, AO and albedo buffers as soon as they are used (at 8K each
+    (H, W, 3) buffer is 0.37 GiB)."""
+    from ssaopost.ao.dispatch import compute_ao, shape_ao
+    from ssaopost.geometry.normals import prepare_normals
+
+    debug = bool(settings.output.debug_channels or settings.output.debug_dir)
+    # frame.normal_view is this call's own array (stacked from the parts): repaired in place
+    normal_view = prepare_normals(frame.normal_view, frame.depth_view, camera,
+                                  overwrite_input=True)
+    frame.normal_view = None
+    ao_res = compute_ao(frame.depth_view, normal_view, camera, settings.ao,
+                        valid_rect=frame.valid_rect, prepared_normals=True, confidence=debug)
+    del normal_view
+    ao = ao_res.ao  # the AO pass quantity, reported as is in the debug outputs
+    bent = ao_res.bent_normals if settings.output.debug_dir else None
+    shaded = ao
+    if frame.albedo is not None:
+        from ssaopost.ao.gtao import multibounce
+
+        # Jimenez et al.'s multi-bounce: bright surfaces receive interreflected light
+        shaded = multibounce(ao, frame.albedo)
+    if frame.ao_pass is not None:
+        # Rebuild the colour as the paper does: only the ambient/diffuse pass is shaded.
+        factor = shape_ao(shaded, settings.ao.strength, settings.ao.power)
+        composite[:, :, :3] -= frame.ao_pass * (1.0 - factor)[:, :, None]
+        del factor
+    else:
+        from ssaopost._kernels.image import multiply_ao
+
+        # composite[..., :3] *= shape_ao(shaded), in one parallel pass
+        multiply_ao(composite, np.ascontiguousarray(shaded, np.float32),
+                    float(settings.ao.strength), float(settings.ao.power))
+    del shaded
+    frame.ao_pass = frame.albedo = None
+    return (ao if debug else None), ao_res.confidence, bent, ao_res.radius_world
+
+
+def depth_of_field(frame: Frame, camera, header: dict, settings: Settings, composite: np.ndarray):
+    """The depth of field of ``composite`` (this call's own array: reused for the result), focused
+    as the settings, the header and the display window's centre say. Returns a DOFResult."""
+    from ssaopost.dof.dispatch import apply_dof
+
+    return apply_dof(composite, frame.depth_view, camera, settings.dof,
+                     header_focus=header.get("focus_distance"), header_fstop=header.get("fstop"),
+                     centre=display_centre(frame), overwrite_input=True)
+
+
+def write_outputs(image: ExrImage, roles: Roles, output_path: str, todo, settings: Settings,
+                  composite: np.ndarray, *, ao=None, coc=None, max_coc: float = 1.0, bent=None,
+                  ao_conf=None) -> list[str]:
+    """Write the output EXR and the debug files among ``todo`` as hidden temporaries, verify
+    them, and publish them together (none of them if any fails). Returns the published paths."""
+    pending = PendingOutputs()
+    try:
+        if output_path in todo:
+            out_parts = build_output_parts(image, roles, composite, ao, coc, settings,
+                                           ao_conf=ao_conf)
+            out_parts = with_compression(out_parts, settings.output.compression)
+            write_exr(output_path, out_parts, overwrite=settings.output.overwrite,
+                      pending=pending)
+        if settings.output.debug_dir:
+            # the debug images follow --compression, else the colour part's own compression
+            debug_compression = (output_compression(settings.output.compression)
+                                 if settings.output.compression
+                                 else part_compression(image.parts[roles.color_part]))
+            write_debug(settings.output.debug_dir, Path(output_path).stem, ao, coc, max_coc,
+                        settings.output.overwrite, bent, pending=pending, only=todo,
+                        compression=debug_compression, conf=ao_conf)
+    except BaseException:
+        pending.discard()
+        raise
+    return pending.publish()
 
 
 def settings_record(settings: Settings) -> str:

@@ -7,8 +7,8 @@ import warnings
 import numpy as np
 
 from ssaopost._kernels.normals import normals_from_depth, repair_normals
-from ssaopost.geometry.camera import Camera
 from ssaopost.errors import SsaoPostWarning
+from ssaopost.geometry.camera import Camera
 
 
 def reconstruct_normals(depth_view: np.ndarray, camera: Camera) -> np.ndarray:

@@ -1104,10 +1104,6 @@ def linear_to_srgb(rgb: np.ndarray) -> np.ndarray:
     return res.get_pixels(oiio.FLOAT)
 
 
-def replace_part(part: ExrPart, **changes) -> ExrPart:
-    return dataclasses.replace(part, **changes)
-
-
 def set_io_threads(n: int) -> None:
     """Threads OpenImageIO (and OpenEXR inside it) may use in this process (batch workers
     share the cores, so each caps its I/O threads like its kernel threads)."""

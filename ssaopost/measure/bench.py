@@ -31,8 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ssaopost.geometry.camera import Camera, linearize_depth
 from ssaopost.dof.optics import LensConstants, coc_px
+from ssaopost.geometry.camera import Camera, linearize_depth
 from ssaopost.io.exr import read_exr
 from ssaopost.settings import AOSettings, DOFSettings
 

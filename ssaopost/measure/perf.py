@@ -168,8 +168,8 @@ def frame_runner(path, out_dir, settings, threads=None):
     "one core" figure limits both)."""
     from ssaopost._kernels._jit import threads as use_threads
     from ssaopost.frames.batch import machine_cores
-    from ssaopost.io.exr import get_io_threads, set_io_threads
     from ssaopost.frames.pipeline import process_file
+    from ssaopost.io.exr import get_io_threads, set_io_threads
 
     out = Path(out_dir) / ("frame_" + Path(path).name)
     settings = _overwriting(settings)
