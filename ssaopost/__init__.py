@@ -3,7 +3,7 @@
 The public API, importable from the top level:
 
 - :func:`process_file` (one EXR to one EXR, :mod:`ssaopost.frames.pipeline`),
-  :func:`plan_jobs` and :func:`process_frames` (a sequence, :mod:`ssaopost.frames.batch`);
+  :func:`plan_jobs`, :func:`prepare_output_dir` and :func:`process_frames` (a sequence, :mod:`ssaopost.frames.batch`);
 - :func:`compute_ao` and :func:`apply_dof`, the effects on arrays (:mod:`ssaopost.ao`,
   :mod:`ssaopost.dof`);
 - the settings dataclasses (:mod:`ssaopost.settings`) and the errors (:mod:`ssaopost.errors`).
@@ -42,6 +42,7 @@ _LAZY = {
     "process_file": "ssaopost.frames.pipeline",
     "FrameResult": "ssaopost.frames.pipeline",
     "plan_jobs": "ssaopost.frames.batch",
+    "prepare_output_dir": "ssaopost.frames.batch",
     "process_frames": "ssaopost.frames.batch",
     "FrameJob": "ssaopost.frames.batch",
     "compute_ao": "ssaopost.ao.dispatch",

@@ -18,6 +18,7 @@ import fcntl
 import functools
 import os
 import stat
+import struct
 import tempfile
 import time
 import warnings
@@ -831,6 +832,124 @@ def _level_count(n: int, round_up: bool) -> int:
     return k + 1
 
 
+class _Reader:
+    """Little-endian reads from a file descriptor at a moving position; _Short past the end."""
+
+    def __init__(self, fd: int):
+        self.fd = fd
+        self.pos = 0
+        self.size = os.fstat(fd).st_size
+
+    def read(self, n: int) -> bytes:
+        b = os.pread(self.fd, n, self.pos)
+        if len(b) < n:
+            raise _Short
+        self.pos += n
+        return b
+
+    def unpack(self, fmt: str) -> tuple:
+        return struct.unpack(fmt, self.read(struct.calcsize(fmt)))
+
+    def readz(self) -> bytes:
+        """A NUL-terminated name (EXR names are at most 255 bytes)."""
+        chunk = os.pread(self.fd, 256, self.pos)
+        end = chunk.find(b"\0")
+        if end < 0:
+            raise _Short
+        self.pos += end + 1
+        return chunk[:end]
+
+    def header(self) -> dict:
+        """One part's header: {name: (type, value bytes)}; {} at the end of the headers."""
+        attrs = {}
+        while True:
+            name = self.readz()
+            if not name:
+                return attrs
+            typ = self.readz()
+            (n,) = self.unpack("<i")
+            if n < 0 or self.pos + n > self.size:
+                raise _Short
+            attrs[name] = (typ, self.read(n))
+
+
+#: :func:`_part_layout`'s answer for a part it cannot check (deep data, no chunk count).
+_READ_BACK = "read back"
+
+
+def _part_layout(h: dict, flags: int, multipart: bool):
+    """The chunks one part's header declares: (count, kind, rows per chunk, ymin, tile counts
+    per level), a str naming what is wrong, or :data:`_READ_BACK`."""
+    xmin, ymin, xmax, ymax = struct.unpack("<4i", h[b"dataWindow"][1])
+    w, hgt = xmax - xmin + 1, ymax - ymin + 1
+    comp = h[b"compression"][1][0]
+    typ = h.get(b"type", (b"", b""))[1].rstrip(b"\0")
+    if typ.startswith(b"deep"):
+        return _READ_BACK
+    tiled = typ == b"tiledimage" if multipart else bool(flags & 0x200)
+    declared = struct.unpack("<i", h[b"chunkCount"][1])[0] if b"chunkCount" in h else None
+    if tiled:
+        tx, ty, mode = struct.unpack("<IIB", h[b"tiles"][1][:9])
+        level_mode, round_up = mode & 0xF, bool(mode >> 4)
+        if level_mode == 0:
+            xs, ys = [w], [hgt]
+        else:
+            nx = _level_count(max(w, hgt) if level_mode == 1 else w, round_up)
+            ny = nx if level_mode == 1 else _level_count(hgt, round_up)
+            xs, ys = _level_sizes(w, nx, round_up), _level_sizes(hgt, ny, round_up)
+        if level_mode == 1:
+            levels = {(k, k): (-(-xs[k] // tx), -(-ys[k] // ty)) for k in range(len(xs))}
+        else:
+            levels = {(a, b): (-(-xs[a] // tx), -(-ys[b] // ty))
+                      for b in range(len(ys)) for a in range(len(xs))}
+        count = sum(a * b for a, b in levels.values())
+        part = (count, "tiles", None, ymin, levels)
+    else:
+        rows = _EXR_CHUNK_LINES.get(comp)
+        count = -(-hgt // rows) if rows else declared
+        if count is None:
+            return _READ_BACK
+        part = (count, "lines", rows, ymin, None)
+    if declared is not None and declared != count:
+        return f"the header declares {declared} chunks, its windows {count}"
+    return part
+
+
+def _check_chunks(r: _Reader, layout: list, multipart: bool) -> str | None:
+    """Read the offset tables after the headers and check every chunk they point to: past the
+    tables, inside the file, the chunk header it should have (part, row or tile), no overlap."""
+    tables = [r.unpack(f"<{c}Q") for c, *_ in layout]
+    table_end = r.pos
+    spans = []
+    for k, ((count, kind, rows, ymin, levels), table) in enumerate(zip(layout, tables)):
+        seen = set()
+        for i, off in enumerate(table):
+            if not table_end <= off < r.size:
+                return f"part {k} chunk {i} of {count} is missing"
+            r.pos = off
+            if multipart and r.unpack("<i")[0] != k:
+                return f"part {k} chunk {i} is damaged"
+            if kind == "lines":
+                (y,) = r.unpack("<i")
+                if rows is not None and y != ymin + i * rows:
+                    return f"part {k} chunk {i} is damaged"
+            else:
+                dx, dy, lx, ly = r.unpack("<4i")
+                n = levels.get((lx, ly))
+                if n is None or not (0 <= dx < n[0] and 0 <= dy < n[1]) \
+                        or (dx, dy, lx, ly) in seen:
+                    return f"part {k} tile chunk {i} is damaged"
+                seen.add((dx, dy, lx, ly))
+            (n_bytes,) = r.unpack("<i")
+            if n_bytes <= 0 or r.pos + n_bytes > r.size:
+                return f"part {k} chunk {i} of {count} is cut short"
+            spans.append((off, r.pos + n_bytes))
+    spans.sort()
+    if any(a[1] > b[0] for a, b in zip(spans, spans[1:])):
+        return "chunks overlap"
+    return None
+
+
 def _verify_exr(tmp: str, fd: int) -> str | None:
     """None if the EXR file at ``fd`` is whole, else what is wrong: every chunk its headers
     declare (every part, every tile and MIP level) must be in the offset table, point past
@@ -838,50 +957,17 @@ def _verify_exr(tmp: str, fd: int) -> str | None:
     file, without overlapping another. Reads the headers and a few bytes per chunk; a file
     this cannot check (deep data, an unknown compression without a chunk count) is read back
     with OpenImageIO instead."""
-    import struct
-
-    size = os.fstat(fd).st_size
-    pos = 0
-
-    def read(n):
-        nonlocal pos
-        b = os.pread(fd, n, pos)
-        if len(b) < n:
-            raise _Short
-        pos += n
-        return b
-
-    def readz():
-        nonlocal pos
-        chunk = os.pread(fd, 256, pos)
-        end = chunk.find(b"\0")
-        if end < 0:
-            raise _Short
-        pos += end + 1
-        return chunk[:end]
-
-    def header():
-        attrs = {}
-        while True:
-            name = readz()
-            if not name:
-                return attrs
-            typ = readz()
-            (n,) = struct.unpack("<i", read(4))
-            if n < 0 or pos + n > size:
-                raise _Short
-            attrs[name] = (typ, read(n))
-
+    r = _Reader(fd)
     try:
-        if read(4) != b"\x76\x2f\x31\x01":
+        if r.read(4) != b"\x76\x2f\x31\x01":
             return "no EXR magic number"
-        (flags,) = struct.unpack("<I", read(4))
+        (flags,) = r.unpack("<I")
         multipart = bool(flags & 0x1000)
         if flags & 0x800:
             return _read_back(tmp)
         headers = []
         while True:
-            h = header()
+            h = r.header()
             if not h:
                 break
             headers.append(h)
@@ -889,74 +975,19 @@ def _verify_exr(tmp: str, fd: int) -> str | None:
                 break
         if not headers:
             return "no header"
-        layout = []     # per part: (count, kind, rows per chunk, ymin, level tile counts)
+        layout = []
         for h in headers:
-            xmin, ymin, xmax, ymax = struct.unpack("<4i", h[b"dataWindow"][1])
-            w, hgt = xmax - xmin + 1, ymax - ymin + 1
-            comp = h[b"compression"][1][0]
-            typ = h.get(b"type", (b"", b""))[1].rstrip(b"\0")
-            if typ.startswith(b"deep"):
+            part = _part_layout(h, flags, multipart)
+            if part is _READ_BACK:
                 return _read_back(tmp)
-            tiled = typ == b"tiledimage" if multipart else bool(flags & 0x200)
-            declared = struct.unpack("<i", h[b"chunkCount"][1])[0] if b"chunkCount" in h else None
-            if tiled:
-                tx, ty, mode = struct.unpack("<IIB", h[b"tiles"][1][:9])
-                level_mode, round_up = mode & 0xF, bool(mode >> 4)
-                if level_mode == 0:
-                    xs, ys = [w], [hgt]
-                else:
-                    nx = _level_count(max(w, hgt) if level_mode == 1 else w, round_up)
-                    ny = nx if level_mode == 1 else _level_count(hgt, round_up)
-                    xs, ys = _level_sizes(w, nx, round_up), _level_sizes(hgt, ny, round_up)
-                if level_mode == 1:
-                    levels = {(k, k): (-(-xs[k] // tx), -(-ys[k] // ty)) for k in range(len(xs))}
-                else:
-                    levels = {(a, b): (-(-xs[a] // tx), -(-ys[b] // ty))
-                              for b in range(len(ys)) for a in range(len(xs))}
-                count = sum(a * b for a, b in levels.values())
-                layout.append((count, "tiles", None, ymin, levels))
-            else:
-                rows = _EXR_CHUNK_LINES.get(comp)
-                count = -(-hgt // rows) if rows else declared
-                if count is None:
-                    return _read_back(tmp)
-                layout.append((count, "lines", rows, ymin, None))
-            if declared is not None and declared != count:
-                return f"the header declares {declared} chunks, its windows {count}"
-        tables = [struct.unpack(f"<{c}Q", read(8 * c)) for c, *_ in layout]
-        table_end = pos
-        spans = []
-        for k, ((count, kind, rows, ymin, levels), table) in enumerate(zip(layout, tables)):
-            seen = set()
-            for i, off in enumerate(table):
-                if not table_end <= off < size:
-                    return f"part {k} chunk {i} of {count} is missing"
-                pos = off
-                if multipart and struct.unpack("<i", read(4))[0] != k:
-                    return f"part {k} chunk {i} is damaged"
-                if kind == "lines":
-                    (y,) = struct.unpack("<i", read(4))
-                    if rows is not None and y != ymin + i * rows:
-                        return f"part {k} chunk {i} is damaged"
-                else:
-                    dx, dy, lx, ly = struct.unpack("<4i", read(16))
-                    n = levels.get((lx, ly))
-                    if n is None or not (0 <= dx < n[0] and 0 <= dy < n[1]) \
-                            or (dx, dy, lx, ly) in seen:
-                        return f"part {k} tile chunk {i} is damaged"
-                    seen.add((dx, dy, lx, ly))
-                (n_bytes,) = struct.unpack("<i", read(4))
-                if n_bytes <= 0 or pos + n_bytes > size:
-                    return f"part {k} chunk {i} of {count} is cut short"
-                spans.append((off, pos + n_bytes))
-        spans.sort()
-        if any(a[1] > b[0] for a, b in zip(spans, spans[1:])):
-            return "chunks overlap"
+            if isinstance(part, str):
+                return part
+            layout.append(part)
+        return _check_chunks(r, layout, multipart)
     except _Short:
-        return f"cut short at {size} bytes"
+        return f"cut short at {r.size} bytes"
     except (KeyError, struct.error, IndexError):
         return "a damaged header"
-    return None
 
 
 def _read_back(tmp: str) -> str | None:
