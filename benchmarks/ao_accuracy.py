@@ -55,7 +55,8 @@ def _load_base(path: str):
     shutil.copytree(Path(path) / "ssaopost", tmp / "ssaobase",
                     ignore=shutil.ignore_patterns("__pycache__"))
     sys.path.insert(0, str(tmp))
-    return importlib.import_module("ssaobase.gtao"), importlib.import_module("ssaobase.settings")
+    layout = "ssaobase.ao.gtao" if (tmp / "ssaobase" / "ao").is_dir() else "ssaobase.gtao"
+    return importlib.import_module(layout), importlib.import_module("ssaobase.settings")
 
 
 def _run(gtao, settings_mod, scene, confidence=False):

@@ -17,7 +17,7 @@ Importing this package does not import numba or OpenImageIO: the functions load 
 
 __version__ = "0.1.0"
 
-from ssaopost.errors import (  # noqa: E402
+from .errors import (  # noqa: E402
     ChannelNotFoundError,
     InputError,
     OutputError,
@@ -28,7 +28,7 @@ from ssaopost.errors import (  # noqa: E402
     SsaoPostWarning,
     WorkerCrashError,
 )
-from ssaopost.settings import (  # noqa: E402
+from .settings import (  # noqa: E402
     AOSettings,
     CameraSettings,
     ChannelMap,
@@ -39,16 +39,16 @@ from ssaopost.settings import (  # noqa: E402
 
 #: Public functions and where they live, imported on first access (PEP 562).
 _LAZY = {
-    "process_file": "ssaopost.frames.pipeline",
-    "FrameResult": "ssaopost.frames.pipeline",
-    "plan_jobs": "ssaopost.frames.batch",
-    "prepare_output_dir": "ssaopost.frames.batch",
-    "process_frames": "ssaopost.frames.batch",
-    "FrameJob": "ssaopost.frames.batch",
-    "compute_ao": "ssaopost.ao.dispatch",
-    "AOResult": "ssaopost.ao.dispatch",
-    "apply_dof": "ssaopost.dof.dispatch",
-    "DOFResult": "ssaopost.dof.dispatch",
+    "process_file": ".frames.pipeline",
+    "FrameResult": ".frames.pipeline",
+    "plan_jobs": ".frames.batch",
+    "prepare_output_dir": ".frames.batch",
+    "process_frames": ".frames.batch",
+    "FrameJob": ".frames.batch",
+    "compute_ao": ".ao.dispatch",
+    "AOResult": ".ao.dispatch",
+    "apply_dof": ".dof.dispatch",
+    "DOFResult": ".dof.dispatch",
 }
 
 __all__ = ["__version__", "AOSettings", "CameraSettings", "ChannelMap", "DOFSettings",
@@ -63,7 +63,7 @@ def __getattr__(name):
         raise AttributeError(f"module 'ssaopost' has no attribute {name!r}")
     import importlib
 
-    value = getattr(importlib.import_module(module), name)
+    value = getattr(importlib.import_module(module, __name__), name)
     globals()[name] = value
     return value
 

@@ -17,9 +17,9 @@ def _dist_version(name: str) -> str:
 def versions() -> dict:
     import numpy
 
-    from ssaopost import __version__
-    from ssaopost._kernels._jit import threading_info
-    from ssaopost.io.exr import oiio_version
+    from . import __version__
+    from ._kernels._jit import threading_info
+    from .io.exr import oiio_version
 
     info = {"ssaopost": __version__, "python": sys.version.split()[0],
             "platform": platform.platform(), "numpy": numpy.__version__,

@@ -12,7 +12,7 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 
-from ssaopost.errors import SettingsError
+from .errors import SettingsError
 
 DEPTH_KINDS = ("planar", "radial", "ndc", "inverse")
 NORMAL_SPACES = ("auto", "camera", "world")

@@ -7,6 +7,6 @@
 Kernels are in :mod:`ssaopost._kernels.gtao` and :mod:`ssaopost._kernels.hemisphere`.
 """
 
-from ssaopost.ao.dispatch import AOResult, compute_ao, shape_ao
+from .dispatch import AOResult, compute_ao, shape_ao
 
 __all__ = ["AOResult", "compute_ao", "shape_ao"]

@@ -13,9 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ssaopost.ao.hemisphere import compute_hemisphere_ao
-from ssaopost.geometry.camera import Camera
-from ssaopost.settings import AOSettings
+from ..geometry.camera import Camera
+from ..settings import AOSettings
+from .hemisphere import compute_hemisphere_ao
 
 #: Automatic radius: this fraction of the median geometry depth.
 AUTO_RADIUS_FRACTION = 0.1
@@ -80,13 +80,13 @@ def compute_ao(depth_view: np.ndarray, normal_view: np.ndarray, camera: Camera,
         ao = compute_hemisphere_ao(depth_view, normal_view, camera, settings, radius)
         bent = None
     else:
-        from ssaopost.ao.gtao import compute_gtao
+        from .gtao import compute_gtao
 
         res = compute_gtao(depth_view, normal_view, camera, settings, radius,
                            valid_rect=valid_rect, prepared_normals=prepared_normals,
                            confidence=confidence)
         ao, bent, conf = res.ao, res.bent_normals, res.confidence
-    from ssaopost._kernels.image import finish_ao
+    from .._kernels.image import finish_ao
 
     ao = np.array(ao, dtype=np.float32, order="C", copy=not (
         isinstance(ao, np.ndarray) and ao.dtype == np.float32 and ao.flags.c_contiguous

@@ -38,9 +38,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ssaopost._kernels import gtao as _k
-from ssaopost.geometry.camera import Camera
-from ssaopost.settings import AOSettings
+from .._kernels import gtao as _k
+from ..geometry.camera import Camera
+from ..settings import AOSettings
 
 #: (slices, steps per side, grid divisor) for each ``--ao-quality``; divisor 2 computes AO at
 #: every second pixel and upsamples it edge-aware. See the module docstring for the numbers.
@@ -205,7 +205,7 @@ def compute_gtao(depth_view: np.ndarray, normal_view: np.ndarray | None, camera:
         raise ValueError(f"depth_view must be (H, W), got shape {depth.shape}")
     h, w = depth.shape
     _check_rect(valid_rect, w, h)
-    from ssaopost._kernels.image import finish_ao, planar_depth
+    from .._kernels.image import finish_ao, planar_depth
 
     clean = np.empty((h, w), np.float32)
     row_min = np.empty(h, np.float64)
@@ -288,7 +288,7 @@ def _normals(depth, normal_view, camera):
     """Unit camera-space normals facing the camera, zero on sky: a copy of ``normal_view``
     repaired as the pipeline repairs it (rebuilt from depth where unusable; everywhere when
     None)."""
-    from ssaopost._kernels.normals import repair_normals
+    from .._kernels.normals import repair_normals
 
     h, w = depth.shape
     if normal_view is None:

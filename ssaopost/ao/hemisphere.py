@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ssaopost._kernels.hemisphere import depth_aware_box_blur, hemisphere_ao
-from ssaopost.geometry.camera import Camera
-from ssaopost.settings import AOSettings
+from .._kernels.hemisphere import depth_aware_box_blur, hemisphere_ao
+from ..geometry.camera import Camera
+from ..settings import AOSettings
 
 #: learnopengl/the paper scale kernel points toward the centre: length lerp(0.1, 1, (i/N)^2).
 HEMISPHERE_MIN_SCALE = 0.1

@@ -8,6 +8,6 @@
 Kernels are in :mod:`ssaopost._kernels.dof_lens` and :mod:`ssaopost._kernels.gather`.
 """
 
-from ssaopost.dof.dispatch import DOFResult, apply_dof
+from .dispatch import DOFResult, apply_dof
 
 __all__ = ["DOFResult", "apply_dof"]

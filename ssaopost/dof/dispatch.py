@@ -12,10 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ssaopost.dof.gather import apply_gather_dof
-from ssaopost.dof.optics import LensConstants, compute_coc, resolve_focus
-from ssaopost.geometry.camera import DEFAULT_FSTOP, Camera
-from ssaopost.settings import DOFSettings
+from ..geometry.camera import DEFAULT_FSTOP, Camera
+from ..settings import DOFSettings
+from .gather import apply_gather_dof
+from .optics import LensConstants, compute_coc, resolve_focus
 
 
 @dataclass
@@ -47,7 +47,7 @@ def apply_dof(color: np.ndarray, depth_view: np.ndarray, camera: Camera, setting
     if settings.method == "gather":
         out = apply_gather_dof(color, depth_view, coc)
     else:
-        from ssaopost.dof.lens import apply_lens_dof
+        from .lens import apply_lens_dof
 
         out = apply_lens_dof(color, depth_view, coc,
                              dataclasses.replace(settings, max_coc_px=lens.max_coc_px),

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ssaopost._kernels.gather import gather_dof
+from .._kernels.gather import gather_dof
 
 
 def apply_gather_dof(color: np.ndarray, depth_view: np.ndarray, coc: np.ndarray, *,

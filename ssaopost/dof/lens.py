@@ -58,10 +58,10 @@ import warnings
 
 import numpy as np
 
-from ssaopost._kernels import dof_lens as _k
-from ssaopost._kernels._jit import run_tasks
-from ssaopost.errors import SsaoPostWarning
-from ssaopost.settings import DOFSettings
+from .._kernels import dof_lens as _k
+from .._kernels._jit import run_tasks
+from ..errors import SsaoPostWarning
+from ..settings import DOFSettings
 
 #: Background coverage at which the background counts as fully known; below it the push-pull
 #: fill takes over gradually. Low enough that a blurred background extrapolates into most of

@@ -12,9 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ssaopost.errors import SettingsError, SsaoPostWarning
-from ssaopost.geometry.camera import Camera, _rows2d
-from ssaopost.settings import DOFSettings
+from ..errors import SettingsError, SsaoPostWarning
+from ..geometry.camera import Camera, _rows2d
+from ..settings import DOFSettings
 
 
 @dataclass(frozen=True)
@@ -64,7 +64,7 @@ def coc_px(depth_planar: np.ndarray, lens: LensConstants) -> np.ndarray:
     S / (S - f), which Blender's Defocus node uses. Sky (Z = inf) gets the far limit A f_px / S.
     Values are clamped to +-max_coc_px.
     """
-    from ssaopost._kernels.image import signed_coc
+    from .._kernels.image import signed_coc
 
     z = np.ascontiguousarray(depth_planar)
     if z.dtype not in (np.float32, np.float64):

@@ -42,10 +42,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterable, Iterator, Sequence
 
-from ssaopost.errors import InputError, OutputExistsError, SsaoPostError, WorkerCrashError
-from ssaopost.frames.pipeline import FrameResult, prepare_folder, process_file
-from ssaopost.frames.sequence import _expand
-from ssaopost.settings import Settings
+from ..errors import InputError, OutputExistsError, SsaoPostError, WorkerCrashError
+from ..settings import Settings
+from .pipeline import FrameResult, prepare_folder, process_file
+from .sequence import _expand
 
 _TEMP_NAME = re.compile(r"^\.(?P<stem>.+)\.[A-Za-z0-9_]+\.tmp\.(?:exr|png)$")
 
@@ -108,7 +108,7 @@ def check_outputs_are_not_inputs(jobs: Sequence[FrameJob], settings: Settings) -
     pointing at the renders): raises :class:`InputError` before any frame."""
     if not settings.output.debug_dir:
         return
-    from ssaopost.frames.pipeline import frame_outputs
+    from .pipeline import frame_outputs
 
     inputs = {os.path.realpath(j.input): j.input for j in jobs}
     for job in jobs:
@@ -169,8 +169,8 @@ def _init_worker(threads_per_job: int) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     # Before numba is imported, so its thread pool is created at this size.
     os.environ["NUMBA_NUM_THREADS"] = str(max(1, int(threads_per_job)))
-    from ssaopost.frames.memory import reuse_large_blocks
-    from ssaopost.io.exr import set_io_threads
+    from ..io.exr import set_io_threads
+    from .memory import reuse_large_blocks
 
     set_io_threads(threads_per_job)
     reuse_large_blocks()   # a worker processes many frames (see ssaopost.frames.memory)
@@ -192,7 +192,7 @@ def _run_frame(job: FrameJob, settings: Settings, threads_per_job: int | None,
     """Process one frame (in a worker or in-process). SsaoPostError -> FrameResult.error; so
     is any other exception (a bug, reported with its type): one frame never stops a batch.
     ``keep_existing``: finish a frame whose output exists, writing only its missing files."""
-    from ssaopost._kernels._jit import threads
+    from .._kernels._jit import threads
 
     s = job_settings(job, settings)
     try:
@@ -381,7 +381,7 @@ def _remove_stale(paths: Iterable[str], started: float) -> list[str]:
     """Delete temporaries whose writer is gone (:func:`ssaopost.io.exr.temp_in_use`: a live
     writer, even a stopped one, holds a lock on its temporary; age alone says nothing) and
     that were last modified before ``started``."""
-    from ssaopost.io.exr import temp_in_use
+    from ..io.exr import temp_in_use
 
     removed = []
     for p in paths:
@@ -463,8 +463,8 @@ def process_frames(jobs: Sequence[FrameJob], settings: Settings, *, jobs_n: int 
         def __getitem__(self, k):
             return task_args(k)
 
-    from ssaopost._kernels import needs_compiling
-    from ssaopost.frames import warmup
+    from .._kernels import needs_compiling
+    from . import warmup
 
     # worker processes on a cold cache: the first frame compiles alone (see _pool_map)
     first_alone = isinstance(pool, WorkerPool) and needs_compiling(warmup.stages(settings))

@@ -16,9 +16,9 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from ssaopost.errors import InputError, SettingsError, SsaoPostError, SsaoPostWarning
-from ssaopost.frames.batch import FrameJob, ThreadWorkers, WorkerPool, _pool_map, job_settings
-from ssaopost.settings import Settings
+from ..errors import InputError, SettingsError, SsaoPostError, SsaoPostWarning
+from ..settings import Settings
+from .batch import FrameJob, ThreadWorkers, WorkerPool, _pool_map, job_settings
 
 # Default median window (frames) and exponential weight of --focus-smoothing: a 5-frame median
 # removes single-frame autofocus jumps at 24 fps (~0.2 s) without visibly delaying a real cut.
@@ -116,9 +116,9 @@ class FocusSample:
 def frame_focus(input_path, settings: Settings) -> FocusSample:
     """The focus ``apply`` would use for this frame (focus pixel, header, centre autofocus)."""
     # The same reading steps as process_file.
-    from ssaopost.dof.optics import resolve_focus
-    from ssaopost.frames.pipeline import display_centre, read_frame
-    from ssaopost.io.usd_camera import with_stage_units
+    from ..dof.optics import resolve_focus
+    from ..io.usd_camera import with_stage_units
+    from .pipeline import display_centre, read_frame
 
     try:
         settings = with_stage_units(settings)   # as process_file does

@@ -13,10 +13,10 @@ import warnings
 
 import numpy as np
 
-from ssaopost.errors import SsaoPostError, SsaoPostWarning
-from ssaopost.io.channels import find_roles, image_views
-from ssaopost.io.exr import read_exr
-from ssaopost.settings import Settings
+from ..errors import SsaoPostError, SsaoPostWarning
+from ..io.channels import find_roles, image_views
+from ..io.exr import read_exr
+from ..settings import Settings
 
 #: Attribute values longer than this are shortened in the listing.
 ATTRIBUTE_TEXT_LIMIT = 120
@@ -52,9 +52,9 @@ def _refs(rs):
 
 def describe_file(path, settings: Settings | None = None) -> dict:
     """A JSON-ready description of ``path`` under ``settings`` (flags; default: none)."""
-    from ssaopost._kernels import numpy_only
-    from ssaopost.frames.pipeline import _camera_header, load_frame
-    from ssaopost.io.channels import catalog
+    from .._kernels import numpy_only
+    from ..io.channels import catalog
+    from .pipeline import _camera_header, load_frame
 
     settings = settings or Settings()
     image = read_exr(path)

@@ -16,11 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ssaopost import __version__
-from ssaopost.errors import InputError, OutputError, SsaoPostWarning
-from ssaopost.geometry.camera import linearize_depth, resolve_camera
-from ssaopost.io.channels import Roles, find_roles
-from ssaopost.io.exr import (
+from .. import __version__
+from ..errors import InputError, OutputError, SsaoPostWarning
+from ..geometry.camera import linearize_depth, resolve_camera
+from ..io.channels import Roles, find_roles
+from ..io.exr import (
     ExrImage,
     ExrPart,
     PendingOutputs,
@@ -33,7 +33,7 @@ from ssaopost.io.exr import (
     write_exr,
     write_png,
 )
-from ssaopost.settings import Settings
+from ..settings import Settings
 
 
 @dataclass
@@ -90,14 +90,14 @@ def _stacked(image: ExrImage, refs, target: ExrPart, fill: float) -> np.ndarray:
     When they all live in one part with target's window this is one gather of the channel
     axis (a single parallel pass over the pixels), else a stack of :func:`_aligned` planes.
     """
-    from ssaopost._kernels import use_kernels
+    from .._kernels import use_kernels
 
     parts = {r.part for r in refs}
     if len(parts) == 1 and use_kernels():
         src = image.parts[next(iter(parts))]
         if _window(src) == _window(target) and src.pixels.dtype == np.float32 \
                 and src.pixels.flags.c_contiguous:
-            from ssaopost._kernels.image import take_channels
+            from .._kernels.image import take_channels
 
             idx = np.asarray([src.channel_names.index(r.name) for r in refs], np.int64)
             out = np.empty(src.pixels.shape[:2] + (idx.size,), np.float32)
@@ -115,7 +115,7 @@ def check_paths(input_path, output_path, overwrite: bool, settings: Settings | N
     UTF-8, an existing output without overwrite, an output folder that is missing or not
     writable. With ``keep_existing`` (batch resuming a frame) outputs that exist are left as
     they are instead of refused. Returns the outputs to write (the write checks again)."""
-    from ssaopost.io.exr import check_output_target
+    from ..io.exr import check_output_target
 
     check_output_target(output_path, overwrite or keep_existing)   # a FIFO, device... first
     if not str(output_path).lower().endswith(".exr"):
@@ -200,7 +200,7 @@ def check_image(image: ExrImage, roles: Roles, settings: Settings) -> None:
     if dof is not None and dof.focus_distance is None and dof.focus_pixel is not None:
         x, y = dof.focus_pixel
         if not (0 <= x < target.width and 0 <= y < target.height):
-            from ssaopost.errors import SettingsError
+            from ..errors import SettingsError
 
             raise SettingsError("--focus-pixel", f"{x},{y}", f"must lie inside the "
                                 f"{target.width}x{target.height} image of {image.path}")
@@ -217,9 +217,9 @@ def _complete_header(camera_header: dict, settings: Settings, input_path=None) -
         return camera_header
     merged = dict(camera_header)
     if settings.camera.camera_file:
-        from ssaopost.frames.sequence import frame_number
-        from ssaopost.io.metadata import camera_from_sidecar, merge_camera
-        from ssaopost.io.usd_camera import camera_from_usd, parse_usd_camera
+        from ..io.metadata import camera_from_sidecar, merge_camera
+        from ..io.usd_camera import camera_from_usd, parse_usd_camera
+        from .sequence import frame_number
 
         usd = parse_usd_camera(settings.camera.camera_file)
         # the USD time code of a frame is the frame number in its file name (None: none there)
@@ -253,7 +253,7 @@ def _display_rect(target: ExrPart) -> tuple[int, int, int, int]:
 
 def resolve_depth_kind(depth_raw, camera, settings: Settings, camera_header: dict, position=None):
     """(kind, where it came from, DepthKind report or None): flag, header/sidecar, detection."""
-    from ssaopost.geometry.spaces import detect_depth_kind
+    from ..geometry.spaces import detect_depth_kind
 
     if settings.camera.depth_kind is not None:
         return settings.camera.depth_kind, "flag", None
@@ -271,7 +271,7 @@ def load_frame(image: ExrImage, roles: Roles, settings: Settings, camera_header:
     detected; normals not in camera space are rotated into it (header matrix, else a fit) and
     the inferences are recorded in ``camera.sources`` (and as warnings where they are guesses).
     """
-    from ssaopost.geometry.spaces import (
+    from ..geometry.spaces import (
         FIT_GOOD_MEDIAN_DEG,
         apply_normal_space,
         detect_normal_space,
@@ -352,7 +352,7 @@ def sanitize_color(frame: Frame) -> None:
     Such values (a renderer's firefly, a damaged file) would spread through every blur.
     Negative and HDR values are kept as they are.
     """
-    from ssaopost._kernels.image import zero_nonfinite
+    from .._kernels.image import zero_nonfinite
 
     for arr in (frame.color, frame.ao_pass):   # (H, W, C) float32, as load_frame stacks them
         if arr is None:
@@ -369,7 +369,7 @@ def _focal_from_position_pass(camera, position, depth_raw, depth_view, lin_kind,
     """No focal length anywhere: measure it from the position pass (see spaces)."""
     from dataclasses import replace as dc_replace
 
-    from ssaopost.geometry.spaces import focal_from_positions
+    from ..geometry.spaces import focal_from_positions
 
     for _round in range(3):   # radial depth depends on f: re-linearise and measure again
         est = focal_from_positions(position, depth_view, camera)
@@ -393,7 +393,7 @@ def _focal_from_position_pass(camera, position, depth_raw, depth_view, lin_kind,
 
 def _camera_header(image: ExrImage, roles: Roles | None = None) -> dict:
     """Camera values from the header, searching the colour part first when ``roles`` is given."""
-    from ssaopost.io.metadata import camera_from_header
+    from ..io.metadata import camera_from_header
 
     order = None
     if roles is not None:
@@ -409,8 +409,8 @@ def check_focus_pixel(input_path, settings: Settings) -> None:
     dof = settings.dof
     if dof is None or dof.focus_distance is not None or dof.focus_pixel is None:
         return
-    from ssaopost.errors import SettingsError, SsaoPostError
-    from ssaopost.io.exr import read_header
+    from ..errors import SettingsError, SsaoPostError
+    from ..io.exr import read_header
 
     try:
         image = read_header(input_path)
@@ -466,8 +466,8 @@ def process_file(input_path, output_path, settings: Settings, *,
     :mod:`ssaopost.frames.warmup`); every caller (the CLI's apply and batch, batch's worker
     processes, the Python API) gets it here. Once the frame is done its kernel stages are
     marked warm (:func:`ssaopost.frames.warmup.stages`)."""
-    from ssaopost._kernels import jit_disabled, mark_warm
-    from ssaopost.frames import warmup
+    from .._kernels import jit_disabled, mark_warm
+    from . import warmup
 
     lens = settings.dof is not None and settings.dof.method == "lens"
     helper = warmup.start_background_compile() if lens else None
@@ -501,7 +501,7 @@ def timed(timings: dict, name: str):
 def _process_file(input_path, output_path, settings: Settings, *,
                   before_kernels=None, before_dof=None, keep_existing: bool = False) -> FrameResult:
     """:func:`process_file` without the cold-start helper: check, read, AO, DOF, write."""
-    from ssaopost.io.usd_camera import with_stage_units
+    from ..io.usd_camera import with_stage_units
 
     input_path = os.fspath(input_path)
     output_path = os.fspath(output_path)
@@ -547,8 +547,8 @@ def shade_ao(frame: Frame, camera, settings: Settings, composite: np.ndarray):
     when a debug output reports them (else None), the bent normals for ``--debug-dir``.
     Releases the frame's normal, AO and albedo buffers as soon as they are used (at 8K each
     (H, W, 3) buffer is 0.37 GiB)."""
-    from ssaopost.ao.dispatch import compute_ao, shape_ao
-    from ssaopost.geometry.normals import prepare_normals
+    from ..ao.dispatch import compute_ao, shape_ao
+    from ..geometry.normals import prepare_normals
 
     debug = bool(settings.output.debug_channels or settings.output.debug_dir)
     # frame.normal_view is this call's own array (stacked from the parts): repaired in place
@@ -562,7 +562,7 @@ def shade_ao(frame: Frame, camera, settings: Settings, composite: np.ndarray):
     bent = ao_res.bent_normals if settings.output.debug_dir else None
     shaded = ao
     if frame.albedo is not None:
-        from ssaopost.ao.gtao import multibounce
+        from ..ao.gtao import multibounce
 
         # Jimenez et al.'s multi-bounce: bright surfaces receive interreflected light
         shaded = multibounce(ao, frame.albedo)
@@ -572,7 +572,7 @@ def shade_ao(frame: Frame, camera, settings: Settings, composite: np.ndarray):
         composite[:, :, :3] -= frame.ao_pass * (1.0 - factor)[:, :, None]
         del factor
     else:
-        from ssaopost._kernels.image import multiply_ao
+        from .._kernels.image import multiply_ao
 
         # composite[..., :3] *= shape_ao(shaded), in one parallel pass
         multiply_ao(composite, np.ascontiguousarray(shaded, np.float32),
@@ -585,7 +585,7 @@ def shade_ao(frame: Frame, camera, settings: Settings, composite: np.ndarray):
 def depth_of_field(frame: Frame, camera, header: dict, settings: Settings, composite: np.ndarray):
     """The depth of field of ``composite`` (this call's own array: reused for the result), focused
     as the settings, the header and the display window's centre say. Returns a DOFResult."""
-    from ssaopost.dof.dispatch import apply_dof
+    from ..dof.dispatch import apply_dof
 
     return apply_dof(composite, frame.depth_view, camera, settings.dof,
                      header_focus=header.get("focus_distance"), header_fstop=header.get("fstop"),
@@ -643,7 +643,7 @@ def build_output_parts(image: ExrImage, roles: Roles, composite, ao, coc, settin
                for r in roles.color]
         if (min(idx) >= 0 and part.pixels.dtype == np.float32 and part.pixels.flags.c_contiguous
                 and composite.shape == part.pixels.shape[:2] + (len(idx),)):
-            from ssaopost._kernels.image import put_channels
+            from .._kernels.image import put_channels
 
             # one parallel pass (numpy's strided assignment runs on one thread)
             put_channels(part.pixels, np.asarray(idx, np.int64),
@@ -674,7 +674,7 @@ def build_output_parts(image: ExrImage, roles: Roles, composite, ao, coc, settin
 
 
 def _flat_part(image: ExrImage, roles: Roles, composite) -> ExrPart:
-    from ssaopost.io.channels import catalog
+    from ..io.channels import catalog
 
     src = image.parts[roles.color_part]
     color_names = ("R", "G", "B", "A")[:composite.shape[2]]
@@ -694,7 +694,7 @@ def _flat_part(image: ExrImage, roles: Roles, composite) -> ExrPart:
         name = logical if logical not in names else f"{part.name or k}.{logical}"
         if name in names:
             continue
-        from ssaopost.io.channels import ChannelRef
+        from ..io.channels import ChannelRef
 
         planes.append(_aligned(image, ChannelRef(k, stored), src, 0.0))
         names.append(name)
@@ -717,7 +717,7 @@ def write_debug(debug_dir, stem: str, ao, coc, max_coc: float, overwrite: bool,
     geometry, lower where on off-screen extrapolation or an assumed thickness). Like the
     output: an existing file is replaced only with ``overwrite``. With ``pending`` they are
     published with the frame's other outputs; ``only``: write just these paths."""
-    from ssaopost.frames.debug_views import ao_preview, coc_preview
+    from .debug_views import ao_preview, coc_preview
 
     folder = Path(debug_dir)
     prepare_debug_dir(folder)

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Sequence
 
-from ssaopost.errors import InputError, SettingsError
+from ..errors import InputError, SettingsError
 
 # A frame list longer than this is almost certainly a typo (1-10000000); refuse it early.
 MAX_FRAMES = 1_000_000

@@ -38,8 +38,8 @@ WARM_SIZE = 48
 def synthetic_dof_inputs():
     """(colour (H, W, 4) float32, depth_view (H, W) float32, camera, DOFSettings): a tilted
     floor from 0.3 to 40 units with a near bar, focused at 2 units, f/1.4."""
-    from ssaopost.geometry.camera import Camera
-    from ssaopost.settings import DOFSettings
+    from ..geometry.camera import Camera
+    from ..settings import DOFSettings
 
     n = WARM_SIZE
     yy, xx = np.mgrid[0:n, 0:n].astype(np.float32)
@@ -79,9 +79,9 @@ def warm_up_dof() -> None:
     """Compile (or load) every DOF kernel the pipeline uses, and the pass that follows the DOF
     (the composite written back into the part's pixels, about 0.2 s to compile); then mark
     the DOF stage warm."""
-    from ssaopost._kernels import jit_disabled, mark_warm
-    from ssaopost._kernels.image import put_channels
-    from ssaopost.dof.dispatch import apply_dof
+    from .._kernels import jit_disabled, mark_warm
+    from .._kernels.image import put_channels
+    from ..dof.dispatch import apply_dof
 
     colour, depth, camera, settings = synthetic_dof_inputs()
     apply_dof(colour, depth, camera, settings, overwrite_input=True)
@@ -95,7 +95,7 @@ def warm_up_dof_tail() -> None:
     """Compile (or load) the DOF's last passes, :func:`ssaopost.dof.lens.finish_layers` (the
     push-pull fill of the hidden background and the final composite), with the pipeline's
     array types; see :func:`before_dof`."""
-    from ssaopost.dof.lens import finish_layers
+    from ..dof.lens import finish_layers
 
     n, nchan = 8, 4
     near = np.zeros((n, n, nchan), np.float32)
@@ -131,7 +131,7 @@ def _cores() -> int:
 
 
 def _lock_path() -> str:
-    from ssaopost._kernels import kernel_cache_dir
+    from .._kernels import kernel_cache_dir
 
     return os.path.join(kernel_cache_dir(), LOCK_NAME)
 
@@ -177,7 +177,7 @@ def start_background_compile():
     there is a spare core, the JIT is on and no other helper is compiling for this cache now;
     returns the process (``finish()`` it before exiting) or None. The helper inherits the lock
     and holds it until it exits."""
-    from ssaopost._kernels import cache_is_warm, jit_disabled
+    from .._kernels import cache_is_warm, jit_disabled
 
     if _cores() < 2 or jit_disabled() or cache_is_warm((DOF_STAGE,)):
         return None

@@ -18,8 +18,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ssaopost.errors import SettingsError
-from ssaopost.settings import CameraSettings
+from ..errors import SettingsError
+from ..settings import CameraSettings
 
 DEFAULT_FOCAL_LENGTH_MM = 50.0
 DEFAULT_SENSOR_WIDTH_MM = 36.0
@@ -142,10 +142,10 @@ def linearize_depth(depth_raw: np.ndarray, kind: str, camera: Camera,
             planar = 2.0 * near * far / (far + near - z_ndc * (far - near))
         out = np.where(valid, planar, np.inf).astype(np.float32)
         return out
-    from ssaopost._kernels import use_kernels
+    from .._kernels import use_kernels
 
     if use_kernels():
-        from ssaopost._kernels.image import planar_depth
+        from .._kernels.image import planar_depth
 
         out = np.empty(raw.shape, np.float32)
         raw2 = _rows2d(np.ascontiguousarray(raw))

@@ -6,14 +6,14 @@ import warnings
 
 import numpy as np
 
-from ssaopost._kernels.normals import normals_from_depth, repair_normals
-from ssaopost.errors import SsaoPostWarning
-from ssaopost.geometry.camera import Camera
+from .._kernels.normals import normals_from_depth, repair_normals
+from ..errors import SsaoPostWarning
+from .camera import Camera
 
 
 def reconstruct_normals(depth_view: np.ndarray, camera: Camera) -> np.ndarray:
     """Camera-space unit normals (H, W, 3) float32 from planar depth (+inf sky -> zero)."""
-    from ssaopost._kernels import use_kernels
+    from .._kernels import use_kernels
 
     depth_view = np.ascontiguousarray(depth_view, dtype=np.float32)
     if not use_kernels():

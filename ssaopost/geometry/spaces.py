@@ -18,8 +18,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from ssaopost.geometry.camera import SKY_DEPTH, Camera
-from ssaopost.settings import NORMAL_SPACES
+from ..settings import NORMAL_SPACES
+from .camera import SKY_DEPTH, Camera
 
 #: A pixel is "confident" when its depth normal and its given normal are both within this
 #: many degrees of their 4 neighbours' (a flat neighbourhood: no silhouette, no crease).
@@ -362,7 +362,7 @@ def detect_normal_space(normals: np.ndarray, depth_view: np.ndarray, camera: Cam
         normals = normals[::k, ::k]
         depth_view, camera, depth_normals = depth_small, cam_small, None
     if depth_normals is None:
-        from ssaopost.geometry.normals import reconstruct_normals
+        from .normals import reconstruct_normals
 
         depth_normals = reconstruct_normals(depth_view, camera)
     d_unit, d_ok = _unit(depth_normals)

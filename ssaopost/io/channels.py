@@ -17,9 +17,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ssaopost.errors import ChannelNotFoundError
-from ssaopost.io.exr import ExrImage
-from ssaopost.settings import ChannelMap
+from ..errors import ChannelNotFoundError
+from ..settings import ChannelMap
+from .exr import ExrImage
 
 _COLOR_LAYER_HINTS = ("combined", "beauty", "rgba", "color", "colour", "image")
 _DEPTH_LEAVES = ("z", "depth", "depth.z", "depth.v", "z.z", "zdepth", "z.v")

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import OpenImageIO as oiio
 
-from ssaopost.errors import InputError, OutputError, OutputExistsError, SsaoPostWarning
+from ..errors import InputError, OutputError, OutputExistsError, SsaoPostWarning
 
 #: Rows per read of a scanline part (a multiple of ZIP's 16-row and PIZ's 32-row chunks): the
 #: read buffer is a band, not a second copy of the frame (at 8K with 10 channels, 1.2 GiB).
@@ -1185,8 +1185,8 @@ def compression_supported(name: str) -> bool:
 def output_compression(compression: str) -> str:
     """OpenImageIO's spelling of a ``--compression`` value (``dwaa:45``, ``htj2k256``). Raises
     :class:`~ssaopost.errors.SettingsError` when this build cannot write it."""
-    from ssaopost.errors import SettingsError
-    from ssaopost.settings import check_compression_name
+    from ..errors import SettingsError
+    from ..settings import check_compression_name
 
     name, colon, level = check_compression_name(compression).partition(":")
     name = COMPRESSION_ALIASES.get(name, name)

@@ -38,8 +38,8 @@ import re
 
 import numpy as np
 
-from ssaopost.errors import InputError
-from ssaopost.io.exr import ExrImage
+from ..errors import InputError
+from .exr import ExrImage
 
 #: Film apertures below this many units are inches (Maya stores film backs in inches; no CG
 #: film back is narrower than 4 mm, no real one is wider than 4 in).
@@ -409,8 +409,8 @@ _SIDECAR_NUMBERS = {
 def _check_sidecar(path: str, data: dict) -> None:
     """Refuse a sidecar whose own keys hold values the flags would refuse: a SettingsError
     naming the file, the key, the value and the allowed range (a usage error in the CLI)."""
-    from ssaopost.errors import SettingsError
-    from ssaopost.settings import DEPTH_KINDS
+    from ..errors import SettingsError
+    from ..settings import DEPTH_KINDS
 
     def bad(key, allowed):
         return SettingsError(f"--camera {path} key {key}", data[key], allowed)

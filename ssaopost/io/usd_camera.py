@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ssaopost.errors import InputError
+from ..errors import InputError
 
 _USD_SPEC = re.compile(r"^(?P<file>.+\.(?:usd|usda|usdc|usdz))(?::(?P<prim>/.*))?$", re.I)
 INSTALL_HINT = "pip install 'ssaopost[usd]' (the usd-core package)"
@@ -115,7 +115,7 @@ def meters_per_unit(spec: UsdCameraSpec) -> float:
 def camera_from_usd(spec: UsdCameraSpec, time: float | None) -> dict:
     """Camera values (as :func:`ssaopost.io.metadata.camera_from_sidecar` gives them) of the USD
     camera at time code ``time`` (None: the earliest time sample). Raises InputError."""
-    from ssaopost.io.metadata import _Collector
+    from .metadata import _Collector
 
     Usd, _UsdGeom = _pxr()
     stage, cam = _camera(spec)

@@ -31,10 +31,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ssaopost.dof.optics import LensConstants, coc_px
-from ssaopost.geometry.camera import Camera, linearize_depth
-from ssaopost.io.exr import read_exr
-from ssaopost.settings import AOSettings, DOFSettings
+from ..dof.optics import LensConstants, coc_px
+from ..geometry.camera import Camera, linearize_depth
+from ..io.exr import read_exr
+from ..settings import AOSettings, DOFSettings
 
 #: Cap for PSNRs when the error is at or below the reference's own noise.
 PSNR_CAP_DB = 80.0
@@ -222,24 +222,16 @@ class Point:
     settings: object
 
 
-def _has_module(name: str) -> bool:
-    import importlib.util
-
-    return importlib.util.find_spec(f"ssaopost.{name}") is not None
-
-
 def method_points() -> list[Point]:
     """Every method at (at least) four quality levels."""
     pts = [Point("ao", "hemisphere", f"{n}spp", AOSettings(method="hemisphere", samples=n))
            for n in (8, 16, 32, 64)]
-    if _has_module("gtao"):
-        pts += [Point("ao", "gtao", q, AOSettings(method="gtao", quality=q))
-                for q in ("low", "medium", "high", "ultra")]
+    pts += [Point("ao", "gtao", q, AOSettings(method="gtao", quality=q))
+            for q in ("low", "medium", "high", "ultra")]
     pts += [Point("dof", "gather", f"stride{s}", ("gather", s)) for s in (4, 3, 2, 1)]
-    if _has_module("dof_lens"):
-        # quality of the lens method: the largest CoC scattered at full resolution
-        pts += [Point("dof", "lens", f"base{b}", DOFSettings(method="lens", lens_base_coc_px=float(b)))
-                for b in LENS_BASE_POINTS]
+    # quality of the lens method: the largest CoC scattered at full resolution
+    pts += [Point("dof", "lens", f"base{b}", DOFSettings(method="lens", lens_base_coc_px=float(b)))
+            for b in LENS_BASE_POINTS]
     return pts
 
 
@@ -262,7 +254,7 @@ def upscale(scene: BenchScene, factor: int) -> BenchScene:
 
 def run_ao_confidence(point: Point, scene: BenchScene):
     """(AO, confidence or None) of an AO method point on a scene."""
-    from ssaopost.ao.dispatch import compute_ao
+    from ..ao.dispatch import compute_ao
 
     s = dataclasses.replace(point.settings, radius=scene.ao_radius)
     res = compute_ao(scene.depth_view, scene.normal_view, scene.camera, s, confidence=True)
@@ -272,7 +264,7 @@ def run_ao_confidence(point: Point, scene: BenchScene):
 def run_point(point: Point, scene: BenchScene) -> np.ndarray:
     """Run one method point on a scene; returns the AO map or the DOF colour (RGB)."""
     if point.effect == "ao":
-        from ssaopost.ao.dispatch import compute_ao
+        from ..ao.dispatch import compute_ao
 
         s = dataclasses.replace(point.settings, radius=scene.ao_radius)
         return compute_ao(scene.depth_view, scene.normal_view, scene.camera, s).ao
@@ -285,10 +277,10 @@ def dof_output(point: Point, scene: BenchScene) -> np.ndarray:
     lens = _lens(scene)
     coc = coc_px(scene.depth_view, lens)
     if isinstance(point.settings, tuple):
-        from ssaopost.dof.gather import apply_gather_dof
+        from ..dof.gather import apply_gather_dof
 
         return apply_gather_dof(scene.color, scene.depth_view, coc, stride=point.settings[1])
-    from ssaopost.dof.lens import apply_lens_dof
+    from ..dof.lens import apply_lens_dof
 
     s = dataclasses.replace(point.settings, fstop=scene.fstop, focus_distance=scene.focus_distance,
                             max_coc_px=_bench_max_coc(scene), blades=scene.blades,
@@ -306,7 +298,7 @@ def blur_cost(scene: BenchScene, repeats: int, sweep=BLUR_SWEEP_PX) -> list[dict
     largest |CoC| is the last value of ``sweep``, then ``--max-coc`` set to each value (CoCs
     clamped to it, as the option does). The sweep's points are timed in interleaved rounds
     (median of ``repeats``), so the ratios between them share the machine's state."""
-    from ssaopost.dof.lens import apply_lens_dof
+    from ..dof.lens import apply_lens_dof
 
     coc0 = coc_px(scene.depth_view, _lens(scene))
     peak = float(np.abs(coc0[np.isfinite(coc0)]).max()) if np.isfinite(coc0).any() else 0.0

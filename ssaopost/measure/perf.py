@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ssaopost.io.exr import read_exr, write_channels, write_exr
+from ..io.exr import read_exr, write_channels, write_exr
 
 PERF_SCENE = "fence"
 
@@ -64,7 +64,7 @@ def render_noise(values: np.ndarray, seed: int) -> np.ndarray:
 def make_frames(folder, *, with_8k: bool = False) -> dict:
     """Write the perf frames into ``folder`` (reused when present and of this version);
     {name: path}. "1080p_flat" is the 1080p frame without the sample noise."""
-    from ssaopost.measure import scenes
+    from . import scenes
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
@@ -166,10 +166,10 @@ def frame_runner(path, out_dir, settings, threads=None):
 
     ``threads``: run the kernels and OpenImageIO's EXR coding on that many threads (the
     "one core" figure limits both)."""
-    from ssaopost._kernels._jit import threads as use_threads
-    from ssaopost.frames.batch import machine_cores
-    from ssaopost.frames.pipeline import process_file
-    from ssaopost.io.exr import get_io_threads, set_io_threads
+    from .._kernels._jit import threads as use_threads
+    from ..frames.batch import machine_cores
+    from ..frames.pipeline import process_file
+    from ..io.exr import get_io_threads, set_io_threads
 
     out = Path(out_dir) / ("frame_" + Path(path).name)
     settings = _overwriting(settings)
@@ -202,8 +202,8 @@ SPIN_ROWS, SPIN_ITER = 64, 500_000
 def cpu_runner(threads=None):
     """A callable timing :func:`ssaopost._kernels.calibrate.spin_rows` (compute only, no
     memory traffic) on ``threads`` kernel threads; warmed up once (compiles on first use)."""
-    from ssaopost._kernels._jit import threads as use_threads
-    from ssaopost._kernels.calibrate import spin_rows
+    from .._kernels._jit import threads as use_threads
+    from .._kernels.calibrate import spin_rows
 
     out = np.empty(SPIN_ROWS)
 
@@ -277,8 +277,8 @@ def startup(paths, out_dir, repeats=3) -> dict:
 # child of the bench (which holds the 4K frames) reported ~1.7 GiB for a 0.56 GiB run.
 _PEAK_SCRIPT = r"""
 import json, resource, sys
-from ssaopost.frames.pipeline import process_file
-from ssaopost.settings import Settings, OutputSettings
+from ..frames.pipeline import process_file
+from ..settings import Settings, OutputSettings
 r = process_file(sys.argv[1], sys.argv[2], Settings(output=OutputSettings(overwrite=True)))
 peak_kb = None
 try:
@@ -317,7 +317,7 @@ def batch_runner(path, out_dir, settings, n_frames: int, jobs_n: int,
     and ``cores_used``: CPU time over wall time (the frame workers are threads of this
     process, so the process CPU time counts them all). ``fresh``: each call's frames create
     their outputs (else they replace the previous call's, as a re-run with --overwrite)."""
-    from ssaopost.frames.batch import FrameJob, plan_workers, process_frames
+    from ..frames.batch import FrameJob, plan_workers, process_frames
 
     folder = Path(out_dir) / f"batch_{Path(path).stem}{'' if fresh else '_over'}"
     folder.mkdir(parents=True, exist_ok=True)
@@ -347,8 +347,8 @@ def run_perf(folder, *, repeats: int = 3, with_8k: bool = False, progress=None) 
     """Every figure of the perf section, measured side by side in one run."""
     import dataclasses
 
-    from ssaopost.ao.gtao import grid_divisor
-    from ssaopost.settings import Settings
+    from ..ao.gtao import grid_divisor
+    from ..settings import Settings
 
     def step(text):
         if progress:
@@ -359,7 +359,7 @@ def run_perf(folder, *, repeats: int = 3, with_8k: bool = False, progress=None) 
     step("frames")
     settings = Settings()
     res = {"frames": {k: str(v) for k, v in paths.items()}}
-    from ssaopost.frames.batch import machine_cores
+    from ..frames.batch import machine_cores
 
     def total(t):
         return t["total"]

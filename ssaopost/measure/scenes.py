@@ -32,10 +32,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ssaopost._kernels import raycast as rk
-from ssaopost.errors import OutputError, SettingsError
-from ssaopost.geometry.camera import Camera
-from ssaopost.io import exr
+from .._kernels import raycast as rk
+from ..errors import OutputError, SettingsError
+from ..geometry.camera import Camera
+from ..io import exr
 
 #: Depth written for "no geometry", as in the Cycles reference files.
 SKY_DEPTH_VALUE = 1.0e10
