@@ -134,3 +134,14 @@ def test_dof_scene_table_puts_blender_beside_the_lens():
              ("none", "-", 20.0)]]
     line = bench.dof_scene_table(rows).splitlines()[2]
     assert line.startswith("| s | 40.00 | 41.00 | 35.00 | 36.00 | 20.00 | 21.00 | - / - / - |")
+
+
+def test_every_method_is_benched_at_four_quality_levels():
+    from ssaopost.measure.bench import method_points
+
+    counts = {}
+    for p in method_points():
+        counts[(p.effect, p.method)] = counts.get((p.effect, p.method), 0) + 1
+    assert {k: v >= 4 for k, v in counts.items()} == {
+        ("ao", "hemisphere"): True, ("ao", "gtao"): True,
+        ("dof", "gather"): True, ("dof", "lens"): True}
