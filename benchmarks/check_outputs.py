@@ -6,13 +6,13 @@ output, failing above a tolerance (a refactor must leave every output unchanged)
     python benchmarks/check_outputs.py --compare DIR [SCENE_DIR]   # in the other's
 
 Scenes: every scene of SCENE_DIR (default ``../shared/refscenes`` beside the repository; left
-out with a message when absent) and the generated ray-cast scenes of :mod:`ssaopost.scenes`
+out with a message when absent) and the generated ray-cast scenes of :mod:`ssaopost.measure.scenes`
 (rendered once at ``--gen-size`` into ``--gen-dir``, default a folder beside the saved outputs,
 so both sides read the same files). Per scene the outputs are: the default AO
-(``ssaopost.ssao.compute_ao``), the default GTAO's confidence and bent normals, every AO and
-DOF point of ``ssaopost bench`` (:func:`ssaopost.bench.method_points`: each method at each of
+(``ssaopost.ao.dispatch.compute_ao``), the default GTAO's confidence and bent normals, every AO and
+DOF point of ``ssaopost bench`` (:func:`ssaopost.measure.bench.method_points`: each method at each of
 its quality levels; DOF with the scene's lens, colour and alpha) and the whole frame through
-``ssaopost.pipeline.process_file`` with AO and the lens DOF on (the written composite).
+``ssaopost.frames.pipeline.process_file`` with AO and the lens DOF on (the written composite).
 
 ``--other`` runs ``--save`` once per checkout (the same Python, ``PYTHONPATH`` set to the
 checkout, so each imports its own ``ssaopost``) and compares the two. Exit status 1 when any
@@ -35,6 +35,17 @@ ROOT = Path(__file__).resolve().parents[1]
 GEN_SIZE = "320x180"
 
 
+def _module(new: str, old: str):
+    """A module of the ssaopost being checked, in either package layout (the subpackages, or
+    the flat modules before them), so a checkout compares against one from before the move."""
+    import importlib
+
+    try:
+        return importlib.import_module(new)
+    except ModuleNotFoundError:
+        return importlib.import_module(old)
+
+
 def _default_scenes() -> Path:
     """``../shared/refscenes`` beside the repository (or beside its parent, for a worktree one
     level further down)."""
@@ -45,7 +56,7 @@ def _default_scenes() -> Path:
 
 
 def _generate(folder: Path, size: str) -> Path:
-    from ssaopost import scenes
+    scenes = _module("ssaopost.measure.scenes", "ssaopost.scenes")
 
     w, h = (int(v) for v in size.lower().split("x"))
     folder.mkdir(parents=True, exist_ok=True)
@@ -59,12 +70,13 @@ def _generate(folder: Path, size: str) -> Path:
 
 def _outputs(folder: Path, name: str, work: Path) -> dict[str, np.ndarray]:
     """Every output of one scene, by name."""
-    from ssaopost import bench
-    from ssaopost.exr import read_exr
-    from ssaopost.gtao import compute_gtao
-    from ssaopost.pipeline import process_file
     from ssaopost.settings import AOSettings, DOFSettings, OutputSettings, Settings
-    from ssaopost.ssao import compute_ao
+
+    bench = _module("ssaopost.measure.bench", "ssaopost.bench")
+    read_exr = _module("ssaopost.io.exr", "ssaopost.exr").read_exr
+    compute_gtao = _module("ssaopost.ao.gtao", "ssaopost.gtao").compute_gtao
+    process_file = _module("ssaopost.frames.pipeline", "ssaopost.pipeline").process_file
+    compute_ao = _module("ssaopost.ao.dispatch", "ssaopost.ssao").compute_ao
 
     sc = bench.load_scene(folder, name)
     out = {}
@@ -98,7 +110,7 @@ def _outputs(folder: Path, name: str, work: Path) -> dict[str, np.ndarray]:
 
 
 def _scene_list(scene_dir: Path | None, gen_dir: Path, gen_size: str) -> list[tuple[Path, str]]:
-    from ssaopost import bench
+    bench = _module("ssaopost.measure.bench", "ssaopost.bench")
 
     folders = []
     if scene_dir is not None and scene_dir.is_dir():

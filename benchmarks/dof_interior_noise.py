@@ -25,8 +25,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from ssaopost import bench  # noqa: E402
-from ssaopost.camera import coc_px  # noqa: E402
+from ssaopost.dof.optics import coc_px
+from ssaopost.measure import bench
 
 
 def laplacian(a):
@@ -36,9 +36,9 @@ def laplacian(a):
 def generated():
     import dataclasses
 
-    from ssaopost import scenes
-    from ssaopost.camera import LensConstants
-    from ssaopost.dof_lens import apply_lens_dof
+    from ssaopost.dof.lens import apply_lens_dof
+    from ssaopost.dof.optics import LensConstants
+    from ssaopost.measure import scenes
     from ssaopost.settings import DOFSettings
 
     base = scenes.SCENES["depth_range"]

@@ -6,7 +6,7 @@ Kernels: GTAO's sample pass (``ssaopost._kernels.gtao.gtao_main``, the default A
 with the confidence) and the lens DOF's ``downsample_level`` (all levels of a frame) and
 ``composite_full``. Each round runs one worker process per checkout, alternately (A, B, A,
 B ...); a worker reads every scene of SCENE_DIR (default ``../shared/refscenes``) with
-``ssaopost.bench.load_scene``, wraps those kernel launchers to add up their CPU time
+``bench.load_scene``, wraps those kernel launchers to add up their CPU time
 (``time.process_time``), runs the default AO (``compute_gtao``) and the lens DOF with the
 scene's lens (as ``ssaopost bench`` runs them) once to warm up, then ``repeats`` times. Per
 scene, kernel and checkout the fastest run of all rounds is kept. Workers run on one kernel
@@ -25,10 +25,14 @@ from pathlib import Path
 
 WORKER = r"""
 import json, sys, time
-from ssaopost import bench
+try:                              # the subpackage layout, else the flat one before it
+    from ssaopost.measure import bench
+    from ssaopost.ao.gtao import compute_gtao
+except ImportError:
+    from ssaopost import bench
+    from ssaopost.gtao import compute_gtao
 import ssaopost._kernels.gtao as kg
 import ssaopost._kernels.dof_lens as kd
-from ssaopost.gtao import compute_gtao
 from ssaopost.settings import AOSettings
 folder, repeats = sys.argv[1], int(sys.argv[2])
 spent = {}
@@ -40,9 +44,9 @@ def timed(mod, name, key_of):
         key = key_of(args, kw)
         spent[key] = spent.get(key, 0.0) + time.process_time() - t
     setattr(mod, name, run)
+state = {"conf": False}
 def gtao_key(args, kw):
-    conf = kw.get("conf_out", args[-1])   # the last argument in both signatures
-    return "gtao_main" + ("+conf" if conf is not None else "")
+    return "gtao_main" + ("+conf" if state["conf"] else "")
 timed(kg, "gtao_main", gtao_key)
 timed(kd, "downsample_level", lambda a, k: "downsample_level")
 timed(kd, "composite_full", lambda a, k: "composite_full")
@@ -52,7 +56,9 @@ for name in bench.find_scenes(folder):
     ao = AOSettings(radius=sc.ao_radius)
     lens = [p for p in bench.method_points() if p.method == "lens" and p.quality == "base6"][0]
     def frame():
+        state["conf"] = False
         compute_gtao(sc.depth_view, sc.normal_view, sc.camera, ao, sc.ao_radius)
+        state["conf"] = True
         compute_gtao(sc.depth_view, sc.normal_view, sc.camera, ao, sc.ao_radius, confidence=True)
         bench.dof_output(lens, sc)
     frame()

@@ -7,7 +7,7 @@ docs picture.
     python benchmarks/lens_character.py figure [--scene-dir DIR] [-o docs/lens_anamorphic.png]
     python benchmarks/lens_character.py figures [--size 480 270] [--dof-rays 144]
 
-shape: the ray caster's thin lens with Cycles' aperture ratio 2 (ssaopost.scenes'
+shape: the ray caster's thin lens with Cycles' aperture ratio 2 (ssaopost.measure.scenes'
 ``bokeh_lamps_anamorphic``: the lamps of refscene bokeh_lights, 85 mm f/1.4 focused at 2.45 m,
 lamps 12.45 m away, 30 px bokeh) against Cycles' own render of that lens (refscene
 bokeh_anamorphic): the second moments of every isolated lamp's bokeh (the pinhole lamp's own
@@ -103,7 +103,7 @@ def bokeh_moments(pinhole, dof, depth, far=10.0, r=WINDOW):
 
 
 def cmd_shape(args):
-    from ssaopost import bench, scenes
+    from ssaopost.measure import bench, scenes
 
     t0 = time.perf_counter()
     r = scenes.render_scene("bokeh_lamps_anamorphic", 640, 360, ao_rays=1,
@@ -119,7 +119,7 @@ def cmd_shape(args):
     print("|---|---|---|---|---|---|---|---|")
     print(f"| thin lens, analytic | - | {coc ** 2 / 16:.2f} | {coc ** 2 / 16 / ratio ** 2:.2f} | "
           f"{ratio:.3f} | 0 | - | - |")
-    for name, m in (("ray caster (ssaopost.scenes)", ours), ("Cycles (refscene)", cyc)):
+    for name, m in (("ray caster (ssaopost.measure.scenes)", ours), ("Cycles (refscene)", cyc)):
         print(f"| {name} | {len(m)} | {m[:, 0].mean():.2f} +- {m[:, 0].std():.2f} | "
               f"{m[:, 1].mean():.2f} +- {m[:, 1].std():.2f} | "
               f"{np.sqrt(m[:, 0].mean() / m[:, 1].mean()):.3f} | {m[:, 2].mean():.2f} | "
@@ -127,7 +127,7 @@ def cmd_shape(args):
 
 
 def cmd_score(args):
-    from ssaopost import lens_bench
+    from ssaopost.measure import lens_bench
 
     print(lens_bench.lens_character_table(lens_bench.anamorphic_rows([args.scene_dir]),
                                           lens_bench.energy_rows()))
@@ -139,15 +139,13 @@ APERTURES = (("round", {}), ("ratio 2", {"aperture_ratio": 2.0}),
 
 
 def cmd_cost(args):
-    from ssaopost import bench
-    from ssaopost._kernels._jit import threads
-    from ssaopost.camera import coc_px
-    from ssaopost.dof_lens import apply_lens_dof
-    from ssaopost.settings import DOFSettings
-
     import tempfile
 
-    from ssaopost import lens_bench
+    from ssaopost._kernels._jit import threads
+    from ssaopost.dof.lens import apply_lens_dof
+    from ssaopost.dof.optics import coc_px
+    from ssaopost.measure import bench, lens_bench
+    from ssaopost.settings import DOFSettings
 
     tmp = tempfile.mkdtemp()
     print("| scene | aperture | CPU ms per frame (fastest of rounds) | over round |")
@@ -179,7 +177,7 @@ def cmd_figure(args):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ssaopost import bench
+    from ssaopost.measure import bench
     from ssaopost.settings import DOFSettings
 
     sc = bench.load_scene(args.scene_dir, "bokeh_anamorphic")
@@ -214,8 +212,8 @@ def cmd_figures(args):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ssaopost import bench, lens_bench, scenes
-    from ssaopost.dof_lens import apply_lens_dof
+    from ssaopost.dof.lens import apply_lens_dof
+    from ssaopost.measure import bench, lens_bench, scenes
     from ssaopost.settings import DOFSettings
 
     w, h = args.size

@@ -1,4 +1,4 @@
-"""Axial chromatic aberration (``--axial-ca``, :mod:`ssaopost.axial_ca`): the channel CoCs, the
+"""Axial chromatic aberration (``--axial-ca``, :mod:`ssaopost.dof.axial_ca`): the channel CoCs, the
 fringe colours in front of and behind the focus, energy, SHIFT 0, hard inputs, the CLI and the
 ray-cast truth with a focus per channel."""
 
@@ -9,19 +9,18 @@ import warnings
 import numpy as np
 import pytest
 from click.testing import CliRunner
-
-from ssaopost import scenes
-from ssaopost.axial_ca import (axial_lens_dof, channel_coc_offsets, exact_axial_lens_dof)
-from ssaopost.camera import LensConstants, coc_px
-from ssaopost.dof import apply_dof
-from ssaopost.dof_lens import apply_lens_dof
-from ssaopost.errors import SettingsError
-from ssaopost.exr import read_exr
-from ssaopost.info import describe_file
-from ssaopost.settings import DOFSettings, Settings
+from conftest import make_camera
 from ssaopost_cli.main import cli
 
-from conftest import make_camera
+from ssaopost.dof.axial_ca import axial_lens_dof, channel_coc_offsets, exact_axial_lens_dof
+from ssaopost.dof.dispatch import apply_dof
+from ssaopost.dof.lens import apply_lens_dof
+from ssaopost.dof.optics import LensConstants, coc_px
+from ssaopost.errors import SettingsError
+from ssaopost.frames.info import describe_file
+from ssaopost.io.exr import read_exr
+from ssaopost.measure import scenes
+from ssaopost.settings import DOFSettings, Settings
 
 METHODS = (axial_lens_dof, exact_axial_lens_dof)
 

@@ -11,9 +11,9 @@ from ssaopost._kernels import gtao as K
 from ssaopost._kernels._jit import threads
 from ssaopost._kernels.noise import interleaved_gradient, pixel_random
 from ssaopost._kernels.normals import repair_normals
-from ssaopost.camera import Camera
-from ssaopost import gtao as gtao_mod
-from ssaopost.gtao import QUALITY_PRESETS, compute_gtao, grid_divisor
+from ssaopost.ao import gtao as gtao_mod
+from ssaopost.ao.gtao import QUALITY_PRESETS, compute_gtao, grid_divisor, multibounce
+from ssaopost.geometry.camera import Camera
 from ssaopost.settings import AOSettings
 
 
@@ -210,9 +210,10 @@ def test_valid_rect_and_albedo_options():
     assert np.array_equal(a, b)          # overscan is sampled like any pixel
     with pytest.raises(ValueError):
         compute_gtao(z, n, cam, _settings(), 0.5, valid_rect=(5, 5, 4, 40))
-    mb = compute_gtao(z, n, cam, _settings(multibounce=True), 0.5,
-                      albedo=np.full((32, 32, 3), 0.8, np.float32)).ao
+    mb = multibounce(a, np.full((32, 32, 3), 0.8, np.float32))
     assert np.all(mb >= a - 1e-6) and mb.max() <= 1.0
+    # a black albedo adds no interreflected light
+    assert np.allclose(multibounce(a, np.zeros((32, 32), np.float32)), a, atol=1e-6)
 
 
 def test_identical_at_one_and_two_threads():
@@ -625,7 +626,7 @@ def test_bent_normals_on_the_coarse_grid(size, monkeypatch):
 def test_prepared_normals_skip_the_repair_and_give_the_same_ao():
     """The pipeline passes normals prepare_normals already repaired: GTAO uses them as they
     are, and the AO equals the one from the raw normals (which GTAO repairs itself)."""
-    from ssaopost.normals import prepare_normals
+    from ssaopost.geometry.normals import prepare_normals
 
     h, w, f = 40, 48, 50.0
     z, n, _dist, _floor = _crease(w, h, f, wall_x=0.6)

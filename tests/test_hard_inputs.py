@@ -9,14 +9,13 @@ import sys
 import numpy as np
 import pytest
 from click.testing import CliRunner
-
-from ssaopost.errors import InputError, OutputError
-from ssaopost.exr import ExrPart, read_exr, write_exr
-from ssaopost.pipeline import process_file
-from ssaopost.settings import AOSettings, CameraSettings, DOFSettings, Settings
+from conftest import make_camera, textured, trace_planes, write_frame
 from ssaopost_cli.main import cli
 
-from conftest import make_camera, textured, trace_planes, write_frame
+from ssaopost.errors import InputError, OutputError
+from ssaopost.frames.pipeline import process_file
+from ssaopost.io.exr import ExrPart, read_exr, write_exr
+from ssaopost.settings import AOSettings, CameraSettings, DOFSettings, Settings
 
 FAST = Settings(camera=CameraSettings(fov_deg=60.0), ao=AOSettings(method="hemisphere", radius=0.5, samples=8),
                 dof=DOFSettings(method="gather", fstop=2.0, focus_distance=2.5))
@@ -140,7 +139,7 @@ def test_output_folder_missing_or_not_writable(tmp_path, good_bytes, monkeypatch
     with pytest.raises(OutputError, match="does not exist"):
         process_file(src, tmp_path / "nodir" / "o.exr", FAST)
     # refused before the input is read (no work done for an output that cannot be written)
-    import ssaopost.pipeline as pipeline
+    import ssaopost.frames.pipeline as pipeline
 
     def no_read(*a, **k):
         raise AssertionError("the input was read")
@@ -183,7 +182,7 @@ def test_cli_bad_inputs_one_line(tmp_path, content, words):
 
 
 def test_no_colour_or_no_depth(tmp_path):
-    from ssaopost.exr import write_channels
+    from ssaopost.io.exr import write_channels
 
     write_channels(tmp_path / "nodepth.exr", {"R": np.ones((4, 4)), "G": np.ones((4, 4)), "B": np.ones((4, 4))})
     write_channels(tmp_path / "nocolor.exr", {"Z": np.ones((4, 4))})

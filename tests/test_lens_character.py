@@ -7,13 +7,13 @@ import json
 import numpy as np
 import pytest
 from click.testing import CliRunner
-
-from ssaopost import lens_bench
-from ssaopost.dof_lens import apply_lens_dof, aperture_tables, span_tables
-from ssaopost.errors import SettingsError
-from ssaopost.exr import read_exr
-from ssaopost.settings import DOFSettings
 from ssaopost_cli.main import cli
+
+from ssaopost.dof.lens import aperture_tables, apply_lens_dof, span_tables
+from ssaopost.errors import SettingsError
+from ssaopost.io.exr import read_exr
+from ssaopost.measure import lens_bench
+from ssaopost.settings import DOFSettings
 
 
 def _point_bokeh(settings, coc=20.0, size=65, sign=1.0):
@@ -161,7 +161,7 @@ def test_cli_apply_and_preset_record_the_ratio(tmp_path, frame_file):
 # --------------------------------------------------------------------------- aperture image
 
 def _write_aperture(path, mask):
-    from ssaopost.exr import write_channels
+    from ssaopost.io.exr import write_channels
 
     write_channels(path, {"Y": np.asarray(mask, np.float32)})
     return str(path)

@@ -8,6 +8,7 @@ rest of the one-line refusals with their exit codes.
 
 from __future__ import annotations
 
+import dataclasses
 import errno
 import fcntl
 import json
@@ -21,15 +22,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
-
-from ssaopost import exr
-from ssaopost.errors import InputError, OutputError, OutputExistsError, SettingsError
-from ssaopost.exr import ExrPart, read_exr, write_channels, write_exr, write_png
-from ssaopost.pipeline import process_file
-from ssaopost.settings import AOSettings, CameraSettings, DOFSettings, OutputSettings, Settings
+from conftest import make_camera, textured, trace_planes, write_frame
 from ssaopost_cli.main import cli
 
-from conftest import make_camera, textured, trace_planes, write_frame
+from ssaopost.errors import InputError, OutputError, OutputExistsError, SettingsError
+from ssaopost.frames.pipeline import process_file
+from ssaopost.io import exr
+from ssaopost.io.exr import ExrPart, read_exr, write_channels, write_exr, write_png
+from ssaopost.settings import AOSettings, CameraSettings, DOFSettings, OutputSettings, Settings
 
 FAST_ARGS = ["--fov", "60", "--ao-method", "hemisphere", "--ao-radius", "0.5", "--ao-samples", "8",
              "--dof-method", "gather", "--fstop", "2", "--focus-distance", "2.5"]
@@ -331,7 +331,7 @@ def test_batch_refuses_debug_files_that_are_inputs_and_resumes_without_replacing
 
 
 def test_every_output_is_checked_before_any_work(tmp_path, monkeypatch):
-    import ssaopost.pipeline as pipeline
+    import ssaopost.frames.pipeline as pipeline
 
     src = frame(tmp_path / "in.exr")
     dbg = tmp_path / "dbg"
@@ -412,7 +412,7 @@ def test_verification_accepts_whole_files_and_refuses_every_cut(tmp_path, layout
     else:
         p = ExrPart(None, a, ("R", "G"), ("half", "float"), x=-5, y=7)
         if layout == "tiled":
-            p = exr.replace_part(p, tile_width=16, tile_height=16)
+            p = dataclasses.replace(p, tile_width=16, tile_height=16)
         if layout == "decreasing":
             p.attributes.append(("openexr:lineOrder", "string", "decreasingY"))
         if layout == "none":
@@ -530,7 +530,7 @@ def test_the_batch_goes_on_past_a_bad_frame(tmp_path, mode):
 
 @pytest.mark.parametrize("jobs", ["1", "2"])
 def test_an_unexpected_exception_fails_its_frame_only(tmp_path, monkeypatch, jobs):
-    import ssaopost.batch as batch
+    import ssaopost.frames.batch as batch
 
     src = tmp_path / "in"
     src.mkdir()
@@ -663,7 +663,7 @@ def test_a_batch_frame_finished_by_another_batch_meanwhile_is_kept(tmp_path, mon
 # --------------------------------------------------------------------------- 8, 9. no tracebacks
 
 def test_a_non_utf8_output_name_is_refused_before_any_work(tmp_path, monkeypatch):
-    import ssaopost.pipeline as pipeline
+    import ssaopost.frames.pipeline as pipeline
 
     src = frame(tmp_path / "in.exr")
     bad = os.fsdecode(os.fsencode(str(tmp_path)) + b"/caf\xe9.exr")
@@ -864,7 +864,7 @@ def test_a_huge_focal_length_is_an_invalid_focal_length(tmp_path):
 
 
 def test_exit_codes_follow_the_readme(tmp_path, monkeypatch):
-    import ssaopost.pipeline as pipeline
+    import ssaopost.frames.pipeline as pipeline
 
     src = frame(tmp_path / "in.exr")
     # a directory as input: an input error, exit 1

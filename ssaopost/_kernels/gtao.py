@@ -41,8 +41,8 @@ Passes (each a row kernel: a band of rows writes only its own rows, bands run in
    directions are left out of numerator and denominator, or with ``slice_prior`` given the
    visibility of the known part of their own slice. (A "down" prior - free directions of an
    extended side pointing to camera -Y count as partly blocked - was measured and dropped: see
-   ``ssaopost.gtao``.)
-   With ``planes`` (rows a, b, c, d: ``ssaopost.gtao.bounding_planes``), each plane's chord
+   ``ssaopost.ao.gtao``.)
+   With ``planes`` (rows a, b, c, d: ``ssaopost.ao.gtao.bounding_planes``), each plane's chord
    within R in the slice is marked too, for P above it (:func:`_bounding_plane_bits`): a ground
    or wall continues off screen and behind objects.
    With ``conf_out`` the same pass also measures the confidence (see CONF_GUESS_SCALE; a
@@ -489,7 +489,7 @@ def _slice_rotation(slices):
 def gtao_constants(n_levels, f_px, cx, cy, radius_world, thickness_world, slices, steps, div,
                    max_search_px, min_known_fraction, seed, want_bent, slice_prior=False,
                    plane_join=False) -> GTAOConstants:
-    """The :class:`GTAOConstants` of a sample pass (see ``ssaopost.gtao`` for the values)."""
+    """The :class:`GTAOConstants` of a sample pass (see ``ssaopost.ao.gtao`` for the values)."""
     c_rot, s_rot = _slice_rotation(int(slices))
     seed_shift = float(pixel_random(np.int64(0), np.int64(0), np.int64(7), np.int64(seed)))
     return GTAOConstants(int(n_levels), float(f_px), float(cx), float(cy), float(radius_world),

@@ -34,9 +34,9 @@ import math
 
 import numpy as np
 
-from ._kernels import axial_ca as _k
-from .dof_lens import apply_lens_dof
-from .settings import DOFSettings
+from .._kernels import axial_ca as _k
+from ..settings import DOFSettings
+from .lens import apply_lens_dof
 
 #: Channel CoC offsets (px) below which the half-resolution difference is skipped: a disc
 #: edge moves by under 1/40 px (refscene street, 0.02-0.03 px: PSNR against the exact run
@@ -78,7 +78,7 @@ def axial_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
                    overwrite_input: bool = False) -> np.ndarray:
     """The lens DOF with axial colour ``settings.axial_ca`` (see the module docstring).
 
-    Arguments as :func:`ssaopost.dof_lens.apply_lens_dof` (``coc_px`` is green's CoC), plus the
+    Arguments as :func:`ssaopost.dof.lens.apply_lens_dof` (``coc_px`` is green's CoC), plus the
     lens's CoC at infinity in px. SHIFT 0 (or a channel CoC offset under MIN_OFFSET_PX, as
     with a lens focused at infinity) is exactly the lens DOF."""
     offsets = channel_coc_offsets(settings.axial_ca, coc_at_infinity_px)

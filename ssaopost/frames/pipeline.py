@@ -6,8 +6,8 @@ it. It never prints: warnings raised while processing are collected into the res
 
 from __future__ import annotations
 
+import contextlib
 import json
-import math
 import os
 import time
 import warnings
@@ -16,14 +16,24 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
-from .camera import linearize_depth, resolve_camera
-from .channels import Roles, find_roles
-from .errors import InputError, OutputError, SsaoPostWarning
-from .exr import (ExrImage, ExrPart, PendingOutputs, check_output_folder, read_exr,
-                  write_channels, write_exr, write_png)
-from .exr import output_compression, part_compression, with_compression
-from .settings import Settings
+from .. import __version__
+from ..errors import InputError, OutputError, SsaoPostWarning
+from ..geometry.camera import linearize_depth, resolve_camera
+from ..io.channels import Roles, find_roles
+from ..io.exr import (
+    ExrImage,
+    ExrPart,
+    PendingOutputs,
+    check_output_folder,
+    output_compression,
+    part_compression,
+    read_exr,
+    with_compression,
+    write_channels,
+    write_exr,
+    write_png,
+)
+from ..settings import Settings
 
 
 @dataclass
@@ -80,14 +90,14 @@ def _stacked(image: ExrImage, refs, target: ExrPart, fill: float) -> np.ndarray:
     When they all live in one part with target's window this is one gather of the channel
     axis (a single parallel pass over the pixels), else a stack of :func:`_aligned` planes.
     """
-    from ._kernels import use_kernels
+    from .._kernels import use_kernels
 
     parts = {r.part for r in refs}
     if len(parts) == 1 and use_kernels():
         src = image.parts[next(iter(parts))]
         if _window(src) == _window(target) and src.pixels.dtype == np.float32 \
                 and src.pixels.flags.c_contiguous:
-            from ._kernels.image import take_channels
+            from .._kernels.image import take_channels
 
             idx = np.asarray([src.channel_names.index(r.name) for r in refs], np.int64)
             out = np.empty(src.pixels.shape[:2] + (idx.size,), np.float32)
@@ -105,7 +115,7 @@ def check_paths(input_path, output_path, overwrite: bool, settings: Settings | N
     UTF-8, an existing output without overwrite, an output folder that is missing or not
     writable. With ``keep_existing`` (batch resuming a frame) outputs that exist are left as
     they are instead of refused. Returns the outputs to write (the write checks again)."""
-    from .exr import check_output_target
+    from ..io.exr import check_output_target
 
     check_output_target(output_path, overwrite or keep_existing)   # a FIFO, device... first
     if not str(output_path).lower().endswith(".exr"):
@@ -190,7 +200,7 @@ def check_image(image: ExrImage, roles: Roles, settings: Settings) -> None:
     if dof is not None and dof.focus_distance is None and dof.focus_pixel is not None:
         x, y = dof.focus_pixel
         if not (0 <= x < target.width and 0 <= y < target.height):
-            from .errors import SettingsError
+            from ..errors import SettingsError
 
             raise SettingsError("--focus-pixel", f"{x},{y}", f"must lie inside the "
                                 f"{target.width}x{target.height} image of {image.path}")
@@ -207,11 +217,14 @@ def _complete_header(camera_header: dict, settings: Settings, input_path=None) -
         return camera_header
     merged = dict(camera_header)
     if settings.camera.camera_file:
-        from .metadata import camera_from_sidecar, merge_camera
-        from .usd_camera import camera_from_usd, parse_usd_camera, time_code_of
+        from ..io.metadata import camera_from_sidecar, merge_camera
+        from ..io.usd_camera import camera_from_usd, parse_usd_camera
+        from .sequence import frame_number
 
         usd = parse_usd_camera(settings.camera.camera_file)
-        side = (camera_from_usd(usd, time_code_of(input_path)) if usd is not None
+        # the USD time code of a frame is the frame number in its file name (None: none there)
+        time_code = None if input_path is None else frame_number(input_path)
+        side = (camera_from_usd(usd, time_code) if usd is not None
                 else camera_from_sidecar(settings.camera.camera_file))
         merged = merge_camera(side, camera_header)
     units = merged.get("_units", {})
@@ -240,7 +253,7 @@ def _display_rect(target: ExrPart) -> tuple[int, int, int, int]:
 
 def resolve_depth_kind(depth_raw, camera, settings: Settings, camera_header: dict, position=None):
     """(kind, where it came from, DepthKind report or None): flag, header/sidecar, detection."""
-    from .spaces import detect_depth_kind
+    from ..geometry.spaces import detect_depth_kind
 
     if settings.camera.depth_kind is not None:
         return settings.camera.depth_kind, "flag", None
@@ -258,7 +271,11 @@ def load_frame(image: ExrImage, roles: Roles, settings: Settings, camera_header:
     detected; normals not in camera space are rotated into it (header matrix, else a fit) and
     the inferences are recorded in ``camera.sources`` (and as warnings where they are guesses).
     """
-    from .spaces import FIT_GOOD_MEDIAN_DEG, apply_normal_space, detect_normal_space
+    from ..geometry.spaces import (
+        FIT_GOOD_MEDIAN_DEG,
+        apply_normal_space,
+        detect_normal_space,
+    )
 
     _complete_header(camera_header, settings, image.path)
     target = image.parts[roles.color_part]
@@ -335,7 +352,7 @@ def sanitize_color(frame: Frame) -> None:
     Such values (a renderer's firefly, a damaged file) would spread through every blur.
     Negative and HDR values are kept as they are.
     """
-    from ._kernels.image import zero_nonfinite
+    from .._kernels.image import zero_nonfinite
 
     for arr in (frame.color, frame.ao_pass):   # (H, W, C) float32, as load_frame stacks them
         if arr is None:
@@ -352,7 +369,7 @@ def _focal_from_position_pass(camera, position, depth_raw, depth_view, lin_kind,
     """No focal length anywhere: measure it from the position pass (see spaces)."""
     from dataclasses import replace as dc_replace
 
-    from .spaces import focal_from_positions
+    from ..geometry.spaces import focal_from_positions
 
     for _round in range(3):   # radial depth depends on f: re-linearise and measure again
         est = focal_from_positions(position, depth_view, camera)
@@ -376,7 +393,7 @@ def _focal_from_position_pass(camera, position, depth_raw, depth_view, lin_kind,
 
 def _camera_header(image: ExrImage, roles: Roles | None = None) -> dict:
     """Camera values from the header, searching the colour part first when ``roles`` is given."""
-    from .metadata import camera_from_header
+    from ..io.metadata import camera_from_header
 
     order = None
     if roles is not None:
@@ -392,8 +409,8 @@ def check_focus_pixel(input_path, settings: Settings) -> None:
     dof = settings.dof
     if dof is None or dof.focus_distance is not None or dof.focus_pixel is None:
         return
-    from .errors import SettingsError, SsaoPostError
-    from .exr import read_header
+    from ..errors import SettingsError, SsaoPostError
+    from ..io.exr import read_header
 
     try:
         image = read_header(input_path)
@@ -446,11 +463,11 @@ def process_file(input_path, output_path, settings: Settings, *,
     ``before_dof``: called (no arguments) just before the depth of field runs.
 
     On a cold kernel cache a helper process compiles the DOF kernels meanwhile (see
-    :mod:`ssaopost.warmup`); every caller (the CLI's apply and batch, batch's worker
+    :mod:`ssaopost.frames.warmup`); every caller (the CLI's apply and batch, batch's worker
     processes, the Python API) gets it here. Once the frame is done its kernel stages are
-    marked warm (:func:`ssaopost.warmup.stages`)."""
+    marked warm (:func:`ssaopost.frames.warmup.stages`)."""
+    from .._kernels import jit_disabled, mark_warm
     from . import warmup
-    from ._kernels import jit_disabled, mark_warm
 
     lens = settings.dof is not None and settings.dof.method == "lens"
     helper = warmup.start_background_compile() if lens else None
@@ -473,111 +490,133 @@ def process_file(input_path, output_path, settings: Settings, *,
     return result
 
 
+@contextlib.contextmanager
+def timed(timings: dict, name: str):
+    """Record the wall time of the ``with`` block as ``timings[name]`` (seconds)."""
+    t = time.perf_counter()
+    yield
+    timings[name] = time.perf_counter() - t
+
+
 def _process_file(input_path, output_path, settings: Settings, *,
                   before_kernels=None, before_dof=None, keep_existing: bool = False) -> FrameResult:
-    from .dof import apply_dof
-    from .normals import prepare_normals
-    from .ssao import compute_ao, shape_ao
-
-    from .usd_camera import with_stage_units
+    """:func:`process_file` without the cold-start helper: check, read, AO, DOF, write."""
+    from ..io.usd_camera import with_stage_units
 
     input_path = os.fspath(input_path)
     output_path = os.fspath(output_path)
     settings = with_stage_units(settings)   # a USD --camera's metersPerUnit (else unchanged)
     result = FrameResult(input_path, output_path)
-    t_all = time.perf_counter()
-    todo = check_paths(input_path, output_path, settings.output.overwrite, settings,
-                       keep_existing=keep_existing)
-    with warnings.catch_warnings(record=True) as caught:
+    with timed(result.timings, "total"), warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", SsaoPostWarning)
-        t = time.perf_counter()
-        image, roles, header, frame, camera = read_frame(input_path, settings, before_kernels)
-        result.timings["read"] = time.perf_counter() - t
+        todo = check_paths(input_path, output_path, settings.output.overwrite, settings,
+                           keep_existing=keep_existing)
+        with timed(result.timings, "read"):
+            image, roles, header, frame, camera = read_frame(input_path, settings, before_kernels)
         result.info["camera"] = {"f_px": camera.f_px, "focal_length_mm": camera.focal_length_mm,
                                  "sensor_width_mm": camera.sensor_width_mm,
                                  "fov_deg": camera.fov_deg, "sources": camera.sources}
         sanitize_color(frame)
         composite = frame.color  # a fresh array (stacked from the parts): modified in place
-        ao = coc = bent = ao_conf = None
+        ao = bent = ao_conf = coc = None
         max_coc = 1.0
         if settings.ao is not None:
-            t = time.perf_counter()
-            # frame.normal_view is this call's own array (stacked from the parts): repaired in
-            # place, and dropped once AO is done (at 8K each (H, W, 3) buffer is 0.37 GiB)
-            normal_view = prepare_normals(frame.normal_view, frame.depth_view, camera,
-                                          overwrite_input=True)
-            frame.normal_view = None
-            want_conf = bool(settings.output.debug_channels or settings.output.debug_dir)
-            ao_res = compute_ao(frame.depth_view, normal_view, camera, settings.ao,
-                                valid_rect=frame.valid_rect, prepared_normals=True,
-                                confidence=want_conf)
-            ao_conf = ao_res.confidence   # debug outputs only (None unless asked for)
-            del normal_view
-            ao = ao_res.ao  # the AO pass quantity, reported as is in the debug outputs
-            bent = ao_res.bent_normals if settings.output.debug_dir else None
-            shaded = ao
-            if frame.albedo is not None:
-                from .gtao import multibounce
-
-                # Jimenez et al.'s multi-bounce: bright surfaces receive interreflected light
-                shaded = multibounce(ao, frame.albedo)
-            if frame.ao_pass is not None:
-                # Rebuild the colour as the paper does: only the ambient/diffuse pass is shaded.
-                factor = shape_ao(shaded, settings.ao.strength, settings.ao.power)
-                composite[:, :, :3] -= frame.ao_pass * (1.0 - factor)[:, :, None]
-                del factor
-            else:
-                from ._kernels.image import multiply_ao
-
-                # composite[..., :3] *= shape_ao(shaded), in one parallel pass
-                multiply_ao(composite, np.ascontiguousarray(shaded, np.float32),
-                            float(settings.ao.strength), float(settings.ao.power))
-            del shaded
-            frame.ao_pass = frame.albedo = None
-            result.info["ao_radius"] = ao_res.radius_world
-            del ao_res
-            if not (settings.output.debug_channels or settings.output.debug_dir):
-                ao = None   # only the debug outputs report it
-            result.timings["ao"] = time.perf_counter() - t
+            with timed(result.timings, "ao"):
+                ao, ao_conf, bent, result.info["ao_radius"] = shade_ao(frame, camera, settings,
+                                                                       composite)
         if settings.dof is not None:
             if before_dof is not None:
                 before_dof()
-            t = time.perf_counter()
-            dof_res = apply_dof(composite, frame.depth_view, camera, settings.dof,
-                                header_focus=header.get("focus_distance"),
-                                header_fstop=header.get("fstop"), centre=display_centre(frame),
-                                overwrite_input=True)   # composite is ours: reused for the result
-            composite = dof_res.color
-            coc = dof_res.coc_px
-            max_coc = dof_res.lens.max_coc_px
-            result.timings["dof"] = time.perf_counter() - t
+            with timed(result.timings, "dof"):
+                dof_res = depth_of_field(frame, camera, header, settings, composite)
+            composite, coc, max_coc = dof_res.color, dof_res.coc_px, dof_res.lens.max_coc_px
             result.info["focus_distance"] = dof_res.focus_distance
             result.info["fstop"] = dof_res.fstop
-        t = time.perf_counter()
-        pending = PendingOutputs()
-        try:
-            if output_path in todo:
-                out_parts = build_output_parts(image, roles, composite, ao, coc, settings,
-                                               ao_conf=ao_conf)
-                out_parts = with_compression(out_parts, settings.output.compression)
-                write_exr(output_path, out_parts, overwrite=settings.output.overwrite,
-                          pending=pending)
-            if settings.output.debug_dir:
-                # the debug images follow --compression, else the colour part's own compression
-                debug_compression = (output_compression(settings.output.compression)
-                                     if settings.output.compression
-                                     else part_compression(image.parts[roles.color_part]))
-                write_debug(settings.output.debug_dir, Path(output_path).stem, ao, coc, max_coc,
-                            settings.output.overwrite, bent, pending=pending, only=todo,
-                            compression=debug_compression, conf=ao_conf)
-        except BaseException:
-            pending.discard()
-            raise
-        result.outputs += pending.publish()
-        result.timings["write"] = time.perf_counter() - t
+        with timed(result.timings, "write"):
+            result.outputs += write_outputs(image, roles, output_path, todo, settings, composite,
+                                            ao=ao, coc=coc, max_coc=max_coc, bent=bent,
+                                            ao_conf=ao_conf)
     result.warnings = [str(w.message) for w in caught if issubclass(w.category, SsaoPostWarning)]
-    result.timings["total"] = time.perf_counter() - t_all
     return result
+
+
+def shade_ao(frame: Frame, camera, settings: Settings, composite: np.ndarray):
+    """The frame's AO, composited into ``composite`` (H, W, C) in place.
+
+    Returns (ao, confidence, bent normals, AO radius): the AO pass quantity and its confidence
+    when a debug output reports them (else None), the bent normals for ``--debug-dir``.
+    Releases the frame's normal, AO and albedo buffers as soon as they are used (at 8K each
+    (H, W, 3) buffer is 0.37 GiB)."""
+    from ..ao.dispatch import compute_ao, shape_ao
+    from ..geometry.normals import prepare_normals
+
+    debug = bool(settings.output.debug_channels or settings.output.debug_dir)
+    # frame.normal_view is this call's own array (stacked from the parts): repaired in place
+    normal_view = prepare_normals(frame.normal_view, frame.depth_view, camera,
+                                  overwrite_input=True)
+    frame.normal_view = None
+    ao_res = compute_ao(frame.depth_view, normal_view, camera, settings.ao,
+                        valid_rect=frame.valid_rect, prepared_normals=True, confidence=debug)
+    del normal_view
+    ao = ao_res.ao  # the AO pass quantity, reported as is in the debug outputs
+    bent = ao_res.bent_normals if settings.output.debug_dir else None
+    shaded = ao
+    if frame.albedo is not None:
+        from ..ao.gtao import multibounce
+
+        # Jimenez et al.'s multi-bounce: bright surfaces receive interreflected light
+        shaded = multibounce(ao, frame.albedo)
+    if frame.ao_pass is not None:
+        # Rebuild the colour as the paper does: only the ambient/diffuse pass is shaded.
+        factor = shape_ao(shaded, settings.ao.strength, settings.ao.power)
+        composite[:, :, :3] -= frame.ao_pass * (1.0 - factor)[:, :, None]
+        del factor
+    else:
+        from .._kernels.image import multiply_ao
+
+        # composite[..., :3] *= shape_ao(shaded), in one parallel pass
+        multiply_ao(composite, np.ascontiguousarray(shaded, np.float32),
+                    float(settings.ao.strength), float(settings.ao.power))
+    del shaded
+    frame.ao_pass = frame.albedo = None
+    return (ao if debug else None), ao_res.confidence, bent, ao_res.radius_world
+
+
+def depth_of_field(frame: Frame, camera, header: dict, settings: Settings, composite: np.ndarray):
+    """The depth of field of ``composite`` (this call's own array: reused for the result), focused
+    as the settings, the header and the display window's centre say. Returns a DOFResult."""
+    from ..dof.dispatch import apply_dof
+
+    return apply_dof(composite, frame.depth_view, camera, settings.dof,
+                     header_focus=header.get("focus_distance"), header_fstop=header.get("fstop"),
+                     centre=display_centre(frame), overwrite_input=True)
+
+
+def write_outputs(image: ExrImage, roles: Roles, output_path: str, todo, settings: Settings,
+                  composite: np.ndarray, *, ao=None, coc=None, max_coc: float = 1.0, bent=None,
+                  ao_conf=None) -> list[str]:
+    """Write the output EXR and the debug files among ``todo`` as hidden temporaries, verify
+    them, and publish them together (none of them if any fails). Returns the published paths."""
+    pending = PendingOutputs()
+    try:
+        if output_path in todo:
+            out_parts = build_output_parts(image, roles, composite, ao, coc, settings,
+                                           ao_conf=ao_conf)
+            out_parts = with_compression(out_parts, settings.output.compression)
+            write_exr(output_path, out_parts, overwrite=settings.output.overwrite,
+                      pending=pending)
+        if settings.output.debug_dir:
+            # the debug images follow --compression, else the colour part's own compression
+            debug_compression = (output_compression(settings.output.compression)
+                                 if settings.output.compression
+                                 else part_compression(image.parts[roles.color_part]))
+            write_debug(settings.output.debug_dir, Path(output_path).stem, ao, coc, max_coc,
+                        settings.output.overwrite, bent, pending=pending, only=todo,
+                        compression=debug_compression, conf=ao_conf)
+    except BaseException:
+        pending.discard()
+        raise
+    return pending.publish()
 
 
 def settings_record(settings: Settings) -> str:
@@ -604,7 +643,7 @@ def build_output_parts(image: ExrImage, roles: Roles, composite, ao, coc, settin
                for r in roles.color]
         if (min(idx) >= 0 and part.pixels.dtype == np.float32 and part.pixels.flags.c_contiguous
                 and composite.shape == part.pixels.shape[:2] + (len(idx),)):
-            from ._kernels.image import put_channels
+            from .._kernels.image import put_channels
 
             # one parallel pass (numpy's strided assignment runs on one thread)
             put_channels(part.pixels, np.asarray(idx, np.int64),
@@ -635,7 +674,7 @@ def build_output_parts(image: ExrImage, roles: Roles, composite, ao, coc, settin
 
 
 def _flat_part(image: ExrImage, roles: Roles, composite) -> ExrPart:
-    from .channels import catalog
+    from ..io.channels import catalog
 
     src = image.parts[roles.color_part]
     color_names = ("R", "G", "B", "A")[:composite.shape[2]]
@@ -655,7 +694,7 @@ def _flat_part(image: ExrImage, roles: Roles, composite) -> ExrPart:
         name = logical if logical not in names else f"{part.name or k}.{logical}"
         if name in names:
             continue
-        from .channels import ChannelRef
+        from ..io.channels import ChannelRef
 
         planes.append(_aligned(image, ChannelRef(k, stored), src, 0.0))
         names.append(name)
@@ -678,7 +717,7 @@ def write_debug(debug_dir, stem: str, ao, coc, max_coc: float, overwrite: bool,
     geometry, lower where on off-screen extrapolation or an assumed thickness). Like the
     output: an existing file is replaced only with ``overwrite``. With ``pending`` they are
     published with the frame's other outputs; ``only``: write just these paths."""
-    from .debug import ao_preview, coc_preview
+    from .debug_views import ao_preview, coc_preview
 
     folder = Path(debug_dir)
     prepare_debug_dir(folder)

@@ -38,9 +38,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._kernels import gtao as _k
-from .camera import Camera
-from .settings import AOSettings
+from .._kernels import gtao as _k
+from ..geometry.camera import Camera
+from ..settings import AOSettings
 
 #: (slices, steps per side, grid divisor) for each ``--ao-quality``; divisor 2 computes AO at
 #: every second pixel and upsamples it edge-aware. See the module docstring for the numbers.
@@ -179,7 +179,7 @@ def multibounce(ao: np.ndarray, albedo: np.ndarray) -> np.ndarray:
 
 def compute_gtao(depth_view: np.ndarray, normal_view: np.ndarray | None, camera: Camera,
                  settings: AOSettings, radius_world: float, *, valid_rect=None,
-                 albedo: np.ndarray | None = None, prepared_normals: bool = False,
+                 prepared_normals: bool = False,
                  confidence: bool = False) -> GTAOResult:
     """Ground-truth-style ambient occlusion of one frame.
 
@@ -193,18 +193,17 @@ def compute_gtao(depth_view: np.ndarray, normal_view: np.ndarray | None, camera:
     settings : ``quality`` (preset, see :data:`QUALITY_PRESETS`), ``grid`` (None: by frame
         size, :func:`grid_divisor`), ``thickness`` (slab depth of
         each depth sample as a fraction of the radius), ``denoise``, ``seed``,
-        ``bent_normals``, ``multibounce``.
+        ``bent_normals``. (The multi-bounce term of an albedo pass is :func:`multibounce`,
+        applied by the caller to the AO this returns.)
     radius_world : AO distance in scene units (hard cut-off).
     valid_rect : (x0, y0, x1, y1), the part of the array that is the real screen; the rest is
         overscan. Overscan pixels are sampled like any other and AO is computed everywhere;
         only samples outside the array are unknown (their half-slices are dropped, so AO does
         not fade toward the border).
-    albedo : (H, W) or (H, W, 3) diffuse albedo for the multi-bounce term (used only when
-        ``settings.multibounce``).
-    prepared_normals : ``normal_view`` is already what :func:`ssaopost.normals.prepare_normals`
+    prepared_normals : ``normal_view`` is already what :func:`ssaopost.geometry.normals.prepare_normals`
         returns for this depth (unit, facing the camera, rebuilt where unusable): used as it
         is, without the copy and repair pass (the pipeline's case). Only for a depth whose
-        non-geometry pixels are already +inf (:func:`ssaopost.camera.linearize_depth`'s
+        non-geometry pixels are already +inf (:func:`ssaopost.geometry.camera.linearize_depth`'s
         output): with 0, negative or NaN depths the two repairs see different sky.
 
     confidence : also return the per-pixel confidence (computed in the same sample pass: the
@@ -220,7 +219,7 @@ def compute_gtao(depth_view: np.ndarray, normal_view: np.ndarray | None, camera:
         raise ValueError(f"depth_view must be (H, W), got shape {depth.shape}")
     h, w = depth.shape
     _check_rect(valid_rect, w, h)
-    from ._kernels.image import finish_ao, planar_depth
+    from .._kernels.image import finish_ao, planar_depth
 
     clean = np.empty((h, w), np.float32)
     row_min = np.empty(h, np.float64)
@@ -296,8 +295,6 @@ def compute_gtao(depth_view: np.ndarray, normal_view: np.ndarray | None, camera:
             conf = full_c
         conf = np.clip(np.nan_to_num(conf, nan=0.0), 0.0, 1.0).astype(np.float32)
         conf[~np.isfinite(depth)] = 1.0
-    if albedo is not None and getattr(settings, "multibounce", False):
-        ao = multibounce(ao, albedo)
     finish_ao(ao, depth)    # ours (H, W) float32: NaN -> 1, clamped to [0, 1], sky 1
     return GTAOResult(ao, bent if want_bent else None, conf)
 
@@ -377,7 +374,7 @@ def _normals(depth, normal_view, camera):
     """Unit camera-space normals facing the camera, zero on sky: a copy of ``normal_view``
     repaired as the pipeline repairs it (rebuilt from depth where unusable; everywhere when
     None)."""
-    from ._kernels.normals import repair_normals
+    from .._kernels.normals import repair_normals
 
     h, w = depth.shape
     if normal_view is None:

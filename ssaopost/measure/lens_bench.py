@@ -5,7 +5,7 @@
   with the scene's ratio, the same with a round aperture (what a tool without the ratio gives)
   and Blender's Defocus, scored by tone-mapped PSNR (x / (1 + x) on both images) against the
   path-traced render.
-* **Aperture image, cat's eye**: on the ray caster's lamp scenes (``ssaopost.scenes.
+* **Aperture image, cat's eye**: on the ray caster's lamp scenes (``ssaopost.measure.scenes.
   LENS_SCENES``: the lamps of bokeh_lights through a star-shaped aperture, or clipped by a
   barrel stop), the lens DOF with the same model and with a round aperture against the ray
   caster's thin lens, tone-mapped PSNR.
@@ -22,10 +22,10 @@ import dataclasses
 
 import numpy as np
 
-from .settings import DOFSettings
+from ..settings import DOFSettings
 
 #: Apertures of the energy table: (label, DOFSettings fields); "star" stands for the built-in
-#: aperture picture of that name (ssaopost.scenes.aperture_shape), written to a temporary EXR.
+#: aperture picture of that name (ssaopost.measure.scenes.aperture_shape), written to a temporary EXR.
 ENERGY_APERTURES = (
     ("round", {}),
     ("ratio 2", {"aperture_ratio": 2.0}),
@@ -36,7 +36,7 @@ ENERGY_APERTURES = (
     ("cat's eye 1", {"cats_eye": 1.0}),
 )
 
-#: The generated scenes of the table (ssaopost.scenes.LENS_SCENES) and the lens DOF fields
+#: The generated scenes of the table (ssaopost.measure.scenes.LENS_SCENES) and the lens DOF fields
 #: that model their lens; rendered at GENERATED_SIZE with GENERATED_DOF_RAYS aperture samples.
 GENERATED = (("bokeh_lamps_star", {"aperture_image": "star"}),
              ("bokeh_lamps_cats_eye", {"cats_eye": 1.0}))
@@ -50,7 +50,8 @@ def _with_files(fields: dict, folder) -> dict:
         return fields
     import os
 
-    from . import exr, scenes
+    from ..io import exr
+    from . import scenes
 
     path = os.path.join(folder, f"aperture_{fields['aperture_image']}.exr")
     if not os.path.exists(path):
@@ -79,7 +80,7 @@ def generated_rows(size=None, dof_rays: int | None = None) -> list[dict]:
             base = DOFSettings(method="lens", max_coc_px=float(np.abs(coc).max()) + 1.0)
             row = {"scene": name, "model": ", ".join(f"{k} {v}" for k, v in fields.items())}
             for key, f in (("psnr_tm_model", _with_files(fields, tmp)), ("psnr_tm_round", {})):
-                from .dof_lens import apply_lens_dof
+                from ..dof.lens import apply_lens_dof
 
                 out = apply_lens_dof(r.colour_pinhole, r.depth_view, coc,
                                      dataclasses.replace(base, **f))
@@ -115,9 +116,9 @@ def energy_rows(apertures=ENERGY_APERTURES, base: DOFSettings | None = None) -> 
     """Per aperture: the output's total light over the input's (mean of R, G, B) on
     :func:`highlight_frame`, at full resolution (base ENERGY_FULL_BASE) and with the default
     levels."""
-    from .dof_lens import apply_lens_dof
-
     import tempfile
+
+    from ..dof.lens import apply_lens_dof
 
     color, depth, coc = highlight_frame(coc=ENERGY_COC_PX)
     total = color.astype(np.float64).sum(axis=(0, 1))

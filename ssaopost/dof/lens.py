@@ -58,10 +58,10 @@ import warnings
 
 import numpy as np
 
-from ._kernels import dof_lens as _k
-from ._kernels._jit import run_tasks
-from .errors import SsaoPostWarning
-from .settings import DOFSettings
+from .._kernels import dof_lens as _k
+from .._kernels._jit import run_tasks
+from ..errors import SsaoPostWarning
+from ..settings import DOFSettings
 
 #: Background coverage at which the background counts as fully known; below it the push-pull
 #: fill takes over gradually. Low enough that a blurred background extrapolates into most of
@@ -165,7 +165,7 @@ def aperture_image_key(path) -> tuple:
     changed file is read again. SettingsError if it is not a readable file."""
     import os
 
-    from .errors import SettingsError
+    from ..errors import SettingsError
 
     try:
         st = os.stat(path)
@@ -181,8 +181,8 @@ def aperture_mask(key: tuple) -> np.ndarray:
     """The aperture image of ``key`` (:func:`aperture_image_key`) as float64 transmission in
     [0, 1] (scaled by its maximum, non-finite and negative values 0), reduced to at most
     APERTURE_IMAGE_MAX_PX a side and padded to a square (the CoC spans its larger side)."""
-    from .errors import SettingsError
-    from .exr import read_grey_image
+    from ..errors import SettingsError
+    from ..io.exr import read_grey_image
 
     img = np.asarray(read_grey_image(key[0]), np.float64)
     img = np.where(np.isfinite(img) & (img > 0.0), img, 0.0)

@@ -4,7 +4,7 @@ with ground truth, timed and scored. The library half of ``ssaopost bench`` (no 
 A scene directory holds ``<scene>_pinhole.exr`` (R,G,B,A, Z, N.X/Y/Z and the ground-truth AO
 channel ``AO``), ``<scene>_dof.exr`` (thin-lens colour), ``<scene>.json`` (camera, lens, AO
 distance, noise of the references) and optionally ``<scene>_blender_defocus.exr``: the layout
-of the Cycles scenes in ``shared/refscenes`` and of :mod:`ssaopost.scenes`.
+of the Cycles scenes in ``shared/refscenes`` and of :mod:`ssaopost.measure.scenes`.
 
 Metrics
 -------
@@ -31,9 +31,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .camera import Camera, LensConstants, coc_px, linearize_depth
-from .exr import read_exr
-from .settings import AOSettings, DOFSettings
+from ..dof.optics import LensConstants, coc_px
+from ..geometry.camera import Camera, linearize_depth
+from ..io.exr import read_exr
+from ..settings import AOSettings, DOFSettings
 
 #: Cap for PSNRs when the error is at or below the reference's own noise.
 PSNR_CAP_DB = 80.0
@@ -223,24 +224,16 @@ class Point:
     settings: object
 
 
-def _has_module(name: str) -> bool:
-    import importlib.util
-
-    return importlib.util.find_spec(f"ssaopost.{name}") is not None
-
-
 def method_points() -> list[Point]:
     """Every method at (at least) four quality levels."""
     pts = [Point("ao", "hemisphere", f"{n}spp", AOSettings(method="hemisphere", samples=n))
            for n in (8, 16, 32, 64)]
-    if _has_module("gtao"):
-        pts += [Point("ao", "gtao", q, AOSettings(method="gtao", quality=q))
-                for q in ("low", "medium", "high", "ultra")]
+    pts += [Point("ao", "gtao", q, AOSettings(method="gtao", quality=q))
+            for q in ("low", "medium", "high", "ultra")]
     pts += [Point("dof", "gather", f"stride{s}", ("gather", s)) for s in (4, 3, 2, 1)]
-    if _has_module("dof_lens"):
-        # quality of the lens method: the largest CoC scattered at full resolution
-        pts += [Point("dof", "lens", f"base{b}", DOFSettings(method="lens", lens_base_coc_px=float(b)))
-                for b in LENS_BASE_POINTS]
+    # quality of the lens method: the largest CoC scattered at full resolution
+    pts += [Point("dof", "lens", f"base{b}", DOFSettings(method="lens", lens_base_coc_px=float(b)))
+            for b in LENS_BASE_POINTS]
     return pts
 
 
@@ -263,7 +256,7 @@ def upscale(scene: BenchScene, factor: int) -> BenchScene:
 
 def run_ao_confidence(point: Point, scene: BenchScene):
     """(AO, confidence or None) of an AO method point on a scene."""
-    from .ssao import compute_ao
+    from ..ao.dispatch import compute_ao
 
     s = dataclasses.replace(point.settings, radius=scene.ao_radius)
     res = compute_ao(scene.depth_view, scene.normal_view, scene.camera, s, confidence=True)
@@ -273,7 +266,7 @@ def run_ao_confidence(point: Point, scene: BenchScene):
 def run_point(point: Point, scene: BenchScene) -> np.ndarray:
     """Run one method point on a scene; returns the AO map or the DOF colour (RGB)."""
     if point.effect == "ao":
-        from .ssao import compute_ao
+        from ..ao.dispatch import compute_ao
 
         s = dataclasses.replace(point.settings, radius=scene.ao_radius)
         return compute_ao(scene.depth_view, scene.normal_view, scene.camera, s).ao
@@ -286,10 +279,10 @@ def dof_output(point: Point, scene: BenchScene) -> np.ndarray:
     lens = _lens(scene)
     coc = coc_px(scene.depth_view, lens)
     if isinstance(point.settings, tuple):
-        from .dof import apply_gather_dof
+        from ..dof.gather import apply_gather_dof
 
         return apply_gather_dof(scene.color, scene.depth_view, coc, stride=point.settings[1])
-    from .dof_lens import apply_lens_dof
+    from ..dof.lens import apply_lens_dof
 
     s = dataclasses.replace(point.settings, fstop=scene.fstop, focus_distance=scene.focus_distance,
                             max_coc_px=_bench_max_coc(scene), blades=scene.blades,
@@ -308,7 +301,7 @@ def blur_cost(scene: BenchScene, repeats: int, sweep=BLUR_SWEEP_PX) -> list[dict
     largest |CoC| is the last value of ``sweep``, then ``--max-coc`` set to each value (CoCs
     clamped to it, as the option does). The sweep's points are timed in interleaved rounds
     (median of ``repeats``), so the ratios between them share the machine's state."""
-    from .dof_lens import apply_lens_dof
+    from ..dof.lens import apply_lens_dof
 
     coc0 = coc_px(scene.depth_view, _lens(scene))
     peak = float(np.abs(coc0[np.isfinite(coc0)]).max()) if np.isfinite(coc0).any() else 0.0
@@ -704,7 +697,7 @@ AXIAL_BENCH_RAYS = 256
 
 def axial_truth(cache_dir, *, shift: float = AXIAL_BENCH_SHIFT, dof_rays: int = AXIAL_BENCH_RAYS,
                 width: int = 640, height: int = 360) -> dict:
-    """The generated axial-colour scene (:data:`ssaopost.scenes.AXIAL_CA_SCENE`) and its
+    """The generated axial-colour scene (:data:`ssaopost.measure.scenes.AXIAL_CA_SCENE`) and its
     ray-cast truth with a focus per channel, rendered once into ``cache_dir`` (an .npz)."""
     from . import scenes
 
@@ -728,14 +721,14 @@ def axial_ca_rows(cache_dir, *, repeats: int = 5, shift: float = AXIAL_BENCH_SHI
     (a focus per channel) of the lens DOF without axial colour, with it (the half-resolution
     difference) and the exact per-channel run, and each one's CPU time over the plain lens
     DOF's (interleaved rounds, the fastest of each)."""
-    from .axial_ca import axial_lens_dof, exact_axial_lens_dof
+    from ..dof.axial_ca import axial_lens_dof, exact_axial_lens_dof
 
     d = axial_truth(cache_dir, shift=shift, dof_rays=dof_rays)
     lens = LensConstants(float(d["aperture"]), float(d["f_px"]), float(d["focus"]), 64.0)
     coc = coc_px(d["depth"], lens)
     s = DOFSettings(focus_distance=float(d["focus"]), max_coc_px=64.0, axial_ca=shift)
     plain = dataclasses.replace(s, axial_ca=0.0)
-    from .dof_lens import apply_lens_dof
+    from ..dof.lens import apply_lens_dof
 
     runs = {"lens DOF, no axial colour": lambda: apply_lens_dof(d["pinhole"], d["depth"], coc, plain),
             f"--axial-ca {shift:g}": lambda: axial_lens_dof(d["pinhole"], d["depth"], coc, s,

@@ -14,10 +14,10 @@ import warnings
 
 import numpy as np
 
-from .channels import find_roles, image_views
-from .errors import SsaoPostError, SsaoPostWarning
-from .exr import read_exr
-from .settings import Settings
+from ..errors import SsaoPostError, SsaoPostWarning
+from ..io.channels import find_roles, image_views
+from ..io.exr import read_exr
+from ..settings import Settings
 
 #: Attribute values longer than this are shortened in the listing.
 ATTRIBUTE_TEXT_LIMIT = 120
@@ -53,10 +53,9 @@ def _refs(rs):
 
 def describe_file(path, settings: Settings | None = None) -> dict:
     """A JSON-ready description of ``path`` under ``settings`` (flags; default: none)."""
-    from ._kernels import numpy_only
+    from .._kernels import numpy_only
+    from ..io.channels import catalog
     from .pipeline import _camera_header, load_frame
-
-    from .channels import catalog
 
     settings = settings or Settings()
     image = read_exr(path)

@@ -38,7 +38,7 @@ import re
 
 import numpy as np
 
-from .errors import InputError
+from ..errors import InputError
 from .exr import ExrImage
 
 #: Film apertures below this many units are inches (Maya stores film backs in inches; no CG
@@ -409,8 +409,8 @@ _SIDECAR_NUMBERS = {
 def _check_sidecar(path: str, data: dict) -> None:
     """Refuse a sidecar whose own keys hold values the flags would refuse: a SettingsError
     naming the file, the key, the value and the allowed range (a usage error in the CLI)."""
-    from .errors import SettingsError
-    from .settings import DEPTH_KINDS
+    from ..errors import SettingsError
+    from ..settings import DEPTH_KINDS
 
     def bad(key, allowed):
         return SettingsError(f"--camera {path} key {key}", data[key], allowed)
