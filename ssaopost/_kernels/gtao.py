@@ -660,97 +660,23 @@ def _plane_join(f, pf, pzs, p, jx, jy, normals):
 
 
 @inline_kernel
-def _mark_slab(f, kb, fh, kh, rj, r2, min_h, frame, cdf, radius_world, with_conf):
-    """The sectors blocked by a sample's slab, from its front point F to its back point K
-    (offsets from P, heights fh, kh over P's tangent plane), and (``with_conf``) the free
-    sectors behind it out to the sphere: hidden space, counted free in this estimate.
-    rj: the sample's view ray (z = -1). Returns (blocked, hidden)."""
-    nx, ny, nz = frame[0], frame[1], frame[2]
-    kx, ky, kz = kb
-    # both ends below (or within the bias of) the tangent plane: the segment cannot occlude
-    # (the common case on flat ground; tested here, as it needs no square root, so most
-    # samples make no call)
-    bits = np.int64(0)
-    hidden = np.int64(0)
-    if fh > min_h or kh > min_h:
-        bits = _mark_segment(np.int64(0), f, kb, fh, kh, r2, min_h, frame, cdf)
-        if with_conf:
-            rjx, rjy = rj[0], rj[1]
-            lk = math.sqrt(kx * kx + ky * ky + kz * kz)
-            qlen = math.sqrt(rjx * rjx + rjy * rjy + 1.0)
-            ext = (radius_world + lk) / qlen
-            bx_ = kx + ext * rjx
-            by_ = ky + ext * rjy
-            bz_ = kz - ext
-            hidden = _mark_segment(np.int64(0), kb, (bx_, by_, bz_), kh,
-                                   bx_ * nx + by_ * ny + bz_ * nz, r2, min_h, frame, cdf)
-    return bits, hidden
-
-
-@inline_kernel
-def _mark_join(f, fh, zs, th_s, jx, jy, pf, pfh, pzs, pj_left, p, r2, min_h, frame, cdf,
-               normals, cst):
-    """The surface between this sample F (depth zs, slab depth th_s, pixel (jx, jy)) and the
-    previous one (offset pf, height pfh, depth pzs). Returns (bits, joined, pj_left).
-
-    When their depths differ by less than the thickness: the depth-buffer surface between
-    them (joined: seen). Else, with plane_join (``pj_left`` continuations left on this side),
-    this sample's tangent plane continued back to the previous sample's view ray when the
-    continuation stays hidden behind that sample (the depth buffer does not contradict it):
-    the ground in front of a wall, shorter on screen than a step, still reaches the wall's
-    base (assumed). One call site for both (a second one made the whole kernel slower).
-    """
-    nx, ny, nz = frame[0], frame[1], frame[2]
-    join = abs(zs - pzs) <= cst.thickness_world
-    jx_, jy_, jz_ = pf
-    jh_ = pfh
-    ok_j = join
-    # (the continuation lies on the previous ray beyond that sample, so no higher over P's
-    # tangent plane than it, as normals face the camera: with both samples at or below the
-    # plane nothing can occlude, and the normal is not read; at grazing ground most jumps are
-    # such). Only from a planar sample (slab not thinned by curvature): a curved object's
-    # tangent plane does not go on (sky_objects lost 1.2 dB)
-    if (not join and pj_left > 0 and zs < pzs and th_s >= cst.thickness_world
-            and (fh > min_h or pfh > min_h)):
-        pj_left -= 1
-        ok_p, cx_, cy_, cz_ = _plane_join(f, pf, pzs, p, jx, jy, normals)
-        if ok_p:
-            jx_ = cx_
-            jy_ = cy_
-            jz_ = cz_
-            jh_ = jx_ * nx + jy_ * ny + jz_ * nz
-            ok_j = True
-    bits = np.int64(0)
-    if ok_j and (jh_ > min_h or fh > min_h):
-        bits = _mark_segment(np.int64(0), (jx_, jy_, jz_), f, jh_, fh, r2, min_h, frame, cdf)
-    return bits, join, pj_left
-
-
-@inline_kernel
-def _march_side(sgn, centre, p, dirn, basis, frame, cdf, samples, normals, steps, cst,
-                with_conf):
+def _march_side(sgn, x, y, z, p, search_px, dsx, dsy, basis, frame, cdf, depth_thick, lev_off,
+                lev_w, lev_dt, normals, step_off, step_lvl, cst, with_conf):
     """March one side (sgn +1 or -1) of a slice from P out to the search radius.
 
-    centre (x, y, z): P's pixel and depth, p its view-space point; dirn (dsx, dsy, search_px):
-    the slice's screen direction and the search radius (px); samples (depth_thick, lev_off,
-    lev_w, lev_dt): the depth and slab depth at full resolution and in the packed pyramid;
-    steps (step_off, step_lvl): :func:`_step_table`.
-
     Each sample is a slab from its surface point F back along its view ray (slab depth from
-    the thickness map); the part of it within R of P marks the sectors it subtends
-    (:func:`_mark_slab`), as does the surface between consecutive samples
-    (:func:`_mark_join`). Returns the side's sector masks (occupied, unknown, seen, assumed,
-    hidden): occupied by a slab, the joined surface between samples or a continued plane;
-    unknown: directions whose end point projects past the border, when the side saw no
-    surface to continue (:func:`_continue_last_surface`, :func:`_beyond_border`); seen:
-    occupied by the visible surface between samples; assumed: occupied by an assumed slab
-    thickness or a continued tangent plane; hidden (``with_conf`` only): free directions whose
-    ray passes behind a slab (space no view has seen).
+    the thickness map); the part of it within R of P marks the sectors it subtends. Returns
+    the side's sector masks (occupied, unknown, seen, assumed, hidden): occupied by a slab,
+    the joined surface between samples or a continued plane; unknown: directions whose end
+    point projects past the border, when the side saw no surface to continue; seen: occupied
+    by the visible surface between samples; assumed: occupied by an assumed slab thickness or
+    a continued tangent plane; hidden (``with_conf`` only): free directions whose ray passes
+    behind a slab (space no view has seen).
+
+    One piece (over 150 lines): with the slab, the join between samples and the sample read
+    as inlined stages of their own the default AO took 5-10 % more CPU time (interleaved
+    rounds against the unsplit kernel, as ``benchmarks/ao_accuracy.py --base`` times them).
     """
-    x, y, z = centre
-    dsx, dsy, search_px = dirn
-    depth_thick, lev_off, lev_w, lev_dt = samples
-    step_off, step_lvl = steps
     h, w = depth_thick.shape[0], depth_thick.shape[1]
     px, py, pz = p
     nx, ny, nz = frame[0], frame[1], frame[2]
@@ -788,8 +714,8 @@ def _march_side(sgn, centre, p, dirn, basis, frame, cdf, samples, normals, steps
                 mask |= bits
                 assumed |= bits
             if not extended:
-                unknown |= _beyond_border(x, y, w, h, sgn, dsx, dsy, cst.cx, cst.cy, cst.f_px,
-                                          p, basis, radius_world, cdf)
+                unknown |= _beyond_border(x, y, w, h, sgn, dsx, dsy, cst.cx, cst.cy, cst.f_px, p,
+                                          basis, radius_world, cdf)
             break
         # the step's depth sample: at full resolution (level 0), else the nearest pixel of its
         # pyramid block; an all-sky block, or the pixel of the previous step or of P, is
@@ -836,22 +762,64 @@ def _march_side(sgn, centre, p, dirn, basis, frame, cdf, samples, normals, steps
         # a sample R or more behind P in depth: its slab (and any segment whose
         # ends are all that far) lies outside the sphere and marks nothing
         beyond = zs - z >= radius_world
-        if not beyond:
-            bits, hid = _mark_slab((fx, fy, fz), (kx, ky, kz), fh, kh, (rjx, rjy), r2, min_h,
-                                   frame, cdf, radius_world, with_conf)
+        # both ends below (or within the bias of) the tangent plane: the segment
+        # cannot occlude (the common case on flat ground; tested here, as it needs no
+        # square root, so most samples make no call)
+        if not beyond and (fh > min_h or kh > min_h):
+            bits = _mark_segment(np.int64(0), (fx, fy, fz), (kx, ky, kz), fh, kh, r2, min_h,
+                                 frame, cdf)
             mask |= bits
             assumed |= bits
-            if with_conf:
-                hidden |= hid
+        if with_conf:
+            if not beyond and (kh > min_h or fh > min_h):
+                # behind the slab, out to the sphere: hidden space, free in this estimate
+                lk = math.sqrt(kx * kx + ky * ky + kz * kz)
+                qlen = math.sqrt(rjx * rjx + rjy * rjy + 1.0)
+                ext = (radius_world + lk) / qlen
+                bx_ = kx + ext * rjx
+                by_ = ky + ext * rjy
+                bz_ = kz - ext
+                hidden |= _mark_segment(np.int64(0), (kx, ky, kz), (bx_, by_, bz_), kh,
+                                        bx_ * nx + by_ * ny + bz_ * nz, r2, min_h, frame, cdf)
+        # the depth-buffer surface between this sample and the previous one,
+        # when their depths differ by less than the thickness; else, with
+        # plane_join, this sample's tangent plane continued back to the previous
+        # sample's view ray when the continuation stays hidden behind that sample
+        # (the depth buffer does not contradict it): the ground in front of a wall,
+        # shorter on screen than a step, still reaches the wall's base. One call
+        # site for both (a second one made the whole kernel slower).
         if have_prev and not (beyond and pzs - z >= radius_world):
-            bits, join, pj_left = _mark_join((fx, fy, fz), fh, zs, th_s, jx, jy,
-                                             (pfx, pfy, pfz), pfh, pzs, pj_left, p, r2, min_h,
-                                             frame, cdf, normals, cst)
-            mask |= bits
-            if join:
-                seen |= bits
-            else:
-                assumed |= bits
+            join = abs(zs - pzs) <= cst.thickness_world
+            jx_ = pfx
+            jy_ = pfy
+            jz_ = pfz
+            jh_ = pfh
+            ok_j = join
+            # (the continuation lies on the previous ray beyond that sample, so no
+            # higher over P's tangent plane than it, as normals face the camera: with
+            # both samples at or below the plane nothing can occlude, and the normal
+            # is not read; at grazing ground most jumps are such). Only from a
+            # planar sample (slab not thinned by curvature): a curved object's
+            # tangent plane does not go on (sky_objects lost 1.2 dB)
+            if (not join and pj_left > 0 and zs < pzs and th_s >= cst.thickness_world
+                    and (fh > min_h or pfh > min_h)):
+                pj_left -= 1
+                ok_p, cx_, cy_, cz_ = _plane_join((fx, fy, fz), (pfx, pfy, pfz), pzs, p, jx, jy,
+                                                  normals)
+                if ok_p:
+                    jx_ = cx_
+                    jy_ = cy_
+                    jz_ = cz_
+                    jh_ = jx_ * nx + jy_ * ny + jz_ * nz
+                    ok_j = True
+            if ok_j and (jh_ > min_h or fh > min_h):
+                bits = _mark_segment(np.int64(0), (jx_, jy_, jz_), (fx, fy, fz), jh_, fh, r2,
+                                     min_h, frame, cdf)
+                mask |= bits
+                if join:
+                    seen |= bits
+                else:
+                    assumed |= bits
         have_prev = True
         pfx = fx
         pfy = fy
@@ -1018,10 +986,9 @@ def _make_pixel(with_conf):
             hidden = np.int64(0)
             for side in range(2):
                 sgn = 1.0 if side == 0 else -1.0
-                m, u, se, a, hd = _march_side(sgn, (x, y, z), p, (dsx, dsy, search_px),
-                                              basis, frame, cdf,
-                                              (depth_thick, lev_off, lev_w, lev_dt), normals,
-                                              (step_off, step_lvl), cst, with_conf)
+                m, u, se, a, hd = _march_side(sgn, x, y, z, p, search_px, dsx, dsy, basis,
+                                              frame, cdf, depth_thick, lev_off, lev_w, lev_dt,
+                                              normals, step_off, step_lvl, cst, with_conf)
                 mask |= m
                 unknown |= u
                 seen |= se
