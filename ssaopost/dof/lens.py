@@ -55,6 +55,7 @@ from __future__ import annotations
 import functools
 import math
 import warnings
+from typing import NamedTuple
 
 import numpy as np
 
@@ -662,14 +663,76 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
     (H, W, C) float32 array; the inputs are not modified, except with ``overwrite_input``:
     then ``color`` (when it is float32 and C-contiguous) may be reused for the result (the
     returned array), saving a frame-sized buffer.
+
+    The steps: clean the inputs and grow the foreground over its silhouettes
+    (:func:`_prepare_inputs`); plan the layers, levels and aperture tables (:func:`_plan`);
+    scatter each coarse level and gather the level-0 sources (:func:`_scatter_level`,
+    :func:`_full_sources`); cascade the coarse levels into level 1; the full-resolution
+    scatter and composite (``composite_full``); fill and composite the layers
+    (:func:`finish_layers`). Frame-sized buffers are freed as soon as the next step no longer
+    needs them.
     """
+    col, coc, stats, cmax = _prepare_inputs(color, depth_view, coc_px, settings)
+    if cmax < 0.5:
+        return col.copy() if col is color and not overwrite_input else col
+    h, w = coc.shape
+    plan = _plan(col, stats, cmax, settings)
+    levels = _LevelBuffers(h, w, plan.nlev, plan.nlayers, plan.nc)
+    lev0, levf, row_mask, table_radius = _level_split(col, coc, cmax, plan)
+    plan = plan._replace(tables=_lens_tables(settings, table_radius, plan.base, w, h))
+
+    tasks = [functools.partial(_scatter_level, plan, levels, col, coc, lev0, levf, row_mask, lev)
+             for lev in range(1, plan.nlev)]
+    full = functools.partial(_full_sources, plan, col, coc, lev0, levf)
+    sources = None
+    if h * w <= TASK_PARALLEL_MAX_PIXELS:
+        # levels and sources side by side: each pass is too small for row bands to pay (the
+        # sources, the second-largest task, queued right after level 1)
+        sources = run_tasks(tasks[:1] + [full] + tasks[1:])[min(1, len(tasks))]
+    else:
+        # one after the other in row bands (each level's buffers freed before the next, the
+        # sources made once the coarse levels are freed)
+        for task in tasks:
+            task()
+    del tasks
+    levels.cascade()
+    if sources is None:
+        sources = full()
+    del full, lev0, levf, row_mask   # frame-sized: freed before the composite's buffers
+
+    # full resolution: level-0 scatter, copy of in-focus pixels, composite
+    nchan = plan.nchan
+    near = np.empty((h, w, nchan), dtype=np.float32)
+    tn = np.empty((h, w), dtype=np.float32)
+    bgp = np.empty((h, w, nchan), dtype=np.float32)
+    bgw = np.empty((h, w), dtype=np.float32)
+    t = plan.tables
+    _k.composite_full(col, coc, plan.far_edges, t.q_map, sources, (t.lut_off, t.lut_len),
+                      levels.composite_args(),
+                      _k.composite_constants(RADIUS_STEPS_PER_PX, t.nq, t.q_self, t.rmax,
+                                             plan.nlayers, min(plan.nlev, 2),
+                                             FILL_FULL_COVERAGE),
+                      (near, tn, bgp, bgw))
+    del levels, sources
+
+    # finish_layers reads only the layers, never the colour: it may write into it
+    out = col if overwrite_input and col is color else np.empty((h, w, plan.nout), np.float32)
+    return finish_layers(near, tn, bgp, bgw, plan.const_alpha, out)
+
+
+def _prepare_inputs(color, depth_view, coc_px, settings: DOFSettings):
+    """The colour and CoC the kernels read: float32, C-contiguous, finite (non-finite CoC
+    clamped to the bound, non-finite colour 0 with a warning), the foreground's CoC grown over
+    the anti-aliased pixels beside its silhouettes where that helps (``dilate_foreground``:
+    before a near field, on a transparent film, against sky). Returns (col, coc, stats, cmax):
+    stats (H, 5) per row |CoC| max, CoC max, alpha min and max, non-finite count."""
     color = np.asarray(color)
     if color.ndim != 3 or color.shape[2] not in (3, 4):
         raise ValueError(f"bug: lens DOF needs an (H, W, 3|4) colour array, got {color.shape}")
     h, w, nchan = color.shape
     if np.shape(coc_px) != (h, w) or np.shape(depth_view) != (h, w):
         raise ValueError(f"bug: lens DOF: depth {np.shape(depth_view)} and CoC {np.shape(coc_px)} "
-                            f"must match the colour's {(h, w)}")
+                         f"must match the colour's {(h, w)}")
     col = np.ascontiguousarray(color, dtype=np.float32)
     coc = np.ascontiguousarray(coc_px, dtype=np.float32)
     if not np.isfinite(coc).all():
@@ -681,15 +744,13 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
     _k.scan_inputs(col, coc, stats)
     if stats[:, 4].any():
         warnings.warn(f"lens DOF: {int(stats[:, 4].sum())} non-finite colour values treated as 0",
-                      SsaoPostWarning, stacklevel=2)
+                      SsaoPostWarning, stacklevel=3)
         col = np.nan_to_num(col, nan=0.0, posinf=0.0, neginf=0.0)
         _k.scan_inputs(col, coc, stats)
     cmax = float(stats[:, 0].max()) if h else 0.0
     if cmax < 0.5:
-        return col.copy() if col is color and not overwrite_input else col
-    # the foreground grown over the anti-aliased pixels beside its silhouettes (where that
-    # helps, see the kernel: only before a near field or on a transparent film); the CoC's
-    # range is taken again from the result
+        return col, coc, stats, cmax
+    # the CoC's range is taken again from the grown CoC
     sky = np.isposinf(np.asarray(depth_view))
     sky = sky.view(np.uint8) if sky.any() else np.zeros((0, 0), dtype=np.uint8)
     if float(coc.min()) <= -0.5 or (nchan == 4 and stats[:, 2].min() < 1.0) or sky.size:
@@ -699,7 +760,39 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
         coc = grown
         stats[:, :2] = cstats
         cmax = float(stats[:, 0].max())
+    return col, coc, stats, cmax
 
+
+class _Tables(NamedTuple):
+    """The aperture's span tables (:func:`lens_tables`, :func:`cats_eye_tables`) and the
+    level-0 radius map of one frame's lens."""
+    rmax: int
+    nq: int
+    lut_off: np.ndarray
+    lut_len: np.ndarray
+    lut_reach: np.ndarray
+    lut_area: np.ndarray
+    q_bin: np.ndarray       # (H, W) table bin per pixel (cat's eye), else (0, 0)
+    q_self: int
+    q_map: np.ndarray
+
+
+class _Plan(NamedTuple):
+    """What one frame's lens DOF runs: channels, levels, far layers and the tables."""
+    nchan: int              # colour channels scattered (3 when a constant alpha is left out)
+    nout: int               # channels of the result
+    nc: int                 # scattered channels + coverage
+    const_alpha: float      # the constant alpha put back at the end (0: none left out)
+    base: float             # lens_base_coc_px: the largest CoC scattered at full resolution
+    nlev: int               # pyramid levels (1: full resolution only)
+    far_edges: np.ndarray
+    nlayers: int
+    tables: _Tables | None  # built once the highlights are known (their radius may pass base)
+
+
+def _plan(col, stats, cmax, settings: DOFSettings) -> _Plan:
+    """Channels, pyramid levels and far layers of one frame (the tables come later)."""
+    nchan = col.shape[2]
     # a constant alpha channel stays constant (every pixel's coverage is normalised to 1), so
     # it is left out of the scatter: RGB + coverage is the kernels' unrolled fast path.
     const_alpha = 0.0
@@ -707,7 +800,6 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
     if nchan == 4 and stats[:, 2].min() == stats[:, 3].max():
         const_alpha = float(stats[0, 2])
         nchan = 3
-    nc = nchan + 1
     base = float(settings.lens_base_coc_px)
     # A frame whose largest CoC is under 2 base gains nothing from the levels: they would add
     # their passes (and their approximated discs) for few pixels. Measured
@@ -717,131 +809,137 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
     # sky_objects 34.6 -> 50.1 ms, PSNR 43.94 -> 43.73 dB on sky_objects.
     nlev = 1 if cmax < 2.0 * base else int(math.floor(math.log2(cmax / base))) + 2
     far_edges = _far_edges(float(stats[:, 1].max()), settings.lens_far_layers)
-    nlayers = 2 + far_edges.shape[0] + 1
-    table_radius = base        # level 0 holds radii up to base (diameters under 2 base)
+    return _Plan(nchan, nout, nchan + 1, const_alpha, base, nlev, far_edges,
+                 2 + far_edges.shape[0] + 1, None)
 
-    # coarse levels: block sums per layer, scatter at level resolution
-    up_h = np.zeros(nlev, dtype=np.int64)
-    up_w = np.zeros(nlev, dtype=np.int64)
-    up_off = np.zeros(nlev, dtype=np.int64)
-    flag_off = np.zeros(nlev, dtype=np.int64)
-    sizes, fsizes = 0, 0
-    for lev in range(1, nlev):
-        s = 1 << lev
-        up_h[lev], up_w[lev] = -(-h // s), -(-w // s)
-        up_off[lev] = sizes
-        flag_off[lev] = fsizes
-        sizes += nlayers * up_h[lev] * up_w[lev] * nc
-        fsizes += nlayers * up_h[lev]
-    # level 1 (offset 0) and the coarser levels live in separate buffers: the full-resolution
-    # pass reads level 1 only, so the coarser ones are freed before it
-    size1 = int(nlayers * up_h[1] * up_w[1] * nc) if nlev > 1 else 0
-    up_data = np.zeros(max(size1, 1), dtype=np.float32)
-    up_coarse = np.zeros(max(sizes - size1, 1), dtype=np.float32)
-    up_flag = np.zeros(max(fsizes, 1), dtype=np.int8)
 
-    def level_view(lev, hl, wl):
-        buf, off = (up_data, 0) if lev == 1 else (up_coarse, int(up_off[lev]) - size1)
-        return buf[off:off + nlayers * hl * wl * nc].reshape(nlayers, hl, wl, nc)
-    if nlev > 1:
-        lev0 = np.empty((h, w), dtype=np.int8)
-        levf = np.empty((h, w), dtype=np.float32)
-        row_mask = np.empty((h, nlev), dtype=np.int8)
-        _k.level_prep(coc, base, nlev, lev0, levf, row_mask)
-        table_radius = max(table_radius, select_highlights(col, coc, base,
-                                                           brightness_pyramid(col, cmax),
-                                                           lev0, levf))
-    else:
-        lev0 = np.zeros((0, 0), dtype=np.int8)     # no coarse level: every level-0 share is 1
-        levf = np.zeros((0, 0), dtype=np.float32)
-        row_mask = None
+def _level_split(col, coc, cmax: float, plan: _Plan):
+    """Each pixel's share of level 0 and of its coarse level (``level_prep``), with the
+    highlights bound for a coarse level moved to level 0 (:func:`select_highlights`).
+    Returns (lev0, levf, row_mask, table_radius): table_radius the largest level-0 radius
+    (base, or a highlight's)."""
+    h, w = coc.shape
+    if plan.nlev == 1:
+        # no coarse level: every level-0 share is 1
+        return (np.zeros((0, 0), dtype=np.int8), np.zeros((0, 0), dtype=np.float32), None,
+                plan.base)
+    lev0 = np.empty((h, w), dtype=np.int8)
+    levf = np.empty((h, w), dtype=np.float32)
+    row_mask = np.empty((h, plan.nlev), dtype=np.int8)
+    _k.level_prep(coc, plan.base, plan.nlev, lev0, levf, row_mask)
+    table_radius = max(plan.base, select_highlights(col, coc, plan.base,
+                                                    brightness_pyramid(col, cmax), lev0, levf))
+    return lev0, levf, row_mask, table_radius
 
-    # the span tables reach the largest level-0 radius (a highlight's may pass base)
+
+class _LevelBuffers:
+    """The coarse levels' layers (block sums scattered at level resolution) and their row
+    flags. Level 1 and the coarser levels live in separate buffers: the full-resolution pass
+    reads level 1 only, so the coarser ones are freed (:meth:`cascade`) before it."""
+
+    def __init__(self, h: int, w: int, nlev: int, nlayers: int, nc: int):
+        self.nlev, self.nlayers, self.nc = nlev, nlayers, nc
+        self.up_h = np.zeros(nlev, dtype=np.int64)
+        self.up_w = np.zeros(nlev, dtype=np.int64)
+        self.up_off = np.zeros(nlev, dtype=np.int64)
+        self.flag_off = np.zeros(nlev, dtype=np.int64)
+        sizes, fsizes = 0, 0
+        for lev in range(1, nlev):
+            s = 1 << lev
+            self.up_h[lev], self.up_w[lev] = -(-h // s), -(-w // s)
+            self.up_off[lev] = sizes
+            self.flag_off[lev] = fsizes
+            sizes += nlayers * self.up_h[lev] * self.up_w[lev] * nc
+            fsizes += nlayers * self.up_h[lev]
+        self.size1 = int(nlayers * self.up_h[1] * self.up_w[1] * nc) if nlev > 1 else 0
+        self.up_data = np.zeros(max(self.size1, 1), dtype=np.float32)
+        self.up_coarse = np.zeros(max(sizes - self.size1, 1), dtype=np.float32)
+        self.up_flag = np.zeros(max(fsizes, 1), dtype=np.int8)
+
+    def view(self, lev: int) -> np.ndarray:
+        """Level ``lev``'s layers, (nlayers, h_l, w_l, nc)."""
+        hl, wl = int(self.up_h[lev]), int(self.up_w[lev])
+        buf, off = ((self.up_data, 0) if lev == 1
+                    else (self.up_coarse, int(self.up_off[lev]) - self.size1))
+        return buf[off:off + self.nlayers * hl * wl * self.nc].reshape(self.nlayers, hl, wl,
+                                                                        self.nc)
+
+    def flag(self, lev: int) -> np.ndarray:
+        """Level ``lev``'s row flags (nlayers, h_l): rows any source reached."""
+        hl = int(self.up_h[lev])
+        off = int(self.flag_off[lev])
+        return self.up_flag[off:off + self.nlayers * hl].reshape(self.nlayers, hl)
+
+    def cascade(self) -> None:
+        """Add the coarse levels into level 1 (coarse to fine), so the full-resolution pass
+        upsamples one level only; then free the coarser levels."""
+        views = {lev: (self.view(lev), self.flag(lev)) for lev in range(1, self.nlev)}
+        for lev in range(self.nlev - 1, 1, -1):
+            _k.upsample_add(views[lev][0], views[lev][1], views[lev - 1][0], views[lev - 1][1])
+        del views
+        self.up_coarse = None
+
+    def composite_args(self) -> tuple:
+        """Level 1 as ``composite_full`` reads it."""
+        return (self.up_data, self.up_off, self.up_h, self.up_w, self.up_flag, self.flag_off)
+
+
+def _scatter_level(plan: _Plan, levels: _LevelBuffers, col, coc, lev0, levf, row_mask,
+                   lev: int) -> None:
+    """Coarse level ``lev``: block sums of each layer's share, its sources and their spans,
+    scattered into ``levels.view(lev)``."""
+    t = plan.tables
+    hl, wl = int(levels.up_h[lev]), int(levels.up_w[lev])
+    nlayers, nc = plan.nlayers, plan.nc
+    acc = np.zeros((nlayers, hl, wl, nc), dtype=np.float32)
+    coc_acc = np.zeros((nlayers, hl, wl), dtype=np.float32)
+    span = np.empty((nlayers, hl, 2), dtype=np.int32)
+    _k.downsample_level(col, coc, lev0, levf, row_mask, plan.far_edges, lev, acc, coc_acc, span)
+    cnt = np.zeros((hl, t.rmax + 1), dtype=np.int64)
+    scale = float(1 << lev)
+    rq = float(RADIUS_STEPS_PER_PX)
+    _k.count_sources_level(acc, coc_acc, span, scale, rq, t.nq, t.lut_reach, t.q_bin, cnt)
+    row_start, reach_ge = _build_sources(cnt, t.rmax)
+    sx, sk, sq, sv = _source_arrays(int(row_start[-1]), nc)
+    _k.fill_sources_level(acc, coc_acc, span, scale, t.rmax, rq, t.nq, t.lut_reach, t.lut_area,
+                          t.q_bin, row_start, reach_ge, sx, sk, sq, sv)
+    _k.spread_level(row_start, reach_ge, t.rmax, sx, sk, sq, sv, t.lut_off, t.lut_len,
+                    levels.view(lev), levels.flag(lev))
+
+
+def _full_sources(plan: _Plan, col, coc, lev0, levf) -> tuple:
+    """The level-0 sources of the full-resolution pass (they read only coc, lev0, levf):
+    (row_start, reach_ge, x, layer, radius index, value) as ``composite_full`` reads them."""
+    t = plan.tables
+    h = coc.shape[0]
+    rq = float(RADIUS_STEPS_PER_PX)
+    cnt = np.zeros((h, t.rmax + 1), dtype=np.int64)
+    _k.count_sources_full(coc, lev0, levf, rq, t.nq, t.q_map, t.q_self, t.lut_reach, t.q_bin,
+                          cnt)
+    row_start, reach_ge = _build_sources(cnt, t.rmax)
+    sources = _source_arrays(int(row_start[-1]), plan.nc)
+    _k.fill_sources_full(col, coc, plan.far_edges, lev0, levf, t.rmax, rq, t.nq, t.q_map,
+                         t.q_self, t.lut_reach, t.lut_area, t.q_bin, row_start, reach_ge,
+                         *sources)
+    return (row_start, reach_ge, *sources)
+
+
+def _lens_tables(settings: DOFSettings, table_radius: float, base: float, w: int,
+                 h: int) -> _Tables:
+    """The span tables reaching ``table_radius`` (the largest level-0 radius: a highlight's
+    may pass base) for the settings' aperture, and the level-0 radius map."""
     ratio = float(settings.aperture_ratio)
+    blades, rot = int(settings.blades), float(settings.blade_rotation_deg)
     image = aperture_image_key(settings.aperture_image) if settings.aperture_image else None
-    rmax, nq, lut_off, lut_len, lut_reach, lut_area = lens_tables(
-        int(settings.blades), float(settings.blade_rotation_deg), table_radius, ratio, image)
+    rmax, nq, lut_off, lut_len, lut_reach, lut_area = lens_tables(blades, rot, table_radius,
+                                                                  ratio, image)
     q_bin = np.zeros((0, 0), dtype=np.int16)       # no position bins: one table per radius
     if settings.cats_eye > 0.0 and image is None:
         rmax, nq, lut_off, lut_len, lut_reach, lut_area, q_bin = cats_eye_tables(
-            int(settings.blades), float(settings.blade_rotation_deg), table_radius, ratio,
-            float(settings.cats_eye), w, h)
-    rq = float(RADIUS_STEPS_PER_PX)
-    q_self = _own_pixel_q(int(settings.blades), float(settings.blade_rotation_deg), base, ratio,
-                          image)
-    q_map = level0_radius_map(int(settings.blades), float(settings.blade_rotation_deg),
-                              table_radius, ratio, image)
-
-    def scatter_level(lev):
-        # block sums of the level's share, its sources, their spans (into level_view(lev))
-        hl, wl = int(up_h[lev]), int(up_w[lev])
-        acc = np.zeros((nlayers, hl, wl, nc), dtype=np.float32)
-        coc_acc = np.zeros((nlayers, hl, wl), dtype=np.float32)
-        span = np.empty((nlayers, hl, 2), dtype=np.int32)
-        _k.downsample_level(col, coc, lev0, levf, row_mask, far_edges, lev, acc, coc_acc, span)
-        cnt = np.zeros((hl, rmax + 1), dtype=np.int64)
-        scale = float(1 << lev)
-        _k.count_sources_level(acc, coc_acc, span, scale, rq, nq, lut_reach, q_bin, cnt)
-        row_start, reach_ge = _build_sources(cnt, rmax)
-        sx, sk, sq, sv = _source_arrays(int(row_start[-1]), nc)
-        _k.fill_sources_level(acc, coc_acc, span, scale, rmax, rq, nq, lut_reach, lut_area,
-                              q_bin, row_start, reach_ge, sx, sk, sq, sv)
-        flag = up_flag[flag_off[lev]:flag_off[lev] + nlayers * hl].reshape(nlayers, hl)
-        _k.spread_level(row_start, reach_ge, rmax, sx, sk, sq, sv, lut_off, lut_len,
-                        level_view(lev, hl, wl), flag)
-
-    def full_sources():
-        # the level-0 sources of the full-resolution pass (read only coc, lev0, levf)
-        cnt = np.zeros((h, rmax + 1), dtype=np.int64)
-        _k.count_sources_full(coc, lev0, levf, rq, nq, q_map, q_self, lut_reach, q_bin, cnt)
-        row_start, reach_ge = _build_sources(cnt, rmax)
-        sources = _source_arrays(int(row_start[-1]), nc)
-        _k.fill_sources_full(col, coc, far_edges, lev0, levf, rmax, rq, nq, q_map, q_self, lut_reach,
-                             lut_area, q_bin, row_start, reach_ge, *sources)
-        return row_start, reach_ge, sources
-
-    tasks = [functools.partial(scatter_level, lev) for lev in range(1, nlev)]
-    sources = None
-    if h * w <= TASK_PARALLEL_MAX_PIXELS:
-        # levels and sources side by side: each pass is too small for row bands to pay (the
-        # sources, the second-largest task, queued right after level 1)
-        sources = run_tasks(tasks[:1] + [full_sources] + tasks[1:])[min(1, len(tasks))]
-    else:
-        # one after the other in row bands (each level's buffers freed before the next, the
-        # sources made once the coarse levels are freed)
-        for task in tasks:
-            task()
-    del tasks
-
-    # cascade the coarse levels into level 1 (coarse to fine), so the full-resolution pass
-    # upsamples one level only
-    views = {}
-    for lev in range(1, nlev):
-        hl, wl = int(up_h[lev]), int(up_w[lev])
-        views[lev] = (level_view(lev, hl, wl),
-                      up_flag[flag_off[lev]:flag_off[lev] + nlayers * hl].reshape(nlayers, hl))
-    for lev in range(nlev - 1, 1, -1):
-        _k.upsample_add(views[lev][0], views[lev][1], views[lev - 1][0], views[lev - 1][1])
-    del views, level_view, up_coarse
-
-    # full resolution: level-0 scatter, copy of in-focus pixels, composite
-    row_start, reach_ge, (sx, sk, sq, sv) = sources if sources is not None else full_sources()
-    del sources
-    del lev0, levf, row_mask   # frame-sized: freed before the composite's buffers
-    near = np.empty((h, w, nchan), dtype=np.float32)
-    tn = np.empty((h, w), dtype=np.float32)
-    bgp = np.empty((h, w, nchan), dtype=np.float32)
-    bgw = np.empty((h, w), dtype=np.float32)
-    _k.composite_full(col, coc, far_edges, q_map, (row_start, reach_ge, sx, sk, sq, sv),
-                      (lut_off, lut_len), (up_data, up_off, up_h, up_w, up_flag, flag_off),
-                      _k.composite_constants(rq, nq, q_self, rmax, nlayers, min(nlev, 2),
-                                             FILL_FULL_COVERAGE),
-                      (near, tn, bgp, bgw))
-    del up_data, up_flag, row_start, reach_ge, sx, sk, sq, sv
-
-    # final_composite reads only the layers, never the colour: it may write into it
-    out = col if overwrite_input and col is color else np.empty((h, w, nout), dtype=np.float32)
-    return finish_layers(near, tn, bgp, bgw, const_alpha, out)
+            blades, rot, table_radius, ratio, float(settings.cats_eye), w, h)
+    q_self = _own_pixel_q(blades, rot, base, ratio, image)
+    q_map = level0_radius_map(blades, rot, table_radius, ratio, image)
+    return _Tables(rmax, nq, lut_off, lut_len, lut_reach, lut_area, q_bin, q_self, q_map)
 
 
 def finish_layers(near, tn, bgp, bgw, const_alpha: float, out):
