@@ -51,7 +51,7 @@ def _edge_frame(c, h=40, w=64):
 def test_fringe_colours_swap_across_the_focus(method, c):
     # SHIFT > 0 focuses red farther: in front (c < 0) red is blurred more and blue less than
     # green, so the dark side of an edge turns red and the bright side blue; behind, the other
-    # way round (docs/axial-ca.md)
+    # way round (docs/lens-character.md)
     color, depth, coc = _edge_frame(c)
     s = DOFSettings(max_coc_px=40.0, axial_ca=0.2)
     out = method(color, depth, coc, s, 20.0)         # channel CoC offsets -+2 px
@@ -70,7 +70,7 @@ def test_energy_per_channel_is_kept(method):
     # isolated highlights at several depths (near, focus, far) on black, away from the borders
     # (each disc inside its CoC patch: where a blur reaches sharp surroundings the lens DOF
     # itself changes the light with the CoC, and the half-resolution difference carries that
-    # change into red and blue, docs/axial-ca.md)
+    # change into red and blue, docs/lens-character.md)
     h, w = 96, 128
     color = np.zeros((h, w, 3), np.float32)
     coc = np.zeros((h, w), np.float32)

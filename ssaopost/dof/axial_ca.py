@@ -10,7 +10,7 @@ infinity; focused at infinity there is none). In front of the focus (c < 0) SHIF
 more and blue less than green: a bright object there gets a red rim outside its edge and a
 blue-cyan one inside; behind the focus the colours swap (tests/test_axial_ca.py).
 
-Method (figures: docs/axial-ca.md, benchmarks/axial_ca.py). Green (and the alpha) is the
+Method (figures: docs/lens-character.md, benchmarks/axial_ca.py). Green (and the alpha) is the
 lens DOF at green's CoC, bit for bit. Red and blue add a central difference taken at half
 resolution: L(c -+ d) ~ L(c) -+ (L_h(c + d) - L_h(c - d)) / 2, where L_h is the lens DOF of the
 2x2-averaged RGB (CoCs and base halved, one far layer fewer), bilinearly upsampled. Both
@@ -24,7 +24,7 @@ plus about half of one; its error against the exact per-channel run (three full 
 resolution's: fringes are about 2 px soft and weaker, and a shift whose CoC change is under a
 half-resolution pixel at the focus (d < 0.5 px) leaves in-focus pixels sharp in every channel.
 On the generated axial_edges scene at SHIFT 0.2 the difference gains 1.5 dB over the lens DOF
-without axial colour against the ray-cast truth, the exact run 6.1 dB (docs/axial-ca.md).
+without axial colour against the ray-cast truth, the exact run 6.1 dB (docs/lens-character.md).
 """
 
 from __future__ import annotations
