@@ -5,7 +5,7 @@ Per scene (the nine Cycles refscenes when ../shared/refscenes is there, and the 
 of each) of the round lens DOF, of ``--axial-ca`` and of the exact per-channel run (three lens
 DOFs), over the lens DOF's; tone-mapped PSNR (x / (1 + x) on both) of ``--axial-ca`` and of the
 plain lens DOF against the exact per-channel run. On ``axial_edges`` also the PSNR of all three
-against the ray-cast truth with a focus per channel (``ssaopost.scenes.render_axial_truth``;
+against the ray-cast truth with a focus per channel (``ssaopost.measure.scenes.render_axial_truth``;
 rendered once into --cache (in the temporary folder), 256 rays per pixel: a few minutes on two cores).
 
     python benchmarks/axial_ca.py [--refscenes ../shared/refscenes] [--shift 0.1 0.2]
@@ -14,19 +14,19 @@ rendered once into --cache (in the temporary folder), 256 rays per pixel: a few 
 from __future__ import annotations
 
 import argparse
-import tempfile
 import dataclasses
 import math
+import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-from ssaopost import bench
 from ssaopost._kernels._jit import threads
-from ssaopost.axial_ca import axial_lens_dof, exact_axial_lens_dof
-from ssaopost.camera import LensConstants, coc_px
-from ssaopost.dof_lens import apply_lens_dof
+from ssaopost.dof.axial_ca import axial_lens_dof, exact_axial_lens_dof
+from ssaopost.dof.lens import apply_lens_dof
+from ssaopost.dof.optics import LensConstants, coc_px
+from ssaopost.measure import bench
 from ssaopost.settings import DOFSettings
 
 

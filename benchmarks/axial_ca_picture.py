@@ -12,16 +12,16 @@ per pixel, a few minutes on two cores). Needs matplotlib (pip install 'ssaopost[
 from __future__ import annotations
 
 import argparse
-import tempfile
 import dataclasses
+import tempfile
 from pathlib import Path
 
 import numpy as np
 
-from ssaopost import bench
-from ssaopost.axial_ca import axial_lens_dof, exact_axial_lens_dof
-from ssaopost.camera import LensConstants, coc_px
-from ssaopost.dof_lens import apply_lens_dof
+from ssaopost.dof.axial_ca import axial_lens_dof, exact_axial_lens_dof
+from ssaopost.dof.lens import apply_lens_dof
+from ssaopost.dof.optics import LensConstants, coc_px
+from ssaopost.measure import bench
 from ssaopost.settings import DOFSettings
 
 #: Crops (y0, x0, size) at 640x360: a checker edge of the near board (before the focus) and

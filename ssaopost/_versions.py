@@ -19,7 +19,7 @@ def versions() -> dict:
 
     from . import __version__
     from ._kernels._jit import threading_info
-    from .exr import oiio_version
+    from .io.exr import oiio_version
 
     info = {"ssaopost": __version__, "python": sys.version.split()[0],
             "platform": platform.platform(), "numpy": numpy.__version__,

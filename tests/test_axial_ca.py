@@ -1,4 +1,4 @@
-"""Axial chromatic aberration (``--axial-ca``, :mod:`ssaopost.axial_ca`): the channel CoCs, the
+"""Axial chromatic aberration (``--axial-ca``, :mod:`ssaopost.dof.axial_ca`): the channel CoCs, the
 fringe colours in front of and behind the focus, energy, SHIFT 0, hard inputs, the CLI and the
 ray-cast truth with a focus per channel."""
 
@@ -9,19 +9,18 @@ import warnings
 import numpy as np
 import pytest
 from click.testing import CliRunner
-
-from ssaopost import scenes
-from ssaopost.axial_ca import (axial_lens_dof, channel_coc_offsets, exact_axial_lens_dof)
-from ssaopost.camera import LensConstants, coc_px
-from ssaopost.dof import apply_dof
-from ssaopost.dof_lens import apply_lens_dof
-from ssaopost.errors import SettingsError
-from ssaopost.exr import read_exr
-from ssaopost.info import describe_file
-from ssaopost.settings import DOFSettings, Settings
+from conftest import make_camera
 from ssaopost_cli.main import cli
 
-from conftest import make_camera
+from ssaopost.dof.axial_ca import axial_lens_dof, channel_coc_offsets, exact_axial_lens_dof
+from ssaopost.dof.dispatch import apply_dof
+from ssaopost.dof.lens import apply_lens_dof
+from ssaopost.dof.optics import LensConstants, coc_px
+from ssaopost.errors import SettingsError
+from ssaopost.frames.info import describe_file
+from ssaopost.io.exr import read_exr
+from ssaopost.measure import scenes
+from ssaopost.settings import DOFSettings, Settings
 
 METHODS = (axial_lens_dof, exact_axial_lens_dof)
 
@@ -52,7 +51,7 @@ def _edge_frame(c, h=40, w=64):
 def test_fringe_colours_swap_across_the_focus(method, c):
     # SHIFT > 0 focuses red farther: in front (c < 0) red is blurred more and blue less than
     # green, so the dark side of an edge turns red and the bright side blue; behind, the other
-    # way round (docs/axial-ca.md)
+    # way round (docs/lens-character.md)
     color, depth, coc = _edge_frame(c)
     s = DOFSettings(max_coc_px=40.0, axial_ca=0.2)
     out = method(color, depth, coc, s, 20.0)         # channel CoC offsets -+2 px
@@ -71,7 +70,7 @@ def test_energy_per_channel_is_kept(method):
     # isolated highlights at several depths (near, focus, far) on black, away from the borders
     # (each disc inside its CoC patch: where a blur reaches sharp surroundings the lens DOF
     # itself changes the light with the CoC, and the half-resolution difference carries that
-    # change into red and blue, docs/axial-ca.md)
+    # change into red and blue, docs/lens-character.md)
     h, w = 96, 128
     color = np.zeros((h, w, 3), np.float32)
     coc = np.zeros((h, w), np.float32)

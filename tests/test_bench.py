@@ -6,13 +6,12 @@ import json
 import numpy as np
 import pytest
 from click.testing import CliRunner
-
-from ssaopost import bench
-from ssaopost.exr import write_channels
-from ssaopost.settings import AOSettings
+from conftest import make_camera, textured, trace_planes
 from ssaopost_cli.main import cli
 
-from conftest import make_camera, textured, trace_planes
+from ssaopost.io.exr import write_channels
+from ssaopost.measure import bench
+from ssaopost.settings import AOSettings
 
 
 @pytest.fixture
@@ -85,7 +84,7 @@ def test_every_method_has_four_quality_points():
 
 def test_bench_cli(scene_dir, tmp_path, monkeypatch):
     # only the fast baseline points and tiny lens-character scenes, to keep the test short
-    from ssaopost import lens_bench
+    from ssaopost.measure import lens_bench
 
     monkeypatch.setattr(lens_bench, "GENERATED_SIZE", (48, 27))
     monkeypatch.setattr(lens_bench, "GENERATED_DOF_RAYS", 4)
@@ -140,3 +139,14 @@ def test_dof_scene_table_puts_blender_beside_the_lens():
              ("none", "-", 20.0)]]
     line = bench.dof_scene_table(rows).splitlines()[2]
     assert line.startswith("| s | 40.00 | 41.00 | 35.00 | 36.00 | 20.00 | 21.00 | - / - / - |")
+
+
+def test_every_method_is_benched_at_four_quality_levels():
+    from ssaopost.measure.bench import method_points
+
+    counts = {}
+    for p in method_points():
+        counts[(p.effect, p.method)] = counts.get((p.effect, p.method), 0) + 1
+    assert {k: v >= 4 for k, v in counts.items()} == {
+        ("ao", "hemisphere"): True, ("ao", "gtao"): True,
+        ("dof", "gather"): True, ("dof", "lens"): True}

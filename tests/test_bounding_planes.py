@@ -1,15 +1,15 @@
 """Issue 20: a large plane with nothing visible behind it (a ground, a floor, a wall) continues
-where the depth buffer does not show it (ssaopost.gtao.bounding_planes, BOUNDING_PLANES)."""
+where the depth buffer does not show it (ssaopost.ao.gtao.bounding_planes, BOUNDING_PLANES)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from ssaopost import gtao as gtao_mod
-from ssaopost import scenes
 from ssaopost._kernels import raycast as rk
-from ssaopost.camera import Camera
-from ssaopost.gtao import bounding_planes, compute_gtao
+from ssaopost.ao import gtao as gtao_mod
+from ssaopost.ao.gtao import bounding_planes, compute_gtao
+from ssaopost.geometry.camera import Camera
+from ssaopost.measure import scenes
 from ssaopost.settings import AOSettings
 
 CAM = Camera(320, 240, 440.0, 160.0, 120.0, 50.0, 36.0)

@@ -12,7 +12,6 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
-
 from conftest import make_camera, textured, trace_planes, write_frame
 from ssaopost_cli import farm
 from ssaopost_cli.main import cli
@@ -135,7 +134,7 @@ def _openjd_run(openjd, params: dict, *extra):
 
 def _chunks(log: str):
     """Each task's frames, as the runtime logged its chunk (1001-1002 or 1001,1002)."""
-    from ssaopost.batch import parse_frames
+    from ssaopost.frames.sequence import parse_frames
 
     return [parse_frames(c) for c in re.findall(r"Frame\(CHUNK\[INT\]\) = (\S+)", log)]
 

@@ -1,4 +1,4 @@
-"""Axial chromatic aberration (``ssaopost.axial_ca``): the half-resolution pass helpers."""
+"""Axial chromatic aberration (``ssaopost.dof.axial_ca``): the half-resolution pass helpers."""
 
 from __future__ import annotations
 

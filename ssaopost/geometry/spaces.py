@@ -18,8 +18,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from ..settings import NORMAL_SPACES
 from .camera import SKY_DEPTH, Camera
-from .settings import NORMAL_SPACES
 
 #: A pixel is "confident" when its depth normal and its given normal are both within this
 #: many degrees of their 4 neighbours' (a flat neighbourhood: no silhouette, no crease).

@@ -33,10 +33,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import exr
-from ._kernels import raycast as rk
-from .camera import Camera
-from .errors import OutputError, SettingsError
+from .._kernels import raycast as rk
+from ..errors import OutputError, SettingsError
+from ..geometry.camera import Camera
+from ..io import exr
 
 #: Depth written for "no geometry", as in the Cycles reference files.
 SKY_DEPTH_VALUE = 1.0e10
@@ -677,7 +677,7 @@ def _header(r: RenderedScene) -> dict:
         "ao:semantics": "ground truth at the pixel-centre point: cosine-weighted hemisphere, "
                         "1 = no hit within ao:distance_m, sky 0",
         "lab:scene": r.spec.name,
-        "lab:renderer": "ssaopost.scenes (numba ray caster)",
+        "lab:renderer": "ssaopost.measure.scenes (numba ray caster)",
         "lab:seed": int(r.samples["seed"]),
         "lab:units": "metres",
     }
@@ -718,7 +718,7 @@ def scene_json(r: RenderedScene) -> dict:
         "scene": spec.name,
         "description": spec.description,
         "exercises": spec.exercises,
-        "renderer": "ssaopost.scenes numba ray caster (analytic planes, spheres, rotated boxes)",
+        "renderer": "ssaopost.measure.scenes numba ray caster (analytic planes, spheres, rotated boxes)",
         "camera": {
             "resolution": [cam.width, cam.height],
             "pixel_aspect": 1.0,
@@ -859,7 +859,7 @@ AXIAL_CA_SCENE = SceneSpec(
 
 def channel_focus_distances(focus_distance: float, shift: float) -> tuple[float, float, float]:
     """(red, green, blue) planar focus distances of axial colour ``shift`` (the model of
-    :mod:`ssaopost.axial_ca`: 1/S_red = (1 - shift/2)/S, 1/S_blue = (1 + shift/2)/S)."""
+    :mod:`ssaopost.dof.axial_ca`: 1/S_red = (1 - shift/2)/S, 1/S_blue = (1 + shift/2)/S)."""
     s = float(focus_distance)
     return s / (1.0 - 0.5 * shift), s, s / (1.0 + 0.5 * shift)
 
