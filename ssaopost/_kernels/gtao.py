@@ -99,6 +99,13 @@ _HALF_PI = 0.5 * math.pi
 #: Tangent-plane continuations tried per side (the nearest depth jumps; each reads a normal)
 PLANE_JOINS_PER_SIDE = 1
 
+#: Two consecutive samples of a side are joined by the depth-buffer surface between them when
+#: their depths differ by at most the larger of their slab depths (thickness_map: T, thinner
+#: near curved silhouettes) and JOIN_MIN_DEPTH * T. Joining every pair under T closed the open
+#: space below an overhang (a chin or an ear over the ground, the ground seen under it); see
+#: ssaopost.gtao (the join rule) for the measurement.
+JOIN_MIN_DEPTH = 0.5
+
 #: Confidence = 1 - CONF_GUESS_SCALE g (clamped to [0, 1]), g the weighted fraction of the
 #: hemisphere measure whose visibility rests on a guess: directions found free whose ray passes
 #: behind a sample's slab (space no view has seen; weight CONF_HIDDEN_WEIGHT), directions
@@ -655,6 +662,7 @@ def _make_pixel(with_conf):
                 pfz = 0.0
                 pfh = 0.0
                 pzs = 0.0
+                pth = 0.0
                 pj = 0
                 for k in range(steps):
                     off = step_off[k]
@@ -764,14 +772,14 @@ def _make_pixel(with_conf):
                                                     nx, ny, nz, wx, wy, wz, inv_pn, gamma, sg,
                                                     cg, f_mid, g_lo, g_mid, inv_total)
                     # the depth-buffer surface between this sample and the previous one,
-                    # when their depths differ by less than the thickness; else, with
+                    # when their depths differ by at most their slabs (JOIN_MIN_DEPTH); else, with
                     # plane_join, this sample's tangent plane continued back to the previous
                     # sample's view ray when the continuation stays hidden behind that sample
                     # (the depth buffer does not contradict it): the ground in front of a wall,
                     # shorter on screen than a step, still reaches the wall's base. One call
                     # site for both (a second one made the whole kernel slower).
                     if have_prev and not (beyond and pzs - z >= radius_world):
-                        join = abs(zs - pzs) <= thickness_world
+                        join = abs(zs - pzs) <= max(pth if zs > pzs else th_s, JOIN_MIN_DEPTH * thickness_world)
                         jx_ = pfx
                         jy_ = pfy
                         jz_ = pfz
@@ -815,6 +823,7 @@ def _make_pixel(with_conf):
                     pfz = fz
                     pfh = fh
                     pzs = zs
+                    pth = th_s
                     pj = si       # its normal is read only if the border extension needs it
             for q in range(planes.shape[0] if plane_on else 0):
                 if not (plane_on >> q) & 1:
