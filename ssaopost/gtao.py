@@ -115,13 +115,13 @@ PLANE_JOIN = True
 
 #: The join rule (``_kernels.gtao.JOIN_MIN_DEPTH``): two consecutive samples of a side are
 #: joined by the depth-buffer surface between them only when their depths differ by at most the
-#: nearer one's slab depth (T, or less near a curved silhouette) or JOIN_MIN_DEPTH * T. Joining
-#: every pair under T walled off the space between a curved silhouette and the ground seen
-#: behind it (organic's heads' chins, sphere_plane's sphere: the ground there too dark, with
-#: high confidence). Measured with ``benchmarks/ao_accuracy.py`` (docs/ao-accuracy.md): organic
-#: 22.02 -> 24.75, sphere_plane 30.19 -> 34.50, cornell 28.11 -> 28.84 dB, refscene mean 26.17
-#: -> 27.03 dB, no refscene down by more than 0.07 dB. The larger of the two samples' slabs
-#: instead of the nearer one's (0.5 T at least) gave sphere_plane 30.47, the mean 26.57 dB.
+#: larger of their slab depths (T, or less near a curved silhouette or on bumpy normals) or
+#: JOIN_MIN_DEPTH * T. Joining every pair under T walled a curved silhouette down to the
+#: bump-mapped ground seen behind it (organic's chins: the ground there too dark, with high
+#: confidence). Measured with ``benchmarks/ao_accuracy.py`` (docs/ao-accuracy.md): organic
+#: 22.02 -> 24.84 dB, no scene of the 9 refscenes and 7 generated ones down by more than 0.04.
+#: The nearer sample's slab alone reached a refscene mean of 27.03 dB but cost fence and poles
+#: 0.35 dB (thin curved bars lose their joins).
 
 #: Bounding planes: at most this many large planes of the frame with no visible point behind
 #: them (a ground, a floor, a room's walls: see :func:`bounding_planes`) are taken to continue

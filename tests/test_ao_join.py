@@ -1,8 +1,9 @@
 """Issue 20: two consecutive samples of a GTAO side are joined by the depth-buffer surface
-between them only when the nearer one's slab reaches the farther one (``_kernels.gtao``,
-JOIN_MIN_DEPTH). Joining every pair closer than the thickness T walled off the space between a
-curved silhouette and the ground seen behind it: the ground around a sphere resting on it was
-too dark (mean error -0.017 where the ray-cast AO is under 0.9; -0.002 with the rule)."""
+between them only when one of their slabs (or JOIN_MIN_DEPTH * T) reaches across their depth
+difference (``_kernels.gtao``). Joining every pair closer than the thickness T walled off the
+space between a curved silhouette and a bump-mapped ground seen behind it (both slabs short:
+curvature, and the bump normals' variation): the ground around a sphere resting on it was too
+dark (mean error -0.017 where the ray-cast AO is under 0.9; -0.002 with the rule)."""
 
 from __future__ import annotations
 
@@ -30,12 +31,21 @@ def _sphere_on_ground():
 def test_ground_around_a_sphere_resting_on_it_is_not_walled_off():
     r = _sphere_on_ground()
     depth = r.depth_view
-    ao = compute_gtao(depth, r.normal_view, r.camera, AOSettings(quality="high"), 0.6).ao
     h, w = depth.shape
     pos = r.position_view.reshape(-1, 3).astype(np.float64)
     m = r.cam_to_world
     z_world = (pos @ m[:3, :3].T + m[:3, 3])[:, 2].reshape(h, w)
-    sel = np.isfinite(depth) & (z_world < 1e-3) & ao_score_mask(depth) & (r.ao < 0.9)
+    ground = np.isfinite(depth) & (z_world < 1e-3)
+    # bump-mapped ground: shading normals tilted by up to 3 degrees, per pixel (the ray-cast
+    # truth keeps the geometric normal: the tilts average out over the region)
+    yy, xx = np.mgrid[0:h, 0:w]
+    tilt = 0.05 * np.stack((np.sin(1.9 * xx + 0.7 * yy), np.cos(1.3 * yy - 0.4 * xx),
+                            np.zeros((h, w))), axis=-1)
+    n = np.where(ground[..., None], r.normal_view + tilt, r.normal_view)
+    n = n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-9)
+    n = np.where(np.isfinite(depth)[..., None], n, 0.0).astype(np.float32)
+    ao = compute_gtao(depth, n, r.camera, AOSettings(quality="high"), 0.6).ao
+    sel = ground & ao_score_mask(depth) & (r.ao < 0.9)
     assert sel.sum() > 2000                 # the occluded ground around the sphere
     err = ao[sel] - r.ao[sel]
     # with every pair under T joined: bias -0.017, mean |error| 0.021 (the ray-cast AO's own

@@ -101,9 +101,9 @@ PLANE_JOINS_PER_SIDE = 1
 
 #: Two consecutive samples of a side are joined by the depth-buffer surface between them when
 #: their depths differ by at most the larger of their slab depths (thickness_map: T, thinner
-#: near curved silhouettes) and JOIN_MIN_DEPTH * T. Joining every pair under T closed the open
-#: space below an overhang (a chin or an ear over the ground, the ground seen under it); see
-#: ssaopost.gtao (the join rule) for the measurement.
+#: near curved silhouettes and on bumpy normals) and JOIN_MIN_DEPTH * T. Joining every pair
+#: under T closed the open space below an overhang (a chin over a bump-mapped ground seen
+#: under it); see ssaopost.gtao (the join rule) for the measurement.
 JOIN_MIN_DEPTH = 0.5
 
 #: Confidence = 1 - CONF_GUESS_SCALE g (clamped to [0, 1]), g the weighted fraction of the
@@ -779,7 +779,7 @@ def _make_pixel(with_conf):
                     # shorter on screen than a step, still reaches the wall's base. One call
                     # site for both (a second one made the whole kernel slower).
                     if have_prev and not (beyond and pzs - z >= radius_world):
-                        join = abs(zs - pzs) <= max(pth if zs > pzs else th_s, JOIN_MIN_DEPTH * thickness_world)
+                        join = abs(zs - pzs) <= max(pth, th_s, JOIN_MIN_DEPTH * thickness_world)
                         jx_ = pfx
                         jy_ = pfy
                         jz_ = pfz
