@@ -100,6 +100,13 @@ _HALF_PI = 0.5 * math.pi
 #: Tangent-plane continuations tried per side (the nearest depth jumps; each reads a normal)
 PLANE_JOINS_PER_SIDE = 1
 
+#: Two consecutive samples of a side are joined by the depth-buffer surface between them when
+#: their depths differ by at most the larger of their slab depths (thickness_map: T, thinner
+#: near curved silhouettes and on bumpy normals) and JOIN_MIN_DEPTH * T. Joining every pair
+#: under T closed the open space below an overhang (a chin over a bump-mapped ground seen
+#: under it); see ssaopost.ao.gtao (the join rule) for the measurement.
+JOIN_MIN_DEPTH = 0.5
+
 #: Confidence = 1 - CONF_GUESS_SCALE g (clamped to [0, 1]), g the weighted fraction of the
 #: hemisphere measure whose visibility rests on a guess: directions found free whose ray passes
 #: behind a sample's slab (space no view has seen; weight CONF_HIDDEN_WEIGHT), directions
@@ -700,6 +707,7 @@ def _march_side(sgn, x, y, z, p, search_px, dsx, dsy, basis, frame, cdf, depth_t
     pfz = 0.0
     pfh = 0.0
     pzs = 0.0
+    pth = 0.0
     pj = 0
     for kk in range(cst.steps):
         off = step_off[kk]
@@ -785,14 +793,14 @@ def _march_side(sgn, x, y, z, p, search_px, dsx, dsy, basis, frame, cdf, depth_t
                 hidden |= _mark_segment(np.int64(0), (kx, ky, kz), (bx_, by_, bz_), kh,
                                         bx_ * nx + by_ * ny + bz_ * nz, r2, min_h, frame, cdf)
         # the depth-buffer surface between this sample and the previous one,
-        # when their depths differ by less than the thickness; else, with
+        # when their depths differ by at most their slabs (JOIN_MIN_DEPTH); else, with
         # plane_join, this sample's tangent plane continued back to the previous
         # sample's view ray when the continuation stays hidden behind that sample
         # (the depth buffer does not contradict it): the ground in front of a wall,
         # shorter on screen than a step, still reaches the wall's base. One call
         # site for both (a second one made the whole kernel slower).
         if have_prev and not (beyond and pzs - z >= radius_world):
-            join = abs(zs - pzs) <= cst.thickness_world
+            join = abs(zs - pzs) <= max(pth, th_s, JOIN_MIN_DEPTH * cst.thickness_world)
             jx_ = pfx
             jy_ = pfy
             jz_ = pfz
@@ -829,6 +837,7 @@ def _march_side(sgn, x, y, z, p, search_px, dsx, dsy, basis, frame, cdf, depth_t
         pfz = fz
         pfh = fh
         pzs = zs
+        pth = th_s
         pj = si       # its normal is read only if the border extension needs it
     return mask, unknown, seen, assumed, hidden
 
