@@ -154,3 +154,27 @@ def test_a_png_cut_short_is_an_error_and_not_published(tmp_path, monkeypatch):
         exr.write_png(tmp_path / "full.png", rgb)
     assert "disk full" in str(err.value) and "\n" not in str(err.value)
     assert sorted(os.listdir(tmp_path)) == ["cut.png", "ok.png"]
+
+
+def test_an_empty_temporary_of_a_killed_writer_is_stale_at_once(tmp_path):
+    # A writer killed after its EXR writer truncated the temporary but before any data (small
+    # frames are written at close) leaves a young, empty file: a rerun a moment later must
+    # remove it, since only a live writer's lock, never age or size, marks one in use.
+    import subprocess
+    import sys
+    import time
+
+    from ssaopost.frames.batch import _remove_stale
+    from ssaopost.io.exr import temp_in_use
+
+    code = ("import os, sys; from ssaopost.io.exr import atomic_path\n"
+            "with atomic_path(sys.argv[1], overwrite=False) as tmp:\n"
+            "    open(tmp, 'wb').close(); print(tmp, flush=True); os._exit(9)\n")
+    r = subprocess.run([sys.executable, "-c", code, str(tmp_path / "shot.0001.exr")],
+                       capture_output=True, text=True)
+    assert r.returncode == 9, r.stderr
+    tmp = r.stdout.strip()
+    assert os.path.exists(tmp) and os.path.getsize(tmp) == 0
+    assert not temp_in_use(tmp)
+    assert _remove_stale([tmp], time.time() + 1.0) == [tmp]
+    assert os.listdir(tmp_path) == []      # nothing else was left (no unlocked-name file)

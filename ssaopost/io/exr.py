@@ -503,10 +503,10 @@ def _reason(exc: OSError) -> str:
     return exc.strerror or str(exc)
 
 
-#: An unlocked, empty temporary modified less than this many seconds ago is left alone: a
-#: writer takes its lock just after ``mkstemp`` creates the file, and one stopped (SIGSTOP) in
-#: that instant keeps its file for this long at least.
-TEMP_LOCK_GRACE_S = 60.0
+#: The suffix a temporary has between its creation and its writer's lock (:func:`_locked_temp`):
+#: batch never takes such a file for a temporary, so one named like a temporary is always
+#: locked while its writer lives.
+_UNLOCKED_SUFFIX = ".new"
 
 
 def temp_in_use(path) -> bool:
@@ -525,10 +525,45 @@ def temp_in_use(path) -> bool:
             fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
         except OSError:       # held by a live writer (or a lock we cannot take)
             return True
-        st = os.fstat(fd)
-        return st.st_size == 0 and time.time() - st.st_mtime < TEMP_LOCK_GRACE_S
+        # its writer locked it before giving it this name (_locked_temp): however young or
+        # empty (a writer opens it with truncation and may write it only at close), it is
+        # abandoned
+        return False
     finally:
         os.close(fd)
+
+
+def _locked_temp(path: str, folder: str, suffix: str) -> tuple[int, str]:
+    """A new file beside ``path`` under a temporary's name, exclusively locked by this process
+    (its fd and its path). ``mkstemp`` creates it under another name (a suffix batch ignores),
+    the lock is taken, and only then is it linked under the temporary's name: a file named like
+    a temporary whose lock can be taken is abandoned, whatever its age. The link never replaces
+    a file (in a shared folder another user's name is left alone and a new name drawn)."""
+    for _ in range(8):
+        fd, new = tempfile.mkstemp(prefix="." + Path(path).stem + ".",
+                                   suffix=".tmp" + suffix + _UNLOCKED_SUFFIX, dir=folder)
+        tmp = new[:-len(_UNLOCKED_SUFFIX)]
+        try:
+            _lock(fd)
+            try:
+                os.link(new, tmp)
+            except FileExistsError:
+                _discard(fd, new)
+                continue
+            except OSError as exc:       # a file system without hard links
+                if exc.errno not in (errno.EPERM, errno.EOPNOTSUPP, errno.ENOTSUP, errno.EMLINK):
+                    raise
+                if os.path.lexists(tmp):
+                    _discard(fd, new)
+                    continue
+                os.rename(new, tmp)
+                return fd, tmp
+            os.unlink(new)
+        except BaseException:
+            _discard(fd, new)
+            raise
+        return fd, tmp
+    raise FileExistsError(errno.EEXIST, "every temporary name drawn was taken")
 
 
 @dataclass
@@ -587,7 +622,8 @@ def atomic_path(path, *, overwrite: bool, suffix: str = ".exr", verify=None,
     """Yield a temporary path beside ``path``; on success publish it as ``path``.
 
     The temporary is ``mkstemp``'s file (with the umask's permissions), exclusively locked
-    while it is written (:func:`temp_in_use`). After the block it is flushed to disk
+    from before it has a temporary's name until it is published (:func:`_locked_temp`,
+    :func:`temp_in_use`). After the block it is flushed to disk
     (``fsync``: late write errors, a full disk or quota on network file systems, show there),
     checked to be still the file we created and, with ``verify`` (``verify(tmp, fd)`` returns
     None or what is wrong), complete. Then it is published: without ``overwrite`` never over
@@ -601,14 +637,12 @@ def atomic_path(path, *, overwrite: bool, suffix: str = ".exr", verify=None,
     check_output_target(path, overwrite)
     folder = check_output_folder(path)
     try:
-        fd, tmp = tempfile.mkstemp(prefix="." + Path(path).stem + ".", suffix=".tmp" + suffix,
-                                   dir=folder)
+        fd, tmp = _locked_temp(path, folder, suffix)
     except OSError as exc:
         raise OutputError(path, f"cannot create a file in {folder}: {_reason(exc)}") from None
     # The writer opens this file itself (with truncation). On ext4 a truncated file is written
     # back in close(); the fsync below writes it anyway, so that costs nothing extra.
     try:
-        _lock(fd)
         os.fchmod(fd, 0o666 & ~_umask())
         yield tmp
         _finish(fd, tmp, path, verify)
