@@ -10,7 +10,7 @@ scored pixels with confidence >= 0.9 (scoring as ``ssaopost bench``: ``ssaopost.
 ``--base`` the same default AO of another checkout (its ``ssaopost`` package, loaded under
 another name) is scored too, and CPU time (``time.process_time``) of the two is compared in
 interleaved rounds on every scene (the fastest round of each). SCENE_DIR defaults to
-``../shared/refscenes`` next to the repository (see :func:`_default_scenes`).
+``../shared/refscenes`` next to the repository (see ``_common.default_refscenes``).
 """
 
 from __future__ import annotations
@@ -23,12 +23,13 @@ import tempfile
 import time
 from pathlib import Path
 
+from _common import default_refscenes
+
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from ssaopost.ao.gtao import compute_gtao  # noqa: E402
 from ssaopost.measure.bench import (  # noqa: E402
     ao_score_mask,
     confidence_stats,
@@ -37,16 +38,6 @@ from ssaopost.measure.bench import (  # noqa: E402
     interior_mask,
     load_scene,
 )
-from ssaopost.settings import AOSettings  # noqa: E402
-
-
-def _default_scenes() -> Path:
-    """``../shared/refscenes`` beside the repository (or beside its parent folder, for a
-    worktree one level further down)."""
-    for up in (ROOT.parent, ROOT.parent.parent):
-        if (up / "shared" / "refscenes").is_dir():
-            return up / "shared" / "refscenes"
-    return ROOT.parent / "shared" / "refscenes"
 
 
 def _load_base(path: str):
@@ -68,7 +59,7 @@ def _run(gtao, settings_mod, scene, confidence=False):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("scene_dir", nargs="?", default=str(_default_scenes()))
+    ap.add_argument("scene_dir", nargs="?", default=str(default_refscenes()))
     ap.add_argument("--png", help="write the worst scene's error map here")
     ap.add_argument("--base", help="an older checkout to compare with (accuracy and CPU time)")
     ap.add_argument("--rounds", type=int, default=7, help="timing rounds (with --base)")

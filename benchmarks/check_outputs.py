@@ -29,6 +29,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from _common import default_refscenes
+
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -44,15 +46,6 @@ def _module(new: str, old: str):
         return importlib.import_module(new)
     except ModuleNotFoundError:
         return importlib.import_module(old)
-
-
-def _default_scenes() -> Path:
-    """``../shared/refscenes`` beside the repository (or beside its parent, for a worktree one
-    level further down)."""
-    for up in (ROOT.parent, ROOT.parent.parent):
-        if (up / "shared" / "refscenes").is_dir():
-            return up / "shared" / "refscenes"
-    return ROOT.parent / "shared" / "refscenes"
 
 
 def _generate(folder: Path, size: str) -> Path:
@@ -181,7 +174,7 @@ def _save_in(checkout: Path, out_dir: Path, args) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("scene_dir", nargs="?", type=Path, default=_default_scenes())
+    ap.add_argument("scene_dir", nargs="?", type=Path, default=default_refscenes())
     mode = ap.add_mutually_exclusive_group(required=True)
     mode.add_argument("--other", type=Path, help="the other checkout (B); A is this one")
     mode.add_argument("--save", type=Path, help="write this checkout's outputs into DIR")

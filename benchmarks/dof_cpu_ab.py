@@ -16,11 +16,10 @@ table: CPU ms per frame, A / B. Only the library is timed (no I/O).
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import subprocess
 import sys
 from pathlib import Path
+
+from _common import default_refscenes, run_worker
 
 WORKER = r"""
 import json, sys, time
@@ -49,17 +48,10 @@ print(json.dumps(out))
 """
 
 
-def run_worker(checkout: Path, folder: str, repeats: int, threads: int) -> dict:
-    env = dict(os.environ, PYTHONPATH=str(checkout), NUMBA_NUM_THREADS=str(threads))
-    res = subprocess.run([sys.executable, "-c", WORKER, folder, str(repeats)], cwd=checkout,
-                         env=env, capture_output=True, text=True, check=True)
-    return json.loads(res.stdout.strip().splitlines()[-1])
-
-
 def main(argv=None) -> int:
     here = Path(__file__).resolve().parent.parent
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("scene_dir", nargs="?", default=str(here.parent / "shared" / "refscenes"))
+    ap.add_argument("scene_dir", nargs="?", default=str(default_refscenes()))
     ap.add_argument("--other", required=True, help="the other checkout (B)")
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--repeats", type=int, default=3)
@@ -72,7 +64,7 @@ def main(argv=None) -> int:
     best: dict[str, dict[str, float]] = {"A": {}, "B": {}}
     for _ in range(args.rounds):
         for side, path in sides.items():
-            for name, t in run_worker(path, args.scene_dir, args.repeats, args.threads).items():
+            for name, t in run_worker(path, WORKER, (args.scene_dir, args.repeats), args.threads).items():
                 best[side][name] = min(best[side].get(name, float("inf")), t)
     print(f"A = {sides['A']}, B = {sides['B']}; fastest of {args.rounds} rounds x "
           f"{args.repeats} runs, CPU time per frame, {args.threads} kernel thread(s)\n")

@@ -17,11 +17,10 @@ table: CPU ms per frame, A / B.
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import subprocess
 import sys
 from pathlib import Path
+
+from _common import default_refscenes, run_worker
 
 WORKER = r"""
 import json, sys, time
@@ -73,26 +72,10 @@ print(json.dumps(out))
 """
 
 
-def run_worker(checkout: Path, folder: str, repeats: int, threads: int) -> dict:
-    env = dict(os.environ, PYTHONPATH=str(checkout), NUMBA_NUM_THREADS=str(threads))
-    res = subprocess.run([sys.executable, "-c", WORKER, folder, str(repeats)], cwd=checkout,
-                         env=env, capture_output=True, text=True, check=True)
-    return json.loads(res.stdout.strip().splitlines()[-1])
-
-
-def _default_scenes(here: Path) -> Path:
-    """``../shared/refscenes`` beside the repository (or beside its parent, for a worktree one
-    level further down)."""
-    for up in (here.parent, here.parent.parent):
-        if (up / "shared" / "refscenes").is_dir():
-            return up / "shared" / "refscenes"
-    return here.parent / "shared" / "refscenes"
-
-
 def main(argv=None) -> int:
     here = Path(__file__).resolve().parent.parent
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("scene_dir", nargs="?", default=str(_default_scenes(here)))
+    ap.add_argument("scene_dir", nargs="?", default=str(default_refscenes()))
     ap.add_argument("--other", required=True, help="the other checkout (B)")
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--repeats", type=int, default=2)
@@ -105,7 +88,7 @@ def main(argv=None) -> int:
     best: dict[str, dict] = {"A": {}, "B": {}}
     for _ in range(args.rounds):
         for side, path in sides.items():
-            for name, per_kernel in run_worker(path, args.scene_dir, args.repeats,
+            for name, per_kernel in run_worker(path, WORKER, (args.scene_dir, args.repeats),
                                                args.threads).items():
                 mine = best[side].setdefault(name, {})
                 for k, t in per_kernel.items():
