@@ -276,33 +276,30 @@ def compute_gtao(depth_view: np.ndarray, normal_view: np.ndarray | None, camera:
                                want_bent, SLICE_PRIOR, PLANE_JOIN)
     planes = bounding_planes(depth, normals, camera) if BOUNDING_PLANES > 0 else None
     _k.gtao_main(depth, normals, depth_thick, pyramid, consts, raw, bent, conf_raw, planes)
-    ao = raw
-    if settings.denoise:
-        ao = np.empty_like(raw)
-        _k.denoise(raw, depth, normals, fpx, cx, cy, int(div), DENOISE_HALF,
-                   DENOISE_PLANE_TOL_REL, ao)
-    if div > 1:
-        full = np.empty((h, w), np.float32)
-        _k.upsample(ao, depth, normals, fpx, cx, cy, int(div), DENOISE_PLANE_TOL_REL, full)
-        ao = full
-        if want_bent:
-            # debug output: each pixel takes the nearest grid sample (grid pixel i sits at
-            # pixel div * i), at most div / 2 px away
-            iy = np.minimum(np.rint(np.arange(h) / div).astype(np.int64), bent.shape[0] - 1)
-            ix = np.minimum(np.rint(np.arange(w) / div).astype(np.int64), bent.shape[1] - 1)
-            bent = np.ascontiguousarray(bent[iy[:, None], ix[None, :]])
+
+    def to_full_resolution(grid):
+        # the edge-aware blur on the grid, then the joint bilateral upsampling to every pixel
+        if settings.denoise:
+            out = np.empty_like(grid)
+            _k.denoise(grid, depth, normals, fpx, cx, cy, int(div), DENOISE_HALF,
+                       DENOISE_PLANE_TOL_REL, out)
+            grid = out
+        if div > 1:
+            full = np.empty((h, w), np.float32)
+            _k.upsample(grid, depth, normals, fpx, cx, cy, int(div), DENOISE_PLANE_TOL_REL, full)
+            grid = full
+        return grid
+
+    ao = to_full_resolution(raw)
+    if div > 1 and want_bent:
+        # debug output: each pixel takes the nearest grid sample (grid pixel i sits at
+        # pixel div * i), at most div / 2 px away
+        iy = np.minimum(np.rint(np.arange(h) / div).astype(np.int64), bent.shape[0] - 1)
+        ix = np.minimum(np.rint(np.arange(w) / div).astype(np.int64), bent.shape[1] - 1)
+        bent = np.ascontiguousarray(bent[iy[:, None], ix[None, :]])
     conf = None
     if confidence:
-        conf = conf_raw
-        if settings.denoise:
-            conf = np.empty_like(conf_raw)
-            _k.denoise(conf_raw, depth, normals, fpx, cx, cy, int(div), DENOISE_HALF,
-                       DENOISE_PLANE_TOL_REL, conf)
-        if div > 1:
-            full_c = np.empty((h, w), np.float32)
-            _k.upsample(conf, depth, normals, fpx, cx, cy, int(div), DENOISE_PLANE_TOL_REL,
-                        full_c)
-            conf = full_c
+        conf = to_full_resolution(conf_raw)
         conf = np.clip(np.nan_to_num(conf, nan=0.0), 0.0, 1.0).astype(np.float32)
         conf[~np.isfinite(depth)] = 1.0
     finish_ao(ao, depth)    # ours (H, W) float32: NaN -> 1, clamped to [0, 1], sky 1
