@@ -83,3 +83,41 @@ def test_the_ground_occludes_the_columns_lower_metre(monkeypatch):
         bias[k] = float(np.mean(ao[sel] - truth[sel]))
     assert bias[0] > 0.04, bias             # without the plane the lower metre is too bright
     assert abs(bias[3]) < 0.3 * bias[0], bias
+
+
+def _wall_point_ao(h, radius, n=2000):
+    """Cosine-weighted AO of a point on a wall h above an infinite floor (normal along the
+    wall's, cut-off radius): 1 minus the measure of the directions that meet the floor within
+    radius, on an (n x n) midpoint grid of the cosine-weighted disc parametrisation."""
+    u = (np.arange(n) + 0.5) / n
+    s2, phi = np.meshgrid(u, 2.0 * np.pi * u)
+    down = np.sqrt(s2) * np.sin(phi)        # the direction's component towards the floor
+    return 1.0 - float(np.mean(down * radius > h))
+
+
+def test_a_floor_under_a_tenth_of_the_frame_is_found():
+    # a level camera 0.63 m above a floor looking at a wall 12 m away (the principal point low
+    # in the frame): the floor, seen at 3 degrees, is 7 % of the frame (a grazing floor below a
+    # backdrop, as the bokeh scenes' and the generated fence's), and the wall's band within R
+    # of the floor is occluded by it (analytic truth); without the floor's plane the march
+    # alone leaves that band too bright
+    cam = Camera(320, 240, 440.0, 160.0, 200.0, 50.0, 36.0)
+    dx, dy = _rays(cam)
+    with np.errstate(divide="ignore"):
+        t_floor = np.where(dy < 0, 0.63 / -dy, np.inf)
+    depth = np.minimum(t_floor, 12.0).astype(np.float32)
+    floor = t_floor < 12.0
+    assert 0.05 < floor.mean() < 0.1
+    normals = np.zeros(depth.shape + (3,), np.float32)
+    normals[..., 2] = np.where(floor, 0.0, 1.0)
+    normals[..., 1] = np.where(floor, 1.0, 0.0)
+    planes = bounding_planes(depth, normals, cam)
+    assert planes.shape == (2, 4), planes
+    np.testing.assert_allclose(planes[1], [0.0, 1.0, 0.0, 0.63], atol=1e-3)
+    radius = 0.3
+    ao = compute_gtao(depth, normals, cam, AOSettings(quality="high"), radius).ao
+    height = 0.63 + dy * 12.0               # of each wall pixel above the floor
+    band = ~floor & (height > 0.02) & (height < 0.25)
+    assert band.sum() > 100
+    truth = np.vectorize(lambda h: _wall_point_ao(h, radius, 400))(height[band])
+    assert abs(float(np.mean(ao[band] - truth))) < 0.01, float(np.mean(ao[band] - truth))

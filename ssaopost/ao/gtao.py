@@ -132,8 +132,14 @@ PLANE_JOIN = True
 BOUNDING_PLANES = 3
 #: A bounding plane must hold at least this fraction of the frame's geometry samples, within
 #: BOUNDING_PLANE_TOL_REL of their depth; at most BOUNDING_PLANE_BEHIND of them may lie
-#: farther behind it than that.
-BOUNDING_PLANE_MIN_FRACTION = 0.1
+#: farther behind it than that. A floor seen at grazing angles below a backdrop covers few
+#: rows (5-10 % of the samples in the bokeh scenes, stairs, cornell's side wall, the generated
+#: fence and poles) and is where the screen-space march loses most (its samples differ in
+#: depth by more than a slab, so they are not joined): 0.1 left those floors out (bokeh
+#: scenes +4.6, fence +2.1, poles +2.1, cornell +1.0 dB with 0.05; 0.02 and 0.03 find the
+#: same planes; no scene of the 9 + 7 loses; docs/ao-accuracy.md). The "nothing behind"
+#: test (BOUNDING_PLANE_BEHIND), not the size, is what keeps table tops and box faces out.
+BOUNDING_PLANE_MIN_FRACTION = 0.05
 BOUNDING_PLANE_TOL_REL = 0.01
 BOUNDING_PLANE_BEHIND = 0.002
 
