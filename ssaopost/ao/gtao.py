@@ -137,7 +137,8 @@ BOUNDING_PLANES = 3
 #: fence and poles) and is where the screen-space march loses most (its samples differ in
 #: depth by more than a slab, so they are not joined): 0.1 left those floors out (bokeh
 #: scenes +4.6, fence +2.1, poles +2.1, cornell +1.0 dB with 0.05; 0.02 and 0.03 find the
-#: same planes; no scene of the 9 + 7 loses; docs/ao-accuracy.md). The "nothing behind"
+#: same planes; no scene of the 9 + 7 loses, nor of 24 camera variants,
+#: benchmarks/ao_camera_variants.py; docs/ao-accuracy.md). The "nothing behind"
 #: test (BOUNDING_PLANE_BEHIND), not the size, is what keeps table tops and box faces out.
 BOUNDING_PLANE_MIN_FRACTION = 0.05
 BOUNDING_PLANE_TOL_REL = 0.01
