@@ -134,12 +134,13 @@ BOUNDING_PLANES = 3
 #: BOUNDING_PLANE_TOL_REL of their depth; at most BOUNDING_PLANE_BEHIND of them may lie
 #: farther behind it than that. A floor seen at grazing angles below a backdrop covers few
 #: rows (5-10 % of the samples in the bokeh scenes, stairs, cornell's side wall, the generated
-#: fence and poles) and is where the screen-space march loses most (its samples differ in
-#: depth by more than a slab, so they are not joined): 0.1 left those floors out (bokeh
-#: scenes +4.6, fence +2.1, poles +2.1, cornell +1.0 dB with 0.05; 0.02 and 0.03 find the
-#: same planes; no scene of the 9 + 7 loses, nor of 24 camera variants,
-#: benchmarks/ao_camera_variants.py; docs/ao-accuracy.md). The "nothing behind"
-#: test (BOUNDING_PLANE_BEHIND), not the size, is what keeps table tops and box faces out.
+#: fence and poles, less the samples near the crease that the backdrop's plane claims first)
+#: and is where the screen-space march loses most (its samples differ in depth by more than
+#: a slab, so they are not joined): 0.1 left those floors out (bokeh scenes +4.6, fence +2.1,
+#: poles +2.1, cornell +1.0 dB with 0.05; 0.02 and 0.03 find the same planes; no scene of the
+#: 9 + 7 loses, nor of 24 camera variants, benchmarks/ao_camera_variants.py;
+#: docs/ao-accuracy.md). The "nothing behind" test (BOUNDING_PLANE_BEHIND), not the size, is
+#: what keeps table tops and box faces out.
 BOUNDING_PLANE_MIN_FRACTION = 0.05
 BOUNDING_PLANE_TOL_REL = 0.01
 BOUNDING_PLANE_BEHIND = 0.002
