@@ -110,15 +110,19 @@ JOIN_MIN_DEPTH = 0.5
 #: Confidence = 1 - CONF_GUESS_SCALE g (clamped to [0, 1]), g the weighted fraction of the
 #: hemisphere measure whose visibility rests on a guess: directions found free whose ray passes
 #: behind a sample's slab (space no view has seen; weight CONF_HIDDEN_WEIGHT), directions
-#: blocked only by an assumed slab thickness or a continued tangent plane, not by the visible
-#: surface between samples (CONF_ASSUMED_WEIGHT), and off-screen directions given the slice
-#: prior's visibility v (weight 2 v (1 - v): an extrapolated partial occlusion is the doubtful
-#: case, a slice seen all free or all blocked much less so). Measured with
-#: ``benchmarks/ao_accuracy.py`` over the nine Cycles refscenes: the mean absolute AO error on
-#: conf < 0.5 is 5.6 times that on conf >= 0.9, and 75 % of the scored pixels have conf >= 0.9;
-#: counting every off-screen direction as a guess made the confidence anti-informative (the
-#: slice prior is mostly right: ratio 0.6).
-CONF_GUESS_SCALE = 1.0
+#: blocked only by an assumed slab thickness, a continued tangent plane or a bounding plane,
+#: not by the visible surface between samples (CONF_ASSUMED_WEIGHT), and off-screen directions
+#: given the slice prior's visibility v (weight 2 v (1 - v): an extrapolated partial occlusion
+#: is the doubtful case, a slice seen all free or all blocked much less so); counting every
+#: off-screen direction as a guess made the confidence anti-informative (the slice prior is
+#: mostly right). The scale 0.7 (conf >= 0.9 where under 1/7 of the measure is guessed) is
+#: chosen over all 16 scenes pooled, the nine Cycles refscenes and the seven generated ones
+#: (``benchmarks/ao_accuracy.py`` on each folder; docs/ao-accuracy.md): mean absolute AO error
+#: on conf < 0.5 5.6 times that on conf >= 0.9, 74 % of the scored pixels at conf >= 0.9
+#: (refscenes alone 5.6 and 79 %). At 1.0 the pooled share was 67 %: the generated scenes'
+#: guesses (a fence's bar thickness, a ground continued behind columns) are mostly right, so
+#: there the error does not grow as the confidence falls at any scale.
+CONF_GUESS_SCALE = 0.7
 CONF_HIDDEN_WEIGHT = 1.0
 CONF_ASSUMED_WEIGHT = 0.5
 
