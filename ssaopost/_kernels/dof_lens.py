@@ -101,6 +101,27 @@ def level0_share(l0, f):
     return 1.0 - f if l0 == 0 else 0.0
 
 
+#: ``lev0`` of a highlight (:func:`mark_highlights`) is HIGHLIGHT_LEV0 - L0 (L0 its level from
+#: :func:`level_prep`, its share f kept): its colour goes to level 0 alone, its coverage stays
+#: on L0 and L0 + 1 as any pixel's. The coverage only normalises the layer, so a highlight then
+#: leaves neither a hole nor a surplus of coverage where its exact level-0 shape and the coarse
+#: approximation of that shape differ: the layer's coverage is what it would be without the
+#: highlight path, and the highlight keeps its light for every aperture (the hole of the coarse
+#: shape under the exact shape took up to 1.9 % of a ratio-2 highlight's light at 16 px and
+#: 3.4 % with an aperture image; ``benchmarks/lens_energy.py``).
+HIGHLIGHT_LEV0 = -2
+
+
+@kernel
+def level0_weights(l0, f):
+    """(colour, coverage) weights on level 0 of a defocused pixel (``level_prep``'s L0 and
+    share f; a highlight's colour weight is 1, its coverage is its level's split)."""
+    if l0 <= HIGHLIGHT_LEV0:
+        return 1.0, level0_share(HIGHLIGHT_LEV0 - l0, f)
+    wt = level0_share(l0, f)
+    return wt, wt
+
+
 @kernel
 def quantise_radius(r, rq_per_px, nq):
     """The table index of radius r, clamped to 1 .. nq - 1 (before the conversion to an
@@ -141,7 +162,7 @@ def count_sources_full(y0, y1, coc, lev0, levf, rq_per_px, nq, q_map, q_self, lu
             a = abs(c)
             if a < 0.5:
                 continue
-            if has_levels and level0_share(lev0[y, x], levf[y, x]) <= 0.0:
+            if has_levels and level0_weights(lev0[y, x], levf[y, x])[0] <= 0.0:
                 continue
             q = level0_radius(a, rq_per_px, nq, q_map)
             if q <= q_self:
@@ -168,7 +189,7 @@ def fill_sources_full(y0, y1, color, coc, far_edges, lev0, levf, rmax, rq_per_px
             a = abs(c)
             if a < 0.5:
                 continue
-            wt = level0_share(lev0[y, x], levf[y, x]) if has_levels else 1.0
+            wt, wc = level0_weights(lev0[y, x], levf[y, x]) if has_levels else (1.0, 1.0)
             if wt <= 0.0:
                 continue
             q = level0_radius(a, rq_per_px, nq, q_map)
@@ -187,7 +208,7 @@ def fill_sources_full(y0, y1, color, coc, far_edges, lev0, levf, rmax, rq_per_px
             s = wt / lut_area[shape, q]
             for ch in range(nchan):
                 src_v[i, ch] = color[y, x, ch] * s
-            src_v[i, nchan] = s
+            src_v[i, nchan] = wc / lut_area[shape, q]
 
 
 @row_parallel(rows_of(0, 0))  # rows of coc
@@ -330,9 +351,9 @@ def highlight_histogram(y0, y1, color, coc, base, mip_data, mip_off, mip_h, mip_
 
 @row_parallel(rows_of(0, 0, weight=0.25))  # rows of bins
 def mark_highlights(y0, y1, bins, coc, first_bin, lev0, levf, row_max):
-    """Pixels whose :func:`highlight_histogram` bin is at least first_bin go to level 0 only
-    (lev0 0, share 0: :func:`level_prep`'s encoding); row_max[y] = the largest |c| among
-    them (0 if none)."""
+    """Pixels whose :func:`highlight_histogram` bin is at least first_bin put their colour on
+    level 0 only (lev0 HIGHLIGHT_LEV0 - L0, share kept: their coverage stays on their levels);
+    row_max[y] = the largest |c| among them (0 if none)."""
     h, w = coc.shape
     for y in range(y0, y1):
         row_max[y] = 0.0
@@ -340,8 +361,7 @@ def mark_highlights(y0, y1, bins, coc, first_bin, lev0, levf, row_max):
             j = bins[y, x]
             if j == NO_BIN or j < first_bin:
                 continue
-            lev0[y, x] = 0
-            levf[y, x] = 0.0
+            lev0[y, x] = HIGHLIGHT_LEV0 - lev0[y, x]
             row_max[y] = max(row_max[y], abs(coc[y, x]))
 
 
@@ -436,8 +456,13 @@ def _splat_row_x(y, color, coc, lev0, levf, far_edges, level, xas, xbs, fxs, hro
         xa = run_xa
         xb = run_xb
         if x < ww:
-            # the pixel's share of this level (1 - levf on its own level, levf on the next)
+            # the pixel's share of this level (1 - levf on its own level, levf on the next);
+            # a highlight's colour is on level 0 (paint 0), its coverage here
             l0 = lev0[y, x]
+            paint = 1.0
+            if l0 <= HIGHLIGHT_LEV0:
+                l0 = HIGHLIGHT_LEV0 - l0
+                paint = 0.0
             if l0 == level:
                 wt = 1.0 - levf[y, x]
             elif l0 + 1 == level and l0 >= 0:
@@ -465,6 +490,12 @@ def _splat_row_x(y, color, coc, lev0, levf, far_edges, level, xas, xbs, fxs, hro
         wa = wt * (1.0 - fx)
         wb = wt * fx
         a = abs(c)
+        a_cov += wa
+        b_cov += wb
+        a_coc += a * wa
+        b_coc += a * wb
+        if paint == 0.0:
+            continue
         cv = color[y, x, 0]
         a0 += cv * wa
         b0 += cv * wb
@@ -478,10 +509,6 @@ def _splat_row_x(y, color, coc, lev0, levf, far_edges, level, xas, xbs, fxs, hro
             cv = color[y, x, 3]
             a3 += cv * wa
             b3 += cv * wb
-        a_cov += wa
-        b_cov += wb
-        a_coc += a * wa
-        b_coc += a * wb
 
 
 @inline_kernel

@@ -632,9 +632,11 @@ def brightness_pyramid(col, cmax: float):
 
 
 def select_highlights(col, coc, base: float, mip, lev0, levf) -> float:
-    """Move the highlights among the pixels bound for a coarse level to level 0 (in lev0 and
-    levf, :func:`_k.level_prep`'s encoding), within the span budget. Returns the span-table
-    radius that their CoCs need (0 if none). ``mip``: :func:`brightness_pyramid`."""
+    """Move the colour of the highlights among the pixels bound for a coarse level to level 0
+    (in lev0, ``_k.HIGHLIGHT_LEV0``'s encoding: their coverage stays on their levels, so the
+    layer's normalisation keeps their light whatever the aperture), within the span budget.
+    Returns the span-table radius that their CoCs need (0 if none). ``mip``:
+    :func:`brightness_pyramid`."""
     h, w = coc.shape
     hist = np.empty((h, _k.HIGHLIGHT_BINS), dtype=np.float64)
     bins = np.empty((h, w), dtype=np.uint8)

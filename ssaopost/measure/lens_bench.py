@@ -98,13 +98,16 @@ ENERGY_FULL_BASE = 16.0
 def highlight_frame(height: int = 180, width: int = 320, coc: float = ENERGY_COC_PX):
     """A black background behind the focus (CoC +coc) with 3x3 px highlights (value 50) on a
     grid, alternately on the background and in front of the focus (-coc): (color RGB float32,
-    depth, coc). (A far highlight amid in-focus pixels would be hidden by them: they are nearer.)"""
+    depth, coc). (A far highlight amid in-focus pixels would be hidden by them: they are nearer.)
+    The highlights stay a CoC inside the frame: a bokeh that crosses the edge is mirrored
+    back, which keeps the light of symmetric shapes only (an asymmetric one, such as the star,
+    is flipped there while the background's coverage is not full)."""
     color = np.zeros((height, width, 3), np.float32)
     cocs = np.full((height, width), coc, np.float32)
     step = int(2 * coc)
     n = 0
-    for y in range(step // 2, height - 2, step):
-        for x in range(step // 2, width - 2, step):
+    for y in range(step // 2, height - int(coc) + 1, step):
+        for x in range(step // 2, width - int(coc) + 1, step):
             color[y - 1:y + 2, x - 1:x + 2] = (50.0, 40.0, 30.0)
             cocs[y - 1:y + 2, x - 1:x + 2] = coc if n % 2 == 0 else -coc
             n += 1
