@@ -91,17 +91,30 @@ def test_ratio_table_area_is_the_ellipse():
 def test_energy_of_isolated_highlights(coc, monkeypatch):
     # every source is normalised by its own shape's area, and a highlight's coverage stays on
     # its coarse levels (its colour alone goes to level 0): exact for every position-independent
-    # aperture, with the levels or at full resolution. The cat's eye's far field is divided by a
-    # coverage that its shapes' drift towards the centre changes (as the vignetted thin lens's
-    # per-pixel average does), see also the next test.
+    # aperture, with the levels or at full resolution. The cat's eye's far highlights carry the
+    # light of the vignetted thin lens whose pixels average their passing rays (2-6 % less
+    # here, the slow reference below; its near ones keep theirs): the frame's total follows
+    # that within 1 % (see test_cats_eye_far_highlight_keeps_the_vignetted_thin_lens_light).
     monkeypatch.setattr(lens_bench, "ENERGY_COC_PX", coc)
     monkeypatch.setattr(lens_bench, "ENERGY_FULL_BASE", coc)
     color, depth, cocs = lens_bench.highlight_frame(coc=coc)
+    h, w = cocs.shape
+    centres = [(y, x) for y, x in zip(*np.nonzero(color[..., 0] > 0))
+               if color[y - 1, x, 0] > 0 and color[y + 1, x, 0] > 0 and color[y, x - 1, 0] > 0
+               and color[y, x + 1, 0] > 0]
     rows = lens_bench.energy_rows()
     for row in rows:
-        cats = row["aperture"].startswith("cat's eye")
-        assert row["energy_full"] == pytest.approx(1.0, abs=0.035 if cats else 0.001), row
-        assert row["energy_levels"] == pytest.approx(1.0, abs=0.035 if cats else 0.005), row
+        amount = {"cat's eye 0.5": 0.5, "cat's eye 1": 1.0}.get(row["aperture"])
+        if amount is None:
+            assert row["energy_full"] == pytest.approx(1.0, abs=0.001), row
+            assert row["energy_levels"] == pytest.approx(1.0, abs=0.005), row
+            continue
+        expect = np.mean([_vignetted_thin_lens_energy(x + 0.5 - w / 2, y + 0.5 - h / 2, coc / 2,
+                                                      amount, float(np.hypot(w / 2, h / 2)),
+                                                      step=0.1) if cocs[y, x] > 0 else 1.0
+                          for y, x in centres])
+        assert row["energy_full"] == pytest.approx(expect, abs=0.01), row
+        assert row["energy_levels"] == pytest.approx(expect, abs=0.01), row
 
 
 def _highlight_grid(coc, offset, nx=3, ny=2):
@@ -147,6 +160,46 @@ def test_each_highlight_keeps_its_light_through_every_aperture_with_the_levels(c
                 win = (slice(max(y - r, 0), y + r + 1), slice(max(x - r, 0), x + r + 1))
                 assert out[win].sum() / src[win].sum() == pytest.approx(1.0, abs=0.005), \
                     (fields, offset, (y, x))
+
+
+def _vignetted_thin_lens_energy(qx, qy, r, amount, r_corner, step=0.05):
+    """Slow reference: the light of a far point at (qx, qy) px from the frame centre (CoC 2 r)
+    through the thin lens with the cat's eye's barrel whose pixels average the rays that pass
+    (the ray caster's model): pixel p sees the point through aperture point u = (p - q) / r
+    (unit disc) if u also passes the barrel, the unit disc displaced by -amount p / r_corner
+    (p's own barrel), and p divides by its passing area (the lens of two unit discs)."""
+    g = np.arange(-r - 1.0, r + 1.0 + 1e-9, step)
+    px, py = np.meshgrid(qx + g, qy + g)
+    ux, uy = (px - qx) / r, (py - qy) / r
+    bx, by = -amount * px / r_corner, -amount * py / r_corner
+    seen = (ux * ux + uy * uy <= 1.0) & ((ux - bx) ** 2 + (uy - by) ** 2 <= 1.0)
+    d = np.minimum(np.hypot(bx, by), 2.0)
+    area = 2.0 * np.arccos(d / 2.0) - d / 2.0 * np.sqrt(4.0 - d * d)
+    return float((seen / (r * r * area)).sum() * step * step)
+
+
+@pytest.mark.parametrize("base", [16.0, 6.0])
+def test_cats_eye_far_highlight_keeps_the_vignetted_thin_lens_light(base):
+    # What keeps the light means for the cat's eye: the barrel clips the aperture, and a pixel
+    # of the vignetted thin lens (the ray caster's truth) averages the rays that pass, so a
+    # uniform surface stays uniform and a lamp's bokeh carries the light that its pixels'
+    # passing rays see: 4 % less than the round lens's here. The lens DOF's far field is
+    # normalised by the layer's coverage, which does the same. A far highlight swept across
+    # the position bins' edges (x 71, y 72) follows that light within the issue's 0.5 % at full
+    # resolution and 2 % with the levels (hard bin edges: -7.7 % at full resolution, a seam in
+    # the coverage; the bins are now dithered). The near field keeps its light exactly: next test.
+    w, h, coc, amount = 320, 180, 16.0, 1.0
+    r_corner = float(np.hypot(w / 2, h / 2))
+    y = 70
+    for x in range(40, 100, 6):
+        color = np.zeros((h, w, 3), np.float32)
+        color[y - 1:y + 2, x - 1:x + 2] = 50.0
+        out = apply_lens_dof(color, np.ones((h, w), np.float32), np.full((h, w), coc, np.float32),
+                             DOFSettings(cats_eye=amount, lens_base_coc_px=base))
+        ref = _vignetted_thin_lens_energy(x + 0.5 - w / 2, y + 0.5 - h / 2, coc / 2, amount,
+                                          r_corner)
+        assert out.astype(np.float64).sum() / color.sum() == pytest.approx(
+            ref, abs=0.005 if base >= coc else 0.02), x
 
 
 def test_cats_eye_keeps_the_near_field_light():

@@ -402,11 +402,62 @@ def cats_eye_tables(blades: int, rotation_deg: float, base: float, ratio: float,
     lut_len = np.ascontiguousarray(np.concatenate([p[3] for p in parts], axis=1))
     lut_reach = np.ascontiguousarray(np.concatenate([p[4] for p in parts], axis=1))
     lut_area = np.ascontiguousarray(np.concatenate([p[5] for p in parts], axis=1))
-    ix = np.minimum((np.arange(width) * nbx) // max(width, 1), nbx - 1)
-    iy = np.minimum((np.arange(height) * nby) // max(height, 1), nby - 1)
-    q_bin = ((iy[:, None] * nbx + ix[None, :]) * nq).astype(np.int16)
+    return rmax, nq, lut_off, lut_len, lut_reach, lut_area, cats_eye_q_bin(width, height, nq)
+
+
+#: The R2 sequence's steps (the plastic number's inverse powers): thresholds from the pixel (or
+#: coarse cell) coordinates that spread evenly over [0, 1) in every small window (the cat's
+#: eye's dithered bins; on a coarse level they run over the level's own cells).
+_R2_A1, _R2_A2 = 0.7548776662466927, 0.5698402909980532
+
+
+def cats_eye_bin_map(width: int, height: int, nbx: int, nby: int, level: int = 0,
+                     dither: bool = True) -> np.ndarray:
+    """The cat's-eye position bin (by * nbx + bx, int64 (height, width)) of every pixel, or on a
+    coarse level of every 2^level-px cell (repeated over the cell's pixels; a cell counts at its
+    centre pixel, as the kernels' ``level_bin`` reads it), dithered between the two bins whose
+    centres enclose it along each axis: the farther bin is taken with its linear weight as
+    probability, by an R2 threshold of the cell's coordinates. A hard bin edge shifts the
+    shapes of its two sides against each other (the barrel's displacement jumps by 0.19 AMOUNT
+    radii at 9 bins across), so the layer's coverage had a seam there that took up to 11 % of a
+    highlight's light at AMOUNT 1 (``benchmarks/lens_energy.py``); dithered, the shapes' mean
+    follows the barrel's linear displacement. Deterministic: the same map for every frame.
+    ``dither`` False: the bin that holds the pixel (the highlights' crisp shapes)."""
+    if not dither:
+        ix = np.minimum((np.arange(width) * nbx) // max(width, 1), nbx - 1)
+        iy = np.minimum((np.arange(height) * nby) // max(height, 1), nby - 1)
+        return iy[:, None] * nbx + ix[None, :]
+    s = 1 << level
+    hl, wl = -(-height // s), -(-width // s)
+
+    def axis(n, nl, nb):
+        centre = np.minimum(np.arange(nl) * s + s // 2, n - 1) + 0.5       # px
+        u = centre * nb / max(n, 1) - 0.5                                  # bins, centres at integers
+        lo = np.floor(u)
+        return (np.clip(lo, 0, nb - 1).astype(np.int64),
+                np.clip(lo + 1, 0, nb - 1).astype(np.int64), u - lo)
+    x0, x1, fx = axis(width, wl, nbx)
+    y0, y1, fy = axis(height, hl, nby)
+    xx, yy = np.arange(wl)[None, :], np.arange(hl)[:, None]
+    tx = np.mod(0.5 + xx * _R2_A1 + yy * _R2_A2, 1.0)
+    ty = np.mod(0.5 + xx * _R2_A2 + yy * _R2_A1, 1.0)
+    bx = np.where(tx < fx[None, :], x1[None, :], x0[None, :])
+    by = np.where(ty < fy[:, None], y1[:, None], y0[:, None])
+    cells = by * nbx + bx
+    if s > 1:
+        cells = np.repeat(np.repeat(cells, s, axis=0), s, axis=1)[:height, :width]
+    return cells
+
+
+@functools.lru_cache(maxsize=16)
+def cats_eye_q_bin(width: int, height: int, nq: int, level: int = 0,
+                   dither: bool = True) -> np.ndarray:
+    """The kernels' per-pixel table row offset of the cat's eye (bin * nq, int16, read-only)
+    on ``level`` (:func:`cats_eye_bin_map` on :func:`cats_eye_grid`)."""
+    nbx, nby = cats_eye_grid(width, height, nq)
+    q_bin = (cats_eye_bin_map(width, height, nbx, nby, level, dither) * nq).astype(np.int16)
     q_bin.setflags(write=False)
-    return rmax, nq, lut_off, lut_len, lut_reach, lut_area, q_bin
+    return q_bin
 
 
 #: Radii (px) up to which the level-0 discs are variance-matched on the tables; beyond it the
@@ -681,7 +732,8 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
     plan = _plan(col, stats, cmax, settings)
     levels = _LevelBuffers(h, w, plan.nlev, plan.nlayers, plan.nc)
     lev0, levf, row_mask, table_radius = _level_split(col, coc, cmax, plan)
-    plan = plan._replace(tables=_lens_tables(settings, table_radius, plan.base, w, h))
+    plan = plan._replace(tables=_highlight_bins(
+        _lens_tables(settings, table_radius, plan.base, w, h), lev0))
 
     tasks = [functools.partial(_scatter_level, plan, levels, col, coc, lev0, levf, row_mask, lev)
              for lev in range(1, plan.nlev)]
@@ -900,11 +952,15 @@ def _scatter_level(plan: _Plan, levels: _LevelBuffers, col, coc, lev0, levf, row
     cnt = np.zeros((hl, t.rmax + 1), dtype=np.int64)
     scale = float(1 << lev)
     rq = float(RADIUS_STEPS_PER_PX)
-    _k.count_sources_level(acc, coc_acc, span, scale, rq, t.nq, t.lut_reach, t.q_bin, cnt)
+    # the cat's eye: the level's own dithered bins (the full-resolution ones, read at the
+    # cells' centre pixels, would alias the dither)
+    q_bin = t.q_bin if t.q_bin.shape[0] == 0 else cats_eye_q_bin(coc.shape[1], coc.shape[0],
+                                                                   t.nq, lev)
+    _k.count_sources_level(acc, coc_acc, span, scale, rq, t.nq, t.lut_reach, q_bin, cnt)
     row_start, reach_ge = _build_sources(cnt, t.rmax)
     sx, sk, sq, sv = _source_arrays(int(row_start[-1]), nc)
     _k.fill_sources_level(acc, coc_acc, span, scale, t.rmax, rq, t.nq, t.lut_reach, t.lut_area,
-                          t.q_bin, row_start, reach_ge, sx, sk, sq, sv)
+                          q_bin, row_start, reach_ge, sx, sk, sq, sv)
     _k.spread_level(row_start, reach_ge, t.rmax, sx, sk, sq, sv, t.lut_off, t.lut_len,
                     levels.view(lev), levels.flag(lev))
 
@@ -942,6 +998,20 @@ def _lens_tables(settings: DOFSettings, table_radius: float, base: float, w: int
     q_self = _own_pixel_q(blades, rot, base, ratio, image)
     q_map = level0_radius_map(blades, rot, table_radius, ratio, image)
     return _Tables(rmax, nq, lut_off, lut_len, lut_reach, lut_area, q_bin, q_self, q_map)
+
+
+def _highlight_bins(t: _Tables, lev0) -> _Tables:
+    """The cat's eye: the highlights (``_k.HIGHLIGHT_LEV0``) take the bin that holds them, not
+    a dithered one, so their level-0 bokeh keep one crisp shape (dithered, a lamp's pixels mix
+    two barrel positions: bokeh_lamps_cats_eye 27.49 -> 27.31 dB tone-mapped); the rest stay
+    dithered, so the layer's coverage that normalises them has no seams."""
+    if t.q_bin.shape[0] == 0 or lev0.shape[0] == 0:
+        return t
+    hi = lev0 <= _k.HIGHLIGHT_LEV0
+    if not hi.any():
+        return t
+    h, w = lev0.shape
+    return t._replace(q_bin=np.where(hi, cats_eye_q_bin(w, h, t.nq, 0, False), t.q_bin))
 
 
 def finish_layers(near, tn, bgp, bgw, const_alpha: float, out):
