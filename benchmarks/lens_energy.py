@@ -10,7 +10,9 @@ offsets (the highlights' positions against the coarse levels' pixels and the cat
 position bins). Per aperture and CoC: the frame's output light over its input light (mean of
 R, G, B), and the smallest and largest ratio of one highlight (the light in a window of
 +-1.5 c around it; the windows do not overlap, also for an aperture ratio 0.5: 2 c wide). With ``--other DIR`` the same for the checkout DIR
-(imported by PYTHONPATH in a fresh interpreter), side by side.
+(imported by PYTHONPATH in a fresh interpreter), side by side. For the round cat's eye, the
+far highlights' light against the vignetted thin lens whose pixels average the rays that pass
+the barrel (the ray caster's model): the light that the cat's eye keeps.
 """
 
 from __future__ import annotations
@@ -19,6 +21,8 @@ import argparse
 import json
 import sys
 from pathlib import Path
+
+import numpy as np
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
@@ -85,6 +89,7 @@ with tempfile.TemporaryDirectory() as tmp:
         for c in cocs:
             tot_in = tot_out = 0.0
             lo, hi = 1e9, -1e9
+            far = []            # (x, y from the frame centre, frame half-diagonal, energy)
             for off in offsets:
                 color, depth, coc, centres = frame(float(c), off)
                 out = apply_lens_dof(color, depth, coc, s).astype(np.float64).mean(axis=2)
@@ -92,14 +97,49 @@ with tempfile.TemporaryDirectory() as tmp:
                 tot_in += src.sum()
                 tot_out += out.sum()
                 r = int(1.5 * c)
+                h, w = coc.shape
                 for (y, x) in centres:
                     win = (slice(max(y - r, 0), y + r + 1), slice(max(x - r, 0), x + r + 1))
                     e = out[win].sum() / src[win].sum()
                     lo, hi = min(lo, e), max(hi, e)
+                    if coc[y, x] > 0:
+                        far.append((x + 0.5 - w / 2, y + 0.5 - h / 2, float(np.hypot(w, h) / 2), e))
             rows.append({"aperture": label, "coc": c, "frame": tot_out / tot_in,
-                         "min": lo, "max": hi})
+                         "min": lo, "max": hi, "far": far})
 print(json.dumps(rows))
 """
+
+
+def vignetted_thin_lens_energy(qx, qy, r, amount, r_corner, step=0.1) -> float:
+    """The light of a far point at (qx, qy) px from the frame centre (CoC 2 r) through the
+    round thin lens with the cat's eye's barrel, whose pixels average the rays that pass (the
+    ray caster's model; the same slow reference as tests/test_lens_character.py)."""
+    g = np.arange(-r - 1.0, r + 1.0 + 1e-9, step)
+    px, py = np.meshgrid(qx + g, qy + g)
+    ux, uy = (px - qx) / r, (py - qy) / r
+    bx, by = -amount * px / r_corner, -amount * py / r_corner
+    seen = (ux * ux + uy * uy <= 1.0) & ((ux - bx) ** 2 + (uy - by) ** 2 <= 1.0)
+    d = np.minimum(np.hypot(bx, by), 2.0)
+    area = 2.0 * np.arccos(d / 2.0) - d / 2.0 * np.sqrt(4.0 - d * d)
+    return float((seen / (r * r * area)).sum() * step * step)
+
+
+def cats_eye_against_reference(rows) -> list[str]:
+    """Per round cat's-eye row: its far highlights' light against the vignetted thin lens's."""
+    lines = ["| aperture | CoC px | far highlights | thin lens (reference) min..max | "
+             "lens DOF - reference min..max |", "|---|---|---|---|---|"]
+    for label, fields in APERTURES:
+        if set(fields) != {"cats_eye"}:
+            continue
+        for r in rows:
+            if r["aperture"] != label:
+                continue
+            ref = [vignetted_thin_lens_energy(x, y, r["coc"] / 2, fields["cats_eye"], rc)
+                   for x, y, rc, _e in r["far"]]
+            diff = [e - t for (_x, _y, _rc, e), t in zip(r["far"], ref)]
+            lines.append(f"| {label} | {r['coc']:g} | {len(ref)} | {min(ref):.4f}..{max(ref):.4f}"
+                         f" | {min(diff):+.4f}..{max(diff):+.4f} |")
+    return lines
 
 
 def measure(checkout: Path, cocs, base_coc: float) -> list[dict]:
@@ -129,8 +169,13 @@ def main(argv=None) -> int:
             o = other[i]
             line += f" {o['frame']:.4f} | {o['min']:.4f} | {o['max']:.4f} |"
         print(line)
-    worst = max(abs(r[k] - 1.0) for r in ours for k in ("frame", "min", "max"))
-    print(f"\nlargest deviation from 1 (this checkout): {worst:.4f}")
+    worst = max(abs(r[k] - 1.0) for r in ours for k in ("frame", "min", "max")
+                if not r["aperture"].startswith("cat's eye"))
+    print(f"\nlargest deviation from 1 without the cat's eye (this checkout): {worst:.4f}")
+    for name, rows in (("this checkout", ours), ("other", other)):
+        if rows:
+            print(f"\nCat's eye, {name}: far highlights against the vignetted thin lens\n")
+            print("\n".join(cats_eye_against_reference(rows)))
     return 0
 
 

@@ -208,7 +208,7 @@ def fill_sources_full(y0, y1, color, coc, far_edges, lev0, levf, rmax, rq_per_px
             s = wt / lut_area[shape, q]
             for ch in range(nchan):
                 src_v[i, ch] = color[y, x, ch] * s
-            src_v[i, nchan] = wc / lut_area[shape, q]
+            src_v[i, nchan] = s if wc == wt else wc / lut_area[shape, q]
 
 
 @row_parallel(rows_of(0, 0))  # rows of coc
