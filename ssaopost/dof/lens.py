@@ -38,9 +38,11 @@ render from a single pinhole layer:
 * **Highlights.** A pixel bound for a coarse level that is much brighter than the mean around
   it (a lamp smaller than its bokeh) is scattered at full resolution with its whole CoC, so its
   bokeh keeps the aperture's edge; a span budget per frame keeps the cost flat in the blur
-  (:func:`select_highlights`). On refscene ``bokeh_lights`` (CoC 30 px, base 6) this is the
-  difference between soft blobs and Cycles' crisp hexagons: tone-mapped PSNR 30.2 -> 35.8 dB,
-  as close as scattering everything at full resolution (35.9 dB, base 64).
+  (:func:`select_highlights`). Its coverage stays on its coarse levels, so the layer's
+  normalisation keeps its light whatever the aperture's shape. On refscene ``bokeh_lights``
+  (CoC 30 px, base 6) this is the difference between soft blobs and Cycles' crisp hexagons:
+  tone-mapped PSNR 30.2 -> 35.8 dB, as close as scattering everything at full resolution
+  (35.9 dB, base 64).
 
 Known limits: a single pinhole layer cannot show what is hidden (filled as above); within one
 layer there is no occlusion (near objects overlapping each other blend); a layer boundary
