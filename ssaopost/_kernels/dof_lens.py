@@ -189,9 +189,16 @@ def fill_sources_full(y0, y1, color, coc, far_edges, lev0, levf, rmax, rq_per_px
             a = abs(c)
             if a < 0.5:
                 continue
-            wt, wc = level0_weights(lev0[y, x], levf[y, x]) if has_levels else (1.0, 1.0)
-            if wt <= 0.0:
-                continue
+            wt = 1.0
+            high = False            # a highlight: colour weight 1, coverage its level's split
+            if has_levels:
+                l0 = lev0[y, x]
+                if l0 <= HIGHLIGHT_LEV0:
+                    high = True
+                else:
+                    wt = level0_share(l0, levf[y, x])
+                    if wt <= 0.0:
+                        continue
             q = level0_radius(a, rq_per_px, nq, q_map)
             if q <= q_self:
                 continue
@@ -208,7 +215,9 @@ def fill_sources_full(y0, y1, color, coc, far_edges, lev0, levf, rmax, rq_per_px
             s = wt / lut_area[shape, q]
             for ch in range(nchan):
                 src_v[i, ch] = color[y, x, ch] * s
-            src_v[i, nchan] = s if wc == wt else wc / lut_area[shape, q]
+            src_v[i, nchan] = s
+            if high:
+                src_v[i, nchan] = level0_weights(lev0[y, x], levf[y, x])[1] / lut_area[shape, q]
 
 
 @row_parallel(rows_of(0, 0))  # rows of coc
@@ -459,14 +468,20 @@ def _splat_row_x(y, color, coc, lev0, levf, far_edges, level, xas, xbs, fxs, hro
             # the pixel's share of this level (1 - levf on its own level, levf on the next);
             # a highlight's colour is on level 0 (paint 0), its coverage here
             l0 = lev0[y, x]
-            paint = 1.0
-            if l0 <= HIGHLIGHT_LEV0:
-                l0 = HIGHLIGHT_LEV0 - l0
-                paint = 0.0
+            paint = True
             if l0 == level:
                 wt = 1.0 - levf[y, x]
             elif l0 + 1 == level and l0 >= 0:
                 wt = levf[y, x]
+            elif l0 <= HIGHLIGHT_LEV0:
+                paint = False
+                l0 = HIGHLIGHT_LEV0 - l0
+                if l0 == level:
+                    wt = 1.0 - levf[y, x]
+                elif l0 + 1 == level:
+                    wt = levf[y, x]
+                else:
+                    continue
             else:
                 continue
             if wt <= 0.0:
@@ -494,7 +509,7 @@ def _splat_row_x(y, color, coc, lev0, levf, far_edges, level, xas, xbs, fxs, hro
         b_cov += wb
         a_coc += a * wa
         b_coc += a * wb
-        if paint == 0.0:
+        if not paint:
             continue
         cv = color[y, x, 0]
         a0 += cv * wa
