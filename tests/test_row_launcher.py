@@ -8,7 +8,10 @@ import numpy as np
 import pytest
 
 from ssaopost._kernels._jit import (
+    borrowed,
     get_num_threads,
+    inline_kernel,
+    kernel,
     launch_rows,
     row_parallel,
     rows_of,
@@ -152,3 +155,37 @@ def test_run_tasks_error_reaches_the_caller():
     with threads(2):
         with pytest.raises(RuntimeError, match="task failed"):
             run_tasks([lambda: 1, bad, lambda: 3])
+
+
+@inline_kernel
+def _stage_sum(a, b):
+    # an inlined stage taking arrays, as the GTAO pass's stages do
+    t = 0.0
+    for y in range(a.shape[0]):
+        for x in range(a.shape[1]):
+            t += a[y, x] * b[y, x, 1]
+    return t
+
+
+@kernel
+def _through_views(a, b, out):
+    va = borrowed(a)
+    vb = borrowed(b)
+    out[0] = _stage_sum(va, vb)
+    out[1] = va.shape[0] * 100 + va.shape[1] * 10 + vb.shape[2]
+    out[2] = va.strides[0] * 1000 + va.strides[1]
+    va[0, 0] = 7.0              # the view writes the array itself
+    vb[-1, -1, 1] = 9.0
+
+
+def test_a_borrowed_view_reads_and_writes_the_array_itself():
+    base = np.arange(60, dtype=np.float64).reshape(6, 10)
+    a = base[::2, 1::3]                                  # strided, not contiguous
+    b = np.arange(3 * 3 * 2, dtype=np.float32).reshape(3, 3, 2)
+    want = float((a * b[..., 1]).sum())
+    out = np.zeros(3)
+    _through_views(a, b, out)
+    assert out[0] == want
+    assert out[1] == 3 * 100 + 3 * 10 + 2
+    assert out[2] == a.strides[0] * 1000 + a.strides[1]
+    assert base[0, 1] == 7.0 and b[2, 2, 1] == 9.0

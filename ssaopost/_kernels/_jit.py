@@ -31,7 +31,8 @@ import threading
 from concurrent.futures import ThreadPoolExecutor
 
 import numba
-from numba.core import caching
+from numba.core import caching, types
+from numba.extending import intrinsic
 from numba.core.dispatcher import Dispatcher
 
 from . import kernel_cache_dir, source_key
@@ -106,6 +107,35 @@ def inline_kernel(fn):
     """A small per-pixel helper that takes an array: inlined by numba itself (LLVM does not
     inline helpers with array arguments, and the call costs more than their body)."""
     return _shared_cache(numba.njit(inline="always", **_COMMON)(fn))
+
+
+@intrinsic
+def borrowed(typingctx, ary):
+    """A view of array ``ary`` (same data, shape and strides) that holds no reference to it,
+    for a kernel to hand to the helpers and inlined stages it calls while ``ary`` itself
+    stays alive (an argument of the kernel). Never return it or store it beyond that.
+
+    numba counts the references of every array a function or an inlined stage receives: an
+    atomic increment and decrement per array and call (NRT_incref / NRT_decref, out of line).
+    A view without a meminfo makes them no-ops, or removes them where the view is made in the
+    same function. In the GTAO sample pass, whose stages take 7 arrays per slice side, they
+    were 11 % of its CPU time (perf samples in the two functions); without them the pass
+    took 0.91 of the time (benchmarks/kernel_cpu_ab.py, one thread)."""
+    if not isinstance(ary, types.Array):
+        return None
+
+    def codegen(context, builder, signature, args):
+        src = context.make_array(ary)(context, builder, value=args[0])
+        out = context.make_array(ary)(context, builder)
+        out.data = src.data
+        out.shape = src.shape
+        out.strides = src.strides
+        out.itemsize = src.itemsize
+        out.nitems = src.nitems
+        out.meminfo = context.get_constant_null(types.MemInfoPointer(types.voidptr))
+        out.parent = context.get_constant_null(types.pyobject)
+        return out._getvalue()
+    return ary(ary), codegen
 
 
 def _max_threads() -> int:

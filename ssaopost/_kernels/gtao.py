@@ -63,7 +63,7 @@ from collections import namedtuple
 
 import numpy as np
 
-from ._jit import inline_kernel, kernel, row_parallel, rows_of
+from ._jit import borrowed, inline_kernel, kernel, row_parallel, rows_of
 from .noise import interleaved_gradient, pixel_random
 
 #: Sectors per slice. 32 keeps the mask in one machine word with plain int64 arithmetic; the
@@ -76,6 +76,7 @@ NBITS = 32
 #: everything below 0.05 rad elevation costs at most sin^2(0.05) = 0.25 % of AO, because the
 #: cosine weight vanishes at the horizon.
 HORIZON_BIAS_RAD = 0.05
+_HORIZON_BIAS2 = HORIZON_BIAS_RAD * HORIZON_BIAS_RAD
 
 #: Search radius: an occluder within R of P can sit nearer the camera than P and then project
 #: further out than R f / Z. We search out to R f / (Z - R) but never assume Z - R below this
@@ -302,10 +303,12 @@ def _mark_segment(mask, a, b, ha, hb, r2, min_height, frame, cdf):
     ax_, ay_, az_ = a
     bx_, by_, bz_ = b
     nx, ny, nz, wx, wy, wz, inv_pn = frame
-    la = math.sqrt(ax_ * ax_ + ay_ * ay_ + az_ * az_)
-    lb = math.sqrt(bx_ * bx_ + by_ * by_ + bz_ * bz_)
-    if ((ha <= HORIZON_BIAS_RAD * la or ha <= min_height)
-            and (hb <= HORIZON_BIAS_RAD * lb or hb <= min_height)):
+    la2 = ax_ * ax_ + ay_ * ay_ + az_ * az_
+    lb2 = bx_ * bx_ + by_ * by_ + bz_ * bz_
+    # (squared: min_height > 0, so h <= HORIZON_BIAS_RAD |e| is h <= min_height or
+    # h^2 <= HORIZON_BIAS_RAD^2 |e|^2; most calls end here or at the sphere, without a root)
+    if ((ha <= min_height or ha * ha <= _HORIZON_BIAS2 * la2)
+            and (hb <= min_height or hb * hb <= _HORIZON_BIAS2 * lb2)):
         return mask
     dx = bx_ - ax_
     dy = by_ - ay_
@@ -315,7 +318,7 @@ def _mark_segment(mask, a, b, ha, hb, r2, min_height, frame, cdf):
         return mask
     # clip s in [0, 1] to |A + s D| <= R (hard cut-off)
     b = (ax_ * dx + ay_ * dy + az_ * dz) / dd
-    c = (la * la - r2) / dd
+    c = (la2 - r2) / dd
     disc = b * b - c
     if disc <= 0.0:
         return mask
@@ -328,7 +331,7 @@ def _mark_segment(mask, a, b, ha, hb, r2, min_height, frame, cdf):
     ex = ax_ + s0 * dx
     ey = ay_ + s0 * dy
     ez = az_ + s0 * dz
-    el = la if s0 == 0.0 else math.sqrt(ex * ex + ey * ey + ez * ez)
+    el = math.sqrt(la2) if s0 == 0.0 else math.sqrt(ex * ex + ey * ey + ez * ez)
     c0 = (ex * nx + ey * ny + ez * nz) / el * inv_pn
     c0 = min(max(c0, -1.0), 1.0)
     a0 = fast_acos(c0)
@@ -338,7 +341,7 @@ def _mark_segment(mask, a, b, ha, hb, r2, min_height, frame, cdf):
     ex = ax_ + s1 * dx
     ey = ay_ + s1 * dy
     ez = az_ + s1 * dz
-    el = lb if s1 == 1.0 else math.sqrt(ex * ex + ey * ey + ez * ez)
+    el = math.sqrt(lb2) if s1 == 1.0 else math.sqrt(ex * ex + ey * ey + ez * ez)
     c1 = (ex * nx + ey * ny + ez * nz) / el * inv_pn
     c1 = min(max(c1, -1.0), 1.0)
     a1 = fast_acos(c1)
@@ -976,6 +979,15 @@ def _make_pixel(with_conf):
         scratch arrays of ``steps`` entries (:func:`_step_table`); planes (n, 4) float64: the
         bounding planes (:func:`_bounding_plane_bits`).
         """
+        # the stages get views that count no references (see _jit.borrowed; the caller
+        # holds the arrays)
+        normals = borrowed(normals)
+        depth_thick = borrowed(depth_thick)
+        lev_off = borrowed(lev_off)
+        lev_w = borrowed(lev_w)
+        lev_dt = borrowed(lev_dt)
+        step_off = borrowed(step_off)
+        step_lvl = borrowed(step_lvl)
         h, w = depth_view.shape
         x = min(xo * cst.div, w - 1)
         y = min(yo * cst.div, h - 1)
@@ -1103,20 +1115,35 @@ def _gtao_rows(y0, y1, depth_view, normals, depth_thick, lev_off, lev_w, lev_dt,
     """Rows y0..y1 of the grid through :func:`_make_pixel`'s variant: without the confidence
     when ``conf_out`` is None (that branch is pruned at compile time for each signature)."""
     wo = ao_out.shape[1]
-    step_off = np.empty(cst.steps, np.float64)
-    step_lvl = np.empty(cst.steps, np.int64)
+    step_off_a = np.empty(cst.steps, np.float64)
+    step_lvl_a = np.empty(cst.steps, np.int64)
+    # the per-pixel pass gets views that hold no references (see _jit.borrowed): the arrays
+    # stay alive here, and the pass's stages then count no references per slice and side
+    depth_view = borrowed(depth_view)
+    normals = borrowed(normals)
+    depth_thick = borrowed(depth_thick)
+    lev_off = borrowed(lev_off)
+    lev_w = borrowed(lev_w)
+    lev_dt = borrowed(lev_dt)
+    step_off = borrowed(step_off_a)
+    step_lvl = borrowed(step_lvl_a)
+    ao_out = borrowed(ao_out)
+    bent_out = borrowed(bent_out)
+    planes = borrowed(planes)
     if conf_out is None:
-        no_conf = np.empty((1, 1), np.float32)
+        no_conf_a = np.empty((1, 1), np.float32)
+        no_conf = borrowed(no_conf_a)
         for yo in range(y0, y1):
             for xo in range(wo):
                 _gtao_pixel_plain(xo, yo, depth_view, normals, depth_thick, lev_off, lev_w,
                                   lev_dt, cst, step_off, step_lvl, ao_out, bent_out, no_conf,
                                   planes)
     else:
+        conf_view = borrowed(conf_out)
         for yo in range(y0, y1):
             for xo in range(wo):
                 _gtao_pixel_conf(xo, yo, depth_view, normals, depth_thick, lev_off, lev_w,
-                                 lev_dt, cst, step_off, step_lvl, ao_out, bent_out, conf_out,
+                                 lev_dt, cst, step_off, step_lvl, ao_out, bent_out, conf_view,
                                  planes)
 
 
