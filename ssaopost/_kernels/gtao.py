@@ -964,10 +964,11 @@ def _make_pixel(with_conf):
     closure constant, so the default kernel carries none of the confidence code (as a runtime
     flag it made the default pass 9 % slower, measured with ``benchmarks/ao_accuracy.py
     --time``; an argument typed None for the pruned branches still cost 10-15 %). Numba caches
-    each variant apart (a closure holding only a bool; the row launcher below is at module
+    each variant apart (a closure holding only a bool; the row launchers below are at module
     level, since a closure over a dispatcher is never found in numba's cache by a new
-    process, ``tests/test_kernel_cache.py``)."""
-    @kernel
+    process, ``tests/test_kernel_cache.py``). The default variant is inlined into its row
+    launcher (:func:`_gtao_rows`), the confidence variant is a kernel of its own."""
+    @(kernel if with_conf else inline_kernel)
     def _gtao_pixel(xo, yo, depth_view, normals, depth_thick, lev_off, lev_w, lev_dt, cst,
                     step_off, step_lvl, ao_out, bent_out, conf_out, planes):
         """AO of grid pixel (xo, yo) into ao_out (and bent_out, conf_out): the body of
@@ -1111,14 +1112,16 @@ _gtao_pixel_conf = _make_pixel(True)
 
 @row_parallel(rows_of(6, 0, weight=64))  # rows of ao_out
 def _gtao_rows(y0, y1, depth_view, normals, depth_thick, lev_off, lev_w, lev_dt, ao_out,
-               bent_out, conf_out, cst, planes):
-    """Rows y0..y1 of the grid through :func:`_make_pixel`'s variant: without the confidence
-    when ``conf_out`` is None (that branch is pruned at compile time for each signature)."""
+               bent_out, cst, planes):
+    """Rows y0..y1 of the grid through :func:`_make_pixel`'s variant without the confidence,
+    inlined here: its call per pixel (15 arrays, the constants) and the reference counts of
+    its arrays took 5-9 % of the pass (benchmarks/kernel_cpu_ab.py, one thread)."""
     wo = ao_out.shape[1]
     step_off_a = np.empty(cst.steps, np.float64)
     step_lvl_a = np.empty(cst.steps, np.int64)
-    # the per-pixel pass gets views that hold no references (see _jit.borrowed): the arrays
-    # stay alive here, and the pass's stages then count no references per slice and side
+    no_conf_a = np.empty((1, 1), np.float32)
+    # the pixel pass gets views that hold no references (see _jit.borrowed): the arrays stay
+    # alive here, and the pass's stages then count no references per pixel, slice and side
     depth_view = borrowed(depth_view)
     normals = borrowed(normals)
     depth_thick = borrowed(depth_thick)
@@ -1129,22 +1132,39 @@ def _gtao_rows(y0, y1, depth_view, normals, depth_thick, lev_off, lev_w, lev_dt,
     step_lvl = borrowed(step_lvl_a)
     ao_out = borrowed(ao_out)
     bent_out = borrowed(bent_out)
+    no_conf = borrowed(no_conf_a)
     planes = borrowed(planes)
-    if conf_out is None:
-        no_conf_a = np.empty((1, 1), np.float32)
-        no_conf = borrowed(no_conf_a)
-        for yo in range(y0, y1):
-            for xo in range(wo):
-                _gtao_pixel_plain(xo, yo, depth_view, normals, depth_thick, lev_off, lev_w,
-                                  lev_dt, cst, step_off, step_lvl, ao_out, bent_out, no_conf,
-                                  planes)
-    else:
-        conf_view = borrowed(conf_out)
-        for yo in range(y0, y1):
-            for xo in range(wo):
-                _gtao_pixel_conf(xo, yo, depth_view, normals, depth_thick, lev_off, lev_w,
-                                 lev_dt, cst, step_off, step_lvl, ao_out, bent_out, conf_view,
-                                 planes)
+    for yo in range(y0, y1):
+        for xo in range(wo):
+            _gtao_pixel_plain(xo, yo, depth_view, normals, depth_thick, lev_off, lev_w, lev_dt,
+                              cst, step_off, step_lvl, ao_out, bent_out, no_conf, planes)
+
+
+@row_parallel(rows_of(6, 0, weight=64))  # rows of ao_out
+def _gtao_rows_conf(y0, y1, depth_view, normals, depth_thick, lev_off, lev_w, lev_dt, ao_out,
+                    bent_out, conf_out, cst, planes):
+    """Rows y0..y1 of the grid through :func:`_make_pixel`'s variant with the confidence, a
+    kernel of its own (inlined here as well, it tripled this launcher's compile time)."""
+    wo = ao_out.shape[1]
+    step_off_a = np.empty(cst.steps, np.float64)
+    step_lvl_a = np.empty(cst.steps, np.int64)
+    # (views without references, as in _gtao_rows: the calls' reference counts are no-ops)
+    depth_view = borrowed(depth_view)
+    normals = borrowed(normals)
+    depth_thick = borrowed(depth_thick)
+    lev_off = borrowed(lev_off)
+    lev_w = borrowed(lev_w)
+    lev_dt = borrowed(lev_dt)
+    step_off = borrowed(step_off_a)
+    step_lvl = borrowed(step_lvl_a)
+    ao_out = borrowed(ao_out)
+    bent_out = borrowed(bent_out)
+    conf_out = borrowed(conf_out)
+    planes = borrowed(planes)
+    for yo in range(y0, y1):
+        for xo in range(wo):
+            _gtao_pixel_conf(xo, yo, depth_view, normals, depth_thick, lev_off, lev_w, lev_dt,
+                             cst, step_off, step_lvl, ao_out, bent_out, conf_out, planes)
 
 
 @row_parallel(rows_of(0, 0))  # entries of lev_idx
@@ -1199,8 +1219,12 @@ def gtao_main(depth_view, normals, depth_thick, pyramid, consts: GTAOConstants, 
     del lev_idx, idx_parts      # the sample loop reads lev_dt only
     planes = (np.zeros((0, 4), np.float64) if planes is None
               else np.ascontiguousarray(planes, dtype=np.float64).reshape(-1, 4))
-    _gtao_rows(depth_view, normals, depth_thick, lev_off, lev_w, lev_dt, ao_out, bent_out,
-               conf_out, consts, planes)
+    if conf_out is None:
+        _gtao_rows(depth_view, normals, depth_thick, lev_off, lev_w, lev_dt, ao_out, bent_out,
+                   consts, planes)
+    else:
+        _gtao_rows_conf(depth_view, normals, depth_thick, lev_off, lev_w, lev_dt, ao_out,
+                        bent_out, conf_out, consts, planes)
 
 
 @kernel

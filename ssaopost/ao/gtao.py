@@ -347,10 +347,12 @@ def bounding_planes(depth, normals, camera, max_planes=None, samples=2048, candi
     if cn.shape[0] == 0:
         return out
     dist = pts @ cn.T + cd[None, :]                         # (m, C) signed distances
-    near = np.abs(dist) < tol[:, None]
-    bounding = (dist < -tol[:, None]).mean(axis=0) <= BOUNDING_PLANE_BEHIND
+    # (counts as float32 products, exact below 2^24 samples: numpy's integer matmul has no
+    # BLAS and took most of this function's time)
+    near = (np.abs(dist) < tol[:, None]).astype(np.float32)
+    bounding = np.count_nonzero(dist < -tol[:, None], axis=0) / m <= BOUNDING_PLANE_BEHIND
     for _ in range(k_max):
-        score = np.where(bounding, free.astype(np.int32) @ near, -1)
+        score = np.where(bounding, free.astype(np.float32) @ near, -1.0)
         best = int(np.argmax(score))
         if score[best] < BOUNDING_PLANE_MIN_FRACTION * m:
             break
