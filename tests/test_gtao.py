@@ -653,3 +653,41 @@ def test_frames_too_wide_for_the_packed_pyramid_coordinates_are_refused():
         K.gtao_main(wide, None, None, [],
                     K.gtao_constants(0, 10.0, 0.0, 0.0, 1.0, 0.5, 2, 4, 1, 8.0, 0.25, 0, False),
                     np.empty((1, 1), np.float32), np.empty((1, 1, 3), np.float32))
+
+
+_NOJIT_SCENE = """
+import numpy as np
+from ssaopost.ao.gtao import compute_gtao
+from ssaopost.geometry.camera import Camera
+from ssaopost.settings import AOSettings
+w, h, f = 20, 14, 16.0
+yy, xx = np.mgrid[0:h, 0:w]
+z = (4.0 + 0.15 * yy).astype(np.float32)          # a ground receding upwards
+z[3:8, 6:12] -= 0.5                               # a box standing out of it
+z[0, :3] = np.inf                                 # some sky
+cam = Camera(w, h, f, w / 2, h / 2, 50.0, 36.0)
+r = compute_gtao(z, None, cam, AOSettings(method="gtao"), 2.0, confidence=True)
+"""
+
+
+def test_gtao_runs_as_python_without_the_jit(tmp_path):
+    """NUMBA_DISABLE_JIT=1 runs the kernels as Python (the stages' reference-free views,
+    _jit.borrowed, are then the arrays themselves): nearly the same AO and confidence as the
+    compiled kernels on a tiny frame."""
+    import os
+    import subprocess
+    import sys
+
+    out = tmp_path / "nojit.npz"
+    code = _NOJIT_SCENE + "np.savez(__import__('sys').argv[1], ao=r.ao, conf=r.confidence)\n"
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1",
+               PYTHONPATH=os.pathsep.join([os.path.dirname(os.path.dirname(__file__))]
+                                          + sys.path))
+    subprocess.run([sys.executable, "-c", code, str(out)], check=True, env=env, timeout=300)
+    ref = np.load(out)
+    scope: dict = {}
+    exec(_NOJIT_SCENE, scope)
+    r = scope["r"]
+    assert r.ao.min() < 0.9                       # the box occludes the ground
+    assert np.mean(np.abs(r.ao - ref["ao"]) > 1e-4) < 0.05
+    assert np.mean(np.abs(r.confidence - ref["conf"]) > 1e-4) < 0.05

@@ -138,6 +138,11 @@ def borrowed(typingctx, ary):
     return ary(ary), codegen
 
 
+if numba.config.DISABLE_JIT:            # the kernels run as Python: the array itself
+    def borrowed(ary):                  # noqa: F811
+        return ary
+
+
 def _max_threads() -> int:
     # numba's setting honours NUMBA_NUM_THREADS; it defaults to the machine's cores
     return max(1, int(numba.config.NUMBA_NUM_THREADS or os.cpu_count() or 1))
