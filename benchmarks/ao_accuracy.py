@@ -9,7 +9,9 @@ scored pixels with confidence >= 0.9 (scoring as ``ssaopost bench``: ``ssaopost.
 ``--png`` the worst scene's error map is written beside its Cycles AO pass and our AO. With
 ``--base`` the same default AO of another checkout (its ``ssaopost`` package, loaded under
 another name) is scored too, and CPU time (``time.process_time``) of the two is compared in
-interleaved rounds on every scene (the fastest round of each). SCENE_DIR defaults to
+interleaved rounds on every scene (the fastest round of each). Timed in one process, two identical
+checkouts read up to 1.2x apart on two kernel threads (cause not found): for the cost use
+``benchmarks/ao_cpu_ab.py``, which times each checkout in processes of its own. SCENE_DIR defaults to
 ``../shared/refscenes`` next to the repository (see ``_common.default_refscenes``).
 """
 
