@@ -601,11 +601,19 @@ def test_level_split_is_a_continuous_partition_within_each_levels_range():
         assert held.min() >= base / 2 * 0.999 and held.max() <= base * 2 ** blend * 1.001
 
 
-def _naive_level_splat(color, coc, lev0, levf, far_edges, level, nk):
-    """Tent splat of every pixel's share of ``level`` onto the 2^level grid, pixel by pixel."""
-    h, w, nchan = color.shape
+def _naive_level_splat(color, coc, lev0, levf, far_edges, level, nk, margin=0):
+    """Tent splat of every pixel's share of ``level`` onto the 2^level grid, pixel by pixel;
+    with a margin, the grid holds ``margin`` more cells past the right and bottom edges and
+    the frame is mirrored about those edges to fill them."""
     s = 1 << level
-    hl, wl = -(-h // s), -(-w // s)
+    h0, w0 = coc.shape
+    hl, wl = -(-h0 // s) + margin, -(-w0 // s) + margin
+    if margin:
+        ph, pw = hl * s - h0, wl * s - w0
+        color = np.pad(color, ((0, ph), (0, pw), (0, 0)), mode="symmetric")
+        coc, lev0, levf = (np.pad(a, ((0, ph), (0, pw)), mode="symmetric")
+                           for a in (coc, lev0, levf))
+    h, w, nchan = color.shape
     acc = np.zeros((nk, hl, wl, nchan + 1))
     coc_acc = np.zeros((nk, hl, wl))
 
@@ -631,8 +639,11 @@ def _naive_level_splat(color, coc, lev0, levf, far_edges, level, nk):
     return acc, coc_acc
 
 
+@pytest.mark.parametrize("margin", [0, 3])
 @pytest.mark.parametrize("level", [1, 2, 3])
-def test_level_downsample_matches_naive_splat_in_any_banding(level):
+def test_level_downsample_matches_naive_splat_in_any_banding(level, margin):
+    # margin: the level's cells past the right and bottom edges, filled from the frame
+    # mirrored about them (the lens DOF's levels, ``coarse_margin``)
     from ssaopost._kernels import dof_lens as kd
     rng = np.random.default_rng(11 + level)
     h, w, base, nlev = 37, 53, 2.0, 5
@@ -645,7 +656,7 @@ def test_level_downsample_matches_naive_splat_in_any_banding(level):
     levf = np.empty((h, w), np.float32)
     mask = np.empty((h, nlev), np.int8)
     kd.level_prep.rows(0, h, coc, base, nlev, lev0, levf, mask)
-    ref, ref_coc = _naive_level_splat(img, coc, lev0, levf, edges, level, nk)
+    ref, ref_coc = _naive_level_splat(img, coc, lev0, levf, edges, level, nk, margin)
     results = []
     hl = ref.shape[1]
     for cuts in ([], [1], [1, 2, 3], [hl // 2], list(range(1, hl))):

@@ -377,9 +377,19 @@ def mark_highlights(y0, y1, bins, coc, first_bin, lev0, levf, row_max):
 # The stages of downsample_level (inlined by numba: one kernel body, as before the split).
 
 @inline_kernel
+def mirrored(x, n):
+    """The frame's pixel that virtual pixel x (>= 0) shows: the frame mirrored about its far
+    edge n (and about 0 past 2 n)."""
+    if x < n:
+        return x
+    x = x % (2 * n)
+    return x if x < n else 2 * n - 1 - x
+
+
+@inline_kernel
 def _tent_columns(inv_s, xas, xbs, fxs, wl):
-    """The tent along x, per full-resolution column x: its two level columns (clamped) and
-    the second one's weight."""
+    """The tent along x, per full-resolution column x (virtual past the frame's width): its
+    two level columns (clamped) and the second one's weight."""
     for x in range(xas.shape[0]):
         u = (x + 0.5) * inv_s - 0.5
         x0f = math.floor(u)
@@ -452,19 +462,21 @@ def _splat_row_x(y, color, coc, lev0, levf, far_edges, level, xas, xbs, fxs, hro
     layer that feed the same two cells (runs of about 2^level) are summed in registers and
     added to the row once per run."""
     ww = coc.shape[1]
+    nx = xas.shape[0]           # the frame's columns, then virtual ones (mirrored, ``mirrored``)
     nchan = hrow.shape[2] - 2
     run_k = -1
     run_xa = -1
     run_xb = -1
     a0 = a1 = a2 = a3 = a_cov = a_coc = 0.0
     b0 = b1 = b2 = b3 = b_cov = b_coc = 0.0
-    for x in range(ww + 1):
-        if x == ww and run_k < 0:
+    for xv in range(nx + 1):
+        if xv == nx and run_k < 0:
             break               # the row's end, no run open
         k = -1
         xa = run_xa
         xb = run_xb
-        if x < ww:
+        x = mirrored(xv, ww) if xv < nx else 0
+        if xv < nx:
             # the pixel's share of this level (1 - levf on its own level, levf on the next);
             # a highlight's colour is on level 0 (paint 0), its coverage here
             l0 = lev0[y, x]
@@ -488,8 +500,8 @@ def _splat_row_x(y, color, coc, lev0, levf, far_edges, level, xas, xbs, fxs, hro
                 continue
             c = coc[y, x]
             k = layer_of(c, far_edges)
-            xa = xas[x]
-            xb = xbs[x]
+            xa = xas[xv]
+            xb = xbs[xv]
         if k != run_k or xa != run_xa or xb != run_xb:   # a new run (k = -1: the row's end)
             if run_k >= 0:
                 _flush_run(hrow, lo, hi, run_k, run_xa, run_xb,
@@ -501,7 +513,7 @@ def _splat_row_x(y, color, coc, lev0, levf, far_edges, level, xas, xbs, fxs, hro
                 continue
             a0 = a1 = a2 = a3 = a_cov = a_coc = 0.0
             b0 = b1 = b2 = b3 = b_cov = b_coc = 0.0
-        fx = fxs[x]
+        fx = fxs[xv]
         wa = wt * (1.0 - fx)
         wb = wt * fx
         a = abs(c)
@@ -573,8 +585,13 @@ def downsample_level(y0, y1, color, coc, lev0, levf, row_mask, far_edges, level,
     onto the edge row or column). Only the level rows of this band [y0, y1) are written (a row
     on a band edge is read by both bands); every level cell sums its rows in row order,
     whatever the banding.
+
+    The level may extend past the frame's right and bottom edges (a margin, h * 2^L > H):
+    its cells there sum the frame mirrored about those edges (virtual rows and columns,
+    :func:`mirrored`), so the scatter sees the frame's own mirror wherever its edge falls
+    in a level pixel (the level's own edge, past the frame's, would mirror there).
     """
-    hh, ww = coc.shape
+    hh_f, ww = coc.shape
     nk = acc.shape[0]
     nchan = acc.shape[3] - 1
     s = 1 << level
@@ -582,24 +599,29 @@ def downsample_level(y0, y1, color, coc, lev0, levf, row_mask, far_edges, level,
     inv = inv_s * inv_s
     h = acc.shape[1]
     wl = acc.shape[2]
+    # rows and columns of the frame, then virtual ones where the level has a margin (without
+    # one, the edge pixel's tent folds onto the edge cell)
+    hh = hh_f if h * s < hh_f + s else h * s
+    nxv = ww if wl * s < ww + s else wl * s
     # one level row per layer: colour, coverage, weight times |c|
     # (kept zero between rows: a row clears the cells it flushed, [lo[k], hi[k]] per layer)
     hrow = np.zeros((nk, wl, nchan + 2), dtype=np.float32)
     lo = np.full(nk, wl, dtype=np.int64)
     hi = np.full(nk, -1, dtype=np.int64)
-    xas = np.empty(ww, dtype=np.int64)
-    xbs = np.empty(ww, dtype=np.int64)
-    fxs = np.empty(ww, dtype=np.float64)
+    xas = np.empty(nxv, dtype=np.int64)
+    xbs = np.empty(nxv, dtype=np.int64)
+    fxs = np.empty(nxv, dtype=np.float64)
     _tent_columns(inv_s, xas, xbs, fxs, wl)
     for k in range(nk):
         for yl in range(y0, y1):
             row_span[k, yl, 0] = wl
             row_span[k, yl, 1] = 0
     y_lo, y_hi = _band_source_rows(y0, y1, s, h, hh)
-    for y in range(y_lo, y_hi):
+    for yv in range(y_lo, y_hi):
+        y = mirrored(yv, hh_f)
         if row_mask[y, level] == 0:
             continue
-        ya, yb, wya, wyb = _tent_rows(y, inv_s, h, y0, y1)
+        ya, yb, wya, wyb = _tent_rows(yv, inv_s, h, y0, y1)
         if wya == 0.0 and wyb == 0.0:
             continue
         _splat_row_x(y, color, coc, lev0, levf, far_edges, level, xas, xbs, fxs, hrow, lo, hi)
@@ -1095,7 +1117,7 @@ def composite_full(y0, y1, color, coc, far_edges, q_map, sources, luts, levels, 
     nc = out[0].shape[2] + 1
     acc = np.empty((nlayers, w + 2, nc))      # row buffers, reused (a layer is cleared on
     used = np.zeros(nlayers, dtype=np.int8)   # its first use in each row)
-    tmp = np.empty((w // 2 + 2) * nc)
+    tmp = np.empty((levels[3].max() + 2) * nc)    # level 1's row (its margin included)
     fxs = np.empty(w)
     x0s = np.empty(w, dtype=np.int64)
     x1s = np.empty(w, dtype=np.int64)

@@ -27,7 +27,10 @@ render from a single pinhole layer:
   fill of the background (coverage-weighted, holes filled from the surrounding background at
   ever coarser scales), i.e. a smooth continuation of the neighbouring background.
 * **Borders.** Parts of a disc beyond the image edges are mirrored back inside, so a layer
-  keeps its energy and full coverage up to the border (no background leaking in there).
+  keeps its energy and full coverage up to the border (no background leaking in there). A
+  coarse level holds a margin past the right and bottom edges filled with the frame mirrored
+  about them (:func:`coarse_margin`), so a frame that is not a multiple of its pixels is
+  mirrored at its own edges there too.
 * **Cost.** Spans per row make a disc of diameter d cost d + 1 adds; CoCs above
   ``lens_base_coc_px`` blend into a pyramid level (2^L coarser) where their diameter is
   base/2 .. base * 2^LEVEL_BLEND_OCTAVES (half an octave) level pixels, so the frame cost stays
@@ -732,10 +735,11 @@ def apply_lens_dof(color: np.ndarray, depth_view: np.ndarray, coc_px: np.ndarray
         return col.copy() if col is color and not overwrite_input else col
     h, w = coc.shape
     plan = _plan(col, stats, cmax, settings)
-    levels = _LevelBuffers(h, w, plan.nlev, plan.nlayers, plan.nc)
     lev0, levf, row_mask, table_radius = _level_split(col, coc, cmax, plan)
     plan = plan._replace(tables=_highlight_bins(
         _lens_tables(settings, table_radius, plan.base, w, h), lev0))
+    levels = _LevelBuffers(h, w, plan.nlev, plan.nlayers, plan.nc,
+                           coarse_margin(plan.tables, plan.base) if plan.nlev > 1 else 0)
 
     tasks = [functools.partial(_scatter_level, plan, levels, col, coc, lev0, levf, row_mask, lev)
              for lev in range(1, plan.nlev)]
@@ -888,12 +892,32 @@ def _level_split(col, coc, cmax: float, plan: _Plan):
     return lev0, levf, row_mask, table_radius
 
 
+def coarse_margin(t: _Tables, base: float) -> int:
+    """Level pixels that a coarse level holds past the frame's right and bottom edges: the
+    reach of its largest source (radius under base * 2^LEVEL_BLEND_OCTAVES / 2 level px, any
+    cat's-eye bin) and 2 more (its last pixel and the bilinear tap). The levels' cells there
+    hold the frame mirrored about its own edges (``_k.downsample_level``), so wherever that
+    edge falls inside a level pixel, the scatter near it is the interior's (the level's own
+    edge, mirrored by the scatter, lies past the frame's: a highlight there gained up to 50 %
+    of its light, tests/test_lens_dof_edges.py)."""
+    nq = t.nq
+    qc = min(nq - 1, int(math.ceil(0.5 * base * 2.0 ** _k.LEVEL_BLEND_OCTAVES
+                                   * RADIUS_STEPS_PER_PX)) + 1)
+    rows = (np.arange(t.lut_len.shape[1] // nq)[:, None] * nq + np.arange(qc + 1)).ravel()
+    off, ln = t.lut_off[:, rows], t.lut_len[:, rows]
+    used = ln > 0.0
+    ext = max(float(t.lut_reach[:, rows].max()),
+              float(np.where(used, off + ln - 1.0, 0.0).max()), float(np.where(used, -off, 0.0).max()))
+    return int(math.ceil(ext)) + 2
+
+
 class _LevelBuffers:
     """The coarse levels' layers (block sums scattered at level resolution) and their row
     flags. Level 1 and the coarser levels live in separate buffers: the full-resolution pass
-    reads level 1 only, so the coarser ones are freed (:meth:`cascade`) before it."""
+    reads level 1 only, so the coarser ones are freed (:meth:`cascade`) before it. Each level
+    holds ``margin`` pixels past the frame's right and bottom edges (:func:`coarse_margin`)."""
 
-    def __init__(self, h: int, w: int, nlev: int, nlayers: int, nc: int):
+    def __init__(self, h: int, w: int, nlev: int, nlayers: int, nc: int, margin: int = 0):
         self.nlev, self.nlayers, self.nc = nlev, nlayers, nc
         self.up_h = np.zeros(nlev, dtype=np.int64)
         self.up_w = np.zeros(nlev, dtype=np.int64)
@@ -902,7 +926,7 @@ class _LevelBuffers:
         sizes, fsizes = 0, 0
         for lev in range(1, nlev):
             s = 1 << lev
-            self.up_h[lev], self.up_w[lev] = -(-h // s), -(-w // s)
+            self.up_h[lev], self.up_w[lev] = -(-h // s) + margin, -(-w // s) + margin
             self.up_off[lev] = sizes
             self.flag_off[lev] = fsizes
             sizes += nlayers * self.up_h[lev] * self.up_w[lev] * nc
