@@ -914,8 +914,9 @@ def coarse_margin(t: _Tables, base: float) -> int:
 class _LevelBuffers:
     """The coarse levels' layers (block sums scattered at level resolution) and their row
     flags. Level 1 and the coarser levels live in separate buffers: the full-resolution pass
-    reads level 1 only, so the coarser ones are freed (:meth:`cascade`) before it. Each level
-    holds ``margin`` pixels past the frame's right and bottom edges (:func:`coarse_margin`)."""
+    reads level 1 only, so the coarser ones are freed (:meth:`cascade`) before it. A level
+    holds ``margin`` pixels past the frame's right or bottom edge where that side is not a
+    multiple of its pixel (:func:`coarse_margin`)."""
 
     def __init__(self, h: int, w: int, nlev: int, nlayers: int, nc: int, margin: int = 0):
         self.nlev, self.nlayers, self.nc = nlev, nlayers, nc
@@ -926,7 +927,10 @@ class _LevelBuffers:
         sizes, fsizes = 0, 0
         for lev in range(1, nlev):
             s = 1 << lev
-            self.up_h[lev], self.up_w[lev] = -(-h // s) + margin, -(-w // s) + margin
+            # a side that is a multiple of the level's pixel needs no margin (its mirror at the
+            # level's edge is the frame's)
+            self.up_h[lev] = -(-h // s) + (margin if h % s else 0)
+            self.up_w[lev] = -(-w // s) + (margin if w % s else 0)
             self.up_off[lev] = sizes
             self.flag_off[lev] = fsizes
             sizes += nlayers * self.up_h[lev] * self.up_w[lev] * nc
