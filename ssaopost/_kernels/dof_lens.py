@@ -469,14 +469,17 @@ def _splat_row_x(y, color, coc, lev0, levf, far_edges, level, xas, xbs, fxs, hro
     run_xb = -1
     a0 = a1 = a2 = a3 = a_cov = a_coc = 0.0
     b0 = b1 = b2 = b3 = b_cov = b_coc = 0.0
+    # x indexes the frame unsigned: numba adds a negative-index wrap-around to a signed index
+    # it cannot prove non-negative (the mirrored one), 8 array reads per pixel here
+    x = np.uint64(0)
     for xv in range(nx + 1):
         if xv == nx and run_k < 0:
             break               # the row's end, no run open
         k = -1
         xa = run_xa
         xb = run_xb
-        x = mirrored(xv, ww) if xv < nx else 0
         if xv < nx:
+            x = np.uint64(xv if xv < ww else mirrored(xv, ww))
             # the pixel's share of this level (1 - levf on its own level, levf on the next);
             # a highlight's colour is on level 0 (paint 0), its coverage here
             l0 = lev0[y, x]
@@ -618,7 +621,7 @@ def downsample_level(y0, y1, color, coc, lev0, levf, row_mask, far_edges, level,
             row_span[k, yl, 1] = 0
     y_lo, y_hi = _band_source_rows(y0, y1, s, h, hh)
     for yv in range(y_lo, y_hi):
-        y = mirrored(yv, hh_f)
+        y = np.uint64(yv if yv < hh_f else mirrored(yv, hh_f))   # unsigned: see _splat_row_x
         if row_mask[y, level] == 0:
             continue
         ya, yb, wya, wyb = _tent_rows(yv, inv_s, h, y0, y1)
