@@ -16,11 +16,9 @@ ratio of the totals.
 
 from __future__ import annotations
 
-import argparse
 import sys
-from pathlib import Path
 
-from _common import default_refscenes, run_worker
+from _common import ab_fastest, ab_parser, parse_ab, print_ab_table
 
 WORKER = r"""
 import json, sys, time
@@ -49,36 +47,12 @@ print(json.dumps(out))
 
 
 def main(argv=None) -> int:
-    here = Path(__file__).resolve().parent.parent
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("scene_dir", nargs="?", default=str(default_refscenes()))
-    ap.add_argument("--other", required=True, help="the other checkout (B)")
-    ap.add_argument("--rounds", type=int, default=5)
-    ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--threads", type=int, default=1,
-                    help="kernel threads of the workers (1: the CPU time is the work alone)")
-    args = ap.parse_args(argv)
-    if not Path(args.scene_dir).is_dir():
-        ap.error(f"no scene folder {args.scene_dir}: give SCENE_DIR")
-    sides = {"A": here, "B": Path(args.other).resolve()}
-    best: dict[str, dict] = {"A": {}, "B": {}}
-    for r in range(args.rounds):
-        for side in (("A", "B") if r % 2 == 0 else ("B", "A")):
-            got = run_worker(sides[side], WORKER, (args.scene_dir, args.repeats), args.threads)
-            for name, t in got.items():
-                best[side][name] = min(best[side].get(name, float("inf")), t)
+    args = parse_ab(ab_parser(__doc__, rounds=5), argv)
+    sides, best = ab_fastest(WORKER, args.other, args.rounds, (args.scene_dir, args.repeats),
+                             args.threads)
     print(f"A = {sides['A']}, B = {sides['B']}; default AO, fastest of {args.rounds} rounds x "
           f"{args.repeats} runs, CPU ms per scene, {args.threads} kernel thread(s)\n")
-    print("| scene | A ms | B ms | A / B |")
-    print("|---|---|---|---|")
-    ta = tb = 0.0
-    for name in best["A"]:
-        a = best["A"][name] * 1e3
-        b = best["B"].get(name, float("nan")) * 1e3
-        ta += a
-        tb += b
-        print(f"| {name} | {a:.1f} | {b:.1f} | {a / b:.3f} |")
-    print(f"| all scenes | {ta:.1f} | {tb:.1f} | {ta / tb:.3f} |")
+    print_ab_table(best, "scene", total="all scenes")
     return 0
 
 

@@ -20,8 +20,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 from ssaopost._kernels._jit import threads
 from ssaopost.dof.axial_ca import axial_lens_dof, exact_axial_lens_dof
 from ssaopost.dof.lens import apply_lens_dof

@@ -16,11 +16,9 @@ table: CPU ms per frame, A / B.
 
 from __future__ import annotations
 
-import argparse
 import sys
-from pathlib import Path
 
-from _common import default_refscenes, run_worker
+from _common import ab_fastest, ab_parser, parse_ab
 
 WORKER = r"""
 import json, sys, time
@@ -73,26 +71,9 @@ print(json.dumps(out))
 
 
 def main(argv=None) -> int:
-    here = Path(__file__).resolve().parent.parent
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("scene_dir", nargs="?", default=str(default_refscenes()))
-    ap.add_argument("--other", required=True, help="the other checkout (B)")
-    ap.add_argument("--rounds", type=int, default=3)
-    ap.add_argument("--repeats", type=int, default=2)
-    ap.add_argument("--threads", type=int, default=1,
-                    help="kernel threads of the workers (1: the CPU time is the work alone)")
-    args = ap.parse_args(argv)
-    if not Path(args.scene_dir).is_dir():
-        ap.error(f"no scene folder {args.scene_dir}: give SCENE_DIR")
-    sides = {"A": here, "B": Path(args.other).resolve()}
-    best: dict[str, dict] = {"A": {}, "B": {}}
-    for _ in range(args.rounds):
-        for side, path in sides.items():
-            for name, per_kernel in run_worker(path, WORKER, (args.scene_dir, args.repeats),
-                                               args.threads).items():
-                mine = best[side].setdefault(name, {})
-                for k, t in per_kernel.items():
-                    mine[k] = min(mine.get(k, float("inf")), t)
+    args = parse_ab(ab_parser(__doc__, repeats=2), argv)
+    sides, best = ab_fastest(WORKER, args.other, args.rounds, (args.scene_dir, args.repeats),
+                             args.threads)
     kernels = sorted({k for per in best["A"].values() for k in per})
     print(f"A = {sides['A']}, B = {sides['B']}; fastest of {args.rounds} rounds x "
           f"{args.repeats} runs, CPU ms per frame, {args.threads} kernel thread(s)\n")
