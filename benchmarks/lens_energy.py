@@ -22,11 +22,12 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
-
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 from _common import ROOT, run_worker  # noqa: E402
+
+sys.path.insert(0, str(ROOT))
+from ssaopost.measure import lens_bench  # noqa: E402
 
 #: (label, DOFSettings fields); "star": the built-in aperture picture of that name.
 APERTURES = (
@@ -110,20 +111,6 @@ print(json.dumps(rows))
 """
 
 
-def vignetted_thin_lens_energy(qx, qy, r, amount, r_corner, step=0.1) -> float:
-    """The light of a far point at (qx, qy) px from the frame centre (CoC 2 r) through the
-    round thin lens with the cat's eye's barrel, whose pixels average the rays that pass (the
-    ray caster's model; the same slow reference as tests/test_lens_character.py)."""
-    g = np.arange(-r - 1.0, r + 1.0 + 1e-9, step)
-    px, py = np.meshgrid(qx + g, qy + g)
-    ux, uy = (px - qx) / r, (py - qy) / r
-    bx, by = -amount * px / r_corner, -amount * py / r_corner
-    seen = (ux * ux + uy * uy <= 1.0) & ((ux - bx) ** 2 + (uy - by) ** 2 <= 1.0)
-    d = np.minimum(np.hypot(bx, by), 2.0)
-    area = 2.0 * np.arccos(d / 2.0) - d / 2.0 * np.sqrt(4.0 - d * d)
-    return float((seen / (r * r * area)).sum() * step * step)
-
-
 def cats_eye_against_reference(rows) -> list[str]:
     """Per round cat's-eye row: its far highlights' light against the vignetted thin lens's."""
     lines = ["| aperture | CoC px | far highlights | thin lens (reference) min..max | "
@@ -134,7 +121,8 @@ def cats_eye_against_reference(rows) -> list[str]:
         for r in rows:
             if r["aperture"] != label:
                 continue
-            ref = [vignetted_thin_lens_energy(x, y, r["coc"] / 2, fields["cats_eye"], rc)
+            ref = [lens_bench.vignetted_thin_lens_energy(x, y, r["coc"] / 2,
+                                                          fields["cats_eye"], rc, step=0.1)
                    for x, y, rc, _e in r["far"]]
             diff = [e - t for (_x, _y, _rc, e), t in zip(r["far"], ref)]
             lines.append(f"| {label} | {r['coc']:g} | {len(ref)} | {min(ref):.4f}..{max(ref):.4f}"

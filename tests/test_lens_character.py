@@ -109,10 +109,10 @@ def test_energy_of_isolated_highlights(coc, monkeypatch):
             assert row["energy_full"] == pytest.approx(1.0, abs=0.001), row
             assert row["energy_levels"] == pytest.approx(1.0, abs=0.005), row
             continue
-        expect = np.mean([_vignetted_thin_lens_energy(x + 0.5 - w / 2, y + 0.5 - h / 2, coc / 2,
-                                                      amount, float(np.hypot(w / 2, h / 2)),
-                                                      step=0.1) if cocs[y, x] > 0 else 1.0
-                          for y, x in centres])
+        r_corner = float(np.hypot(w / 2, h / 2))
+        expect = np.mean([lens_bench.vignetted_thin_lens_energy(
+            x + 0.5 - w / 2, y + 0.5 - h / 2, coc / 2, amount, r_corner, step=0.1)
+            if cocs[y, x] > 0 else 1.0 for y, x in centres])
         assert row["energy_full"] == pytest.approx(expect, abs=0.01), row
         assert row["energy_levels"] == pytest.approx(expect, abs=0.01), row
 
@@ -162,22 +162,6 @@ def test_each_highlight_keeps_its_light_through_every_aperture_with_the_levels(c
                     (fields, offset, (y, x))
 
 
-def _vignetted_thin_lens_energy(qx, qy, r, amount, r_corner, step=0.05):
-    """Slow reference: the light of a far point at (qx, qy) px from the frame centre (CoC 2 r)
-    through the thin lens with the cat's eye's barrel whose pixels average the rays that pass
-    (the ray caster's model): pixel p sees the point through aperture point u = (p - q) / r
-    (unit disc) if u also passes the barrel, the unit disc displaced by -amount p / r_corner
-    (p's own barrel), and p divides by its passing area (the lens of two unit discs)."""
-    g = np.arange(-r - 1.0, r + 1.0 + 1e-9, step)
-    px, py = np.meshgrid(qx + g, qy + g)
-    ux, uy = (px - qx) / r, (py - qy) / r
-    bx, by = -amount * px / r_corner, -amount * py / r_corner
-    seen = (ux * ux + uy * uy <= 1.0) & ((ux - bx) ** 2 + (uy - by) ** 2 <= 1.0)
-    d = np.minimum(np.hypot(bx, by), 2.0)
-    area = 2.0 * np.arccos(d / 2.0) - d / 2.0 * np.sqrt(4.0 - d * d)
-    return float((seen / (r * r * area)).sum() * step * step)
-
-
 @pytest.mark.parametrize("base", [16.0, 6.0])
 def test_cats_eye_far_highlight_keeps_the_vignetted_thin_lens_light(base):
     # What keeps the light means for the cat's eye: the barrel clips the aperture, and a pixel
@@ -196,8 +180,8 @@ def test_cats_eye_far_highlight_keeps_the_vignetted_thin_lens_light(base):
         color[y - 1:y + 2, x - 1:x + 2] = 50.0
         out = apply_lens_dof(color, np.ones((h, w), np.float32), np.full((h, w), coc, np.float32),
                              DOFSettings(cats_eye=amount, lens_base_coc_px=base))
-        ref = _vignetted_thin_lens_energy(x + 0.5 - w / 2, y + 0.5 - h / 2, coc / 2, amount,
-                                          r_corner)
+        ref = lens_bench.vignetted_thin_lens_energy(x + 0.5 - w / 2, y + 0.5 - h / 2, coc / 2,
+                                                    amount, r_corner)
         assert out.astype(np.float64).sum() / color.sum() == pytest.approx(
             ref, abs=0.005 if base >= coc else 0.02), x
 

@@ -11,7 +11,9 @@
   caster's thin lens, tone-mapped PSNR.
 * **Energy**: a frame of isolated highlights (in front of and behind the focus) through every
   aperture; a highlight's light is unchanged by any aperture, so the output's total over the
-  input's should be 1 (the issue's bound: within 0.5 %).
+  input's should be 1 (the issue's bound: within 0.5 %). The cat's eye's barrel does take
+  light from far highlights, in the thin lens too (its pixels average the rays that pass): its
+  rows also give that lens's own figure (:func:`vignetted_frame_energy`).
 
 Library only (no printing); ``cli/bench.py`` writes the tables.
 """
@@ -115,6 +117,23 @@ def highlight_frame(height: int = 180, width: int = 320, coc: float = ENERGY_COC
     return color, depth, cocs
 
 
+def vignetted_thin_lens_energy(qx, qy, r, amount, r_corner, step=0.05) -> float:
+    """Slow reference (tests/test_lens_character.py, benchmarks/lens_energy.py): the light of
+    a far point at (qx, qy) px from the frame centre (CoC 2 r)
+    through the thin lens with the cat's eye's barrel whose pixels average the rays that pass
+    (the ray caster's model): pixel p sees the point through aperture point u = (p - q) / r
+    (unit disc) if u also passes the barrel, the unit disc displaced by -amount p / r_corner
+    (p's own barrel), and p divides by its passing area (the lens of two unit discs)."""
+    g = np.arange(-r - 1.0, r + 1.0 + 1e-9, step)
+    px, py = np.meshgrid(qx + g, qy + g)
+    ux, uy = (px - qx) / r, (py - qy) / r
+    bx, by = -amount * px / r_corner, -amount * py / r_corner
+    seen = (ux * ux + uy * uy <= 1.0) & ((ux - bx) ** 2 + (uy - by) ** 2 <= 1.0)
+    d = np.minimum(np.hypot(bx, by), 2.0)
+    area = 2.0 * np.arccos(d / 2.0) - d / 2.0 * np.sqrt(4.0 - d * d)
+    return float((seen / (r * r * area)).sum() * step * step)
+
+
 def energy_rows(apertures=ENERGY_APERTURES, base: DOFSettings | None = None) -> list[dict]:
     """Per aperture: the output's total light over the input's (mean of R, G, B) on
     :func:`highlight_frame`, at full resolution (base ENERGY_FULL_BASE) and with the default
@@ -136,8 +155,26 @@ def energy_rows(apertures=ENERGY_APERTURES, base: DOFSettings | None = None) -> 
                                         **_with_files(fields, tmp))
                 out = apply_lens_dof(color, depth, coc, s)
                 row[key] = float((out.astype(np.float64).sum(axis=(0, 1)) / total).mean())
+            if set(fields) == {"cats_eye"}:
+                row["energy_reference"] = vignetted_frame_energy(color, coc, fields["cats_eye"])
             rows.append(row)
     return rows
+
+
+def vignetted_frame_energy(color, coc, amount: float) -> float:
+    """The light of :func:`highlight_frame` through the round thin lens with the cat's eye's
+    barrel, over its input (the ray caster's model): each far highlight (CoC > 0) carries
+    :func:`vignetted_thin_lens_energy` of its centre, each near one its own light."""
+    h, w = coc.shape
+    lit = color[..., 0] > 0
+    inner = np.zeros_like(lit)
+    inner[1:-1, 1:-1] = (lit[1:-1, 1:-1] & lit[:-2, 1:-1] & lit[2:, 1:-1] & lit[1:-1, :-2]
+                         & lit[1:-1, 2:])
+    r_corner = float(np.hypot(w / 2, h / 2))
+    kept = [vignetted_thin_lens_energy(x + 0.5 - w / 2, y + 0.5 - h / 2, abs(coc[y, x]) / 2,
+                                       amount, r_corner, step=0.1) if coc[y, x] > 0 else 1.0
+            for y, x in zip(*np.nonzero(inner))]
+    return float(np.mean(kept))
 
 
 def anamorphic_rows(scene_dirs) -> list[dict]:
@@ -195,8 +232,9 @@ def lens_character_table(anamorphic: list[dict], energy: list[dict],
                          f"{_fmt(r['psnr_tm_round'])} | "
                          f"{_fmt(r['psnr_tm_model'] - r['psnr_tm_round'])} |")
     lines += ["", "| aperture | energy out / in, default levels | full resolution "
-              f"(base {ENERGY_FULL_BASE:g}) |",
-              "|---|---|---|"]
+              f"(base {ENERGY_FULL_BASE:g}) | the lens's own (thin lens with that aperture) |",
+              "|---|---|---|---|"]
     for r in energy:
-        lines.append(f"| {r['aperture']} | {r['energy_levels']:.4f} | {r['energy_full']:.4f} |")
+        lines.append(f"| {r['aperture']} | {r['energy_levels']:.4f} | {r['energy_full']:.4f} | "
+                     f"{r.get('energy_reference', 1.0):.4f} |")
     return "\n".join(lines)
