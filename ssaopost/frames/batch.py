@@ -319,11 +319,14 @@ def _pool_map(pool: WorkerPool, task: Callable, items: Sequence, on_crash: Calla
             continue
         done, _ = cf.wait(list(in_flight), return_when=cf.FIRST_COMPLETED)
         broken = []
-        for fut in done:
+        collect = list(done)
+        for fut in collect:
             i = in_flight.pop(fut)
             try:
                 res = fut.result()
             except BrokenProcessPool:
+                if not broken:  # every future still in flight ends with the pool: collect them too
+                    collect.extend(f for f in in_flight if f not in done)
                 broken.append(i)
                 continue
             yield i, res
@@ -331,15 +334,6 @@ def _pool_map(pool: WorkerPool, task: Callable, items: Sequence, on_crash: Calla
             if stop(res):
                 stopping = True
         if broken:
-            # Every future still in flight fails the same way; collect them now.
-            for fut in list(in_flight):
-                i = in_flight.pop(fut)
-                try:
-                    res = fut.result()
-                except BrokenProcessPool:
-                    broken.append(i)
-                    continue
-                yield i, res
             pool.restart()
             if len(broken) == 1:
                 res = on_crash(items[broken[0]])
